@@ -1,0 +1,5 @@
+//! fgmpc core: condensed, input-constrained linear MPC with integral action, solved online by
+//! Nesterov's fast gradient method (Novak & Chalupa, "Implementation Aspects of Embedded MPC with
+//! Fast Gradient Method"; corrections in SPEC.md).
+#![cfg_attr(not(feature = "std"), no_std)]
+#![warn(missing_docs)]
