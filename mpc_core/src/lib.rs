@@ -3,3 +3,6 @@
 //! Fast Gradient Method"; corrections in SPEC.md).
 #![cfg_attr(not(feature = "std"), no_std)]
 #![warn(missing_docs)]
+
+pub mod link;
+pub mod plant;
