@@ -1,0 +1,290 @@
+//! The message types of SPEC 5, field by field in `.msg` order.
+
+use std::fmt;
+
+use serde::{de, ser::SerializeTuple, Deserialize, Deserializer, Serialize, Serializer};
+
+use super::{ros_message, FieldKind};
+
+macro_rules! interface {
+    ($path:literal) => {
+        include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/", $path))
+    };
+}
+
+ros_message! {
+    /// `builtin_interfaces/msg/Time`: seconds and nanoseconds (`0 ≤ nanosec < 1e9`).
+    #[derive(Default, Copy, Eq, PartialOrd, Ord, Hash)]
+    Time = "builtin_interfaces" / "Time", interface!("interfaces/builtin_interfaces/msg/Time.msg");
+    { sec: i32, nanosec: u32 }
+}
+
+impl Time {
+    /// The time `nanos` nanoseconds after the epoch (negative values count back), saturating
+    /// at the range of `sec`.
+    pub fn from_nanos(nanos: i64) -> Self {
+        let sec = nanos.div_euclid(1_000_000_000);
+        let nanosec = nanos.rem_euclid(1_000_000_000) as u32;
+        match i32::try_from(sec) {
+            Ok(sec) => Self { sec, nanosec },
+            Err(_) if sec < 0 => Self {
+                sec: i32::MIN,
+                nanosec: 0,
+            },
+            Err(_) => Self {
+                sec: i32::MAX,
+                nanosec: 999_999_999,
+            },
+        }
+    }
+
+    /// Nanoseconds since the epoch.
+    pub fn to_nanos(self) -> i64 {
+        i64::from(self.sec) * 1_000_000_000 + i64::from(self.nanosec)
+    }
+
+    /// The time `seconds` after the epoch, rounded to the nanosecond (NaN maps to 0).
+    pub fn from_secs_f64(seconds: f64) -> Self {
+        // `as` saturates and maps NaN to 0, which is what a stamp should do.
+        Self::from_nanos((seconds * 1e9).round() as i64)
+    }
+
+    /// Seconds since the epoch.
+    pub fn to_secs_f64(self) -> f64 {
+        f64::from(self.sec) + f64::from(self.nanosec) * 1e-9
+    }
+}
+
+ros_message! {
+    /// `std_msgs/msg/Header`: stamp and coordinate frame.
+    #[derive(Default)]
+    Header = "std_msgs" / "Header", interface!("interfaces/std_msgs/msg/Header.msg");
+    { stamp: Time, frame_id: String }
+}
+
+ros_message! {
+    /// `std_msgs/msg/Float64` (the pH reference).
+    #[derive(Default, Copy)]
+    Float64 = "std_msgs" / "Float64", interface!("interfaces/std_msgs/msg/Float64.msg");
+    { data: f64 }
+}
+
+ros_message! {
+    /// `geometry_msgs/msg/Point`.
+    #[derive(Default, Copy)]
+    Point = "geometry_msgs" / "Point", interface!("interfaces/geometry_msgs/msg/Point.msg");
+    { x: f64, y: f64, z: f64 }
+}
+
+ros_message! {
+    /// `geometry_msgs/msg/Quaternion`; the default is the identity (w = 1), as in the `.msg`.
+    #[derive(Copy)]
+    Quaternion = "geometry_msgs" / "Quaternion",
+        interface!("interfaces/geometry_msgs/msg/Quaternion.msg");
+    { x: f64, y: f64, z: f64, w: f64 }
+}
+
+impl Default for Quaternion {
+    fn default() -> Self {
+        Self {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        }
+    }
+}
+
+ros_message! {
+    /// `geometry_msgs/msg/Pose`.
+    #[derive(Default, Copy)]
+    Pose = "geometry_msgs" / "Pose", interface!("interfaces/geometry_msgs/msg/Pose.msg");
+    { position: Point, orientation: Quaternion }
+}
+
+ros_message! {
+    /// `geometry_msgs/msg/PoseWithCovariance`.
+    #[derive(Default)]
+    PoseWithCovariance = "geometry_msgs" / "PoseWithCovariance",
+        interface!("interfaces/geometry_msgs/msg/PoseWithCovariance.msg");
+    { pose: Pose, covariance: Covariance }
+}
+
+ros_message! {
+    /// `geometry_msgs/msg/PoseStamped` (the quadrotor reference).
+    #[derive(Default)]
+    PoseStamped = "geometry_msgs" / "PoseStamped",
+        interface!("interfaces/geometry_msgs/msg/PoseStamped.msg");
+    { header: Header, pose: Pose }
+}
+
+ros_message! {
+    /// `geometry_msgs/msg/Vector3`.
+    #[derive(Default, Copy)]
+    Vector3 = "geometry_msgs" / "Vector3", interface!("interfaces/geometry_msgs/msg/Vector3.msg");
+    { x: f64, y: f64, z: f64 }
+}
+
+ros_message! {
+    /// `geometry_msgs/msg/Twist`.
+    #[derive(Default, Copy)]
+    Twist = "geometry_msgs" / "Twist", interface!("interfaces/geometry_msgs/msg/Twist.msg");
+    { linear: Vector3, angular: Vector3 }
+}
+
+ros_message! {
+    /// `geometry_msgs/msg/TwistWithCovariance`.
+    #[derive(Default)]
+    TwistWithCovariance = "geometry_msgs" / "TwistWithCovariance",
+        interface!("interfaces/geometry_msgs/msg/TwistWithCovariance.msg");
+    { twist: Twist, covariance: Covariance }
+}
+
+ros_message! {
+    /// `geometry_msgs/msg/Wrench`.
+    #[derive(Default, Copy)]
+    Wrench = "geometry_msgs" / "Wrench", interface!("interfaces/geometry_msgs/msg/Wrench.msg");
+    { force: Vector3, torque: Vector3 }
+}
+
+ros_message! {
+    /// `geometry_msgs/msg/WrenchStamped` (the quadrotor command).
+    #[derive(Default)]
+    WrenchStamped = "geometry_msgs" / "WrenchStamped",
+        interface!("interfaces/geometry_msgs/msg/WrenchStamped.msg");
+    { header: Header, wrench: Wrench }
+}
+
+ros_message! {
+    /// `nav_msgs/msg/Odometry` (the quadrotor state).
+    #[derive(Default)]
+    Odometry = "nav_msgs" / "Odometry", interface!("interfaces/nav_msgs/msg/Odometry.msg");
+    {
+        header: Header,
+        child_frame_id: String,
+        pose: PoseWithCovariance,
+        twist: TwistWithCovariance,
+    }
+}
+
+ros_message! {
+    /// `rosgraph_msgs/msg/Clock`: simulated time on `/clock`.
+    #[derive(Default, Copy)]
+    Clock = "rosgraph_msgs" / "Clock", interface!("interfaces/rosgraph_msgs/msg/Clock.msg");
+    { clock: Time }
+}
+
+ros_message! {
+    /// `mpc_msgs/msg/PhState`: the pH reactor state (mol/L) and measured pH.
+    #[derive(Default)]
+    PhState = "mpc_msgs" / "PhState", include_str!("../../../mpc_msgs/msg/PhState.msg");
+    { header: Header, acid: f64, base: f64, buffer: f64, ph: f64 }
+}
+
+ros_message! {
+    /// `mpc_msgs/msg/FlowCommand`: base flow in L/min.
+    #[derive(Default)]
+    FlowCommand = "mpc_msgs" / "FlowCommand",
+        include_str!("../../../mpc_msgs/msg/FlowCommand.msg");
+    { header: Header, base_flow: f64 }
+}
+
+ros_message! {
+    /// `mpc_msgs/msg/SolverStats`: one MPC step's report; `status` is one of the `STATUS_*`
+    /// constants of [`SolverStats`].
+    #[derive(Default)]
+    SolverStats = "mpc_msgs" / "SolverStats",
+        include_str!("../../../mpc_msgs/msg/SolverStats.msg");
+    {
+        header: Header,
+        status: u8,
+        iterations: u32,
+        solve_time_us: f64,
+        cost: f64,
+        suboptimality_bound: f64,
+        model_weights: Vec<f64>,
+    }
+}
+
+impl SolverStats {
+    /// The solver met its stopping test.
+    pub const STATUS_CONVERGED: u8 = 0;
+    /// The solver stopped at its iteration limit (feasible, maybe suboptimal).
+    pub const STATUS_MAX_ITERATIONS: u8 = 1;
+    /// A state or reference field was NaN or infinite; the last command is held.
+    pub const STATUS_NON_FINITE_INPUT: u8 = 2;
+    /// The state is finite but invalid (e.g. a non-unit quaternion); the last command is held.
+    pub const STATUS_INVALID_STATE: u8 = 3;
+    /// No new state for 3 sample periods; the last command is held.
+    pub const STATUS_STALE_STATE: u8 = 4;
+    /// The reference is outside the safe envelope and was rejected.
+    pub const STATUS_INVALID_REFERENCE: u8 = 5;
+    /// Time went backwards (simulator restart); the controller state was reset.
+    pub const STATUS_TIME_JUMP: u8 = 6;
+    /// No state received yet; the initial safe command is held.
+    pub const STATUS_NO_STATE: u8 = 7;
+    /// A safe command is held for another reason (e.g. backend failure); see rosout.
+    pub const STATUS_HOLD: u8 = 8;
+
+    /// `(name, value)` of every status constant, in `.msg` order (checked against the `.msg`).
+    pub const STATUS_CONSTANTS: [(&'static str, u8); 9] = [
+        ("STATUS_CONVERGED", Self::STATUS_CONVERGED),
+        ("STATUS_MAX_ITERATIONS", Self::STATUS_MAX_ITERATIONS),
+        ("STATUS_NON_FINITE_INPUT", Self::STATUS_NON_FINITE_INPUT),
+        ("STATUS_INVALID_STATE", Self::STATUS_INVALID_STATE),
+        ("STATUS_STALE_STATE", Self::STATUS_STALE_STATE),
+        ("STATUS_INVALID_REFERENCE", Self::STATUS_INVALID_REFERENCE),
+        ("STATUS_TIME_JUMP", Self::STATUS_TIME_JUMP),
+        ("STATUS_NO_STATE", Self::STATUS_NO_STATE),
+        ("STATUS_HOLD", Self::STATUS_HOLD),
+    ];
+}
+
+/// A row-major 6×6 covariance, `float64[36]` (serde derives stop at 32-element arrays).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Covariance(pub [f64; 36]);
+
+impl Default for Covariance {
+    fn default() -> Self {
+        Self([0.0; 36])
+    }
+}
+
+impl FieldKind for Covariance {
+    fn msg_type() -> String {
+        "float64[36]".to_string()
+    }
+}
+
+impl Serialize for Covariance {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        // A fixed-size array is a tuple in serde's model: CDR writes no length for it.
+        let mut tuple = serializer.serialize_tuple(36)?;
+        for value in &self.0 {
+            tuple.serialize_element(value)?;
+        }
+        tuple.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for Covariance {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl<'de> de::Visitor<'de> for Visitor {
+            type Value = Covariance;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("36 float64 values")
+            }
+            fn visit_seq<A: de::SeqAccess<'de>>(self, mut seq: A) -> Result<Covariance, A::Error> {
+                let mut out = [0.0; 36];
+                for (i, slot) in out.iter_mut().enumerate() {
+                    *slot = seq
+                        .next_element()?
+                        .ok_or_else(|| de::Error::invalid_length(i, &self))?;
+                }
+                Ok(Covariance(out))
+            }
+        }
+        deserializer.deserialize_tuple(36, Visitor)
+    }
+}
