@@ -4,5 +4,12 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 #![warn(missing_docs)]
 
+pub mod controller;
+#[cfg(feature = "design")]
+pub mod design;
+pub mod fgm;
 pub mod link;
 pub mod plant;
+pub mod real;
+#[cfg(feature = "std")]
+pub mod sim;

@@ -1,0 +1,553 @@
+//! The online MPC controller: measurement + reference → applied input `u(k) = u(k−1) + Δu(k)`.
+//!
+//! The constant data ([`ControllerData`]) is immutable and can live in flash; the mutable part
+//! is a small [`ControllerState`] (previous input, previous plant state, warm start) and a
+//! [`Workspace`] of scratch vectors, both borrowed so that no allocation is needed.
+//!
+//! The QP is solved in scaled absolute moves `z` with `U = D z`, `U = [u(k); …; u(k+Nc−1)]`
+//! (SPEC 2.4), so the input bounds are an exact box. Its linear term is assembled from three
+//! precomputed gains (SPEC 2.3: nothing that does not depend on the measurement is recomputed):
+//!
+//! ```text
+//! f = F_Δx · Δx(k) + G · (yʳ − y(k)) + P · u(k−1)
+//! ```
+
+use crate::fgm::{self, BoxQp, FgmSettings, FgmWork, PolishOutcome, PolishWork, SetupError};
+use crate::real::{all_finite, Real};
+
+/// The controller's constant data: dimensions, the scaled condensed QP, its gains and bounds.
+///
+/// All matrices are row-major. `n = NC · NU` decision variables.
+///
+/// # Memory
+/// Borrows `n² + n·(NX + NY + NU) + 3n + 2·NU + 2·NY` scalars.
+#[derive(Clone, Copy, Debug)]
+pub struct ControllerData<'a, R> {
+    qp: BoxQp<'a, R>,
+    nx: usize,
+    nu: usize,
+    ny: usize,
+    state_gain: &'a [R],
+    error_gain: &'a [R],
+    input_gain: &'a [R],
+    scaling: &'a [R],
+    lower: &'a [R],
+    upper: &'a [R],
+    u_min: &'a [R],
+    u_max: &'a [R],
+    reference_min: &'a [R],
+    reference_max: &'a [R],
+}
+
+/// The slices a [`ControllerData`] is built from (see the field docs for their shapes).
+#[derive(Clone, Copy, Debug)]
+pub struct ControllerParts<'a, R> {
+    /// Plant states NX (the length of `Δx`).
+    pub nx: usize,
+    /// Inputs NU.
+    pub nu: usize,
+    /// Outputs NY.
+    pub ny: usize,
+    /// Control horizon NC.
+    pub nc: usize,
+    /// Scaled Hessian `D H_U D`, n × n.
+    pub hessian: &'a [R],
+    /// `1/Lh` of the scaled Hessian.
+    pub inv_lipschitz: R,
+    /// Momentum `c` (eq. 15) of the scaled Hessian.
+    pub momentum: R,
+    /// `F_Δx`, n × NX.
+    pub state_gain: &'a [R],
+    /// `G`, n × NY (applied to `yʳ − y`).
+    pub error_gain: &'a [R],
+    /// `P`, n × NU (applied to `u(k−1)`).
+    pub input_gain: &'a [R],
+    /// Diagonal scaling `D`, n (`U = D z`).
+    pub scaling: &'a [R],
+    /// Input lower bounds, NU (physical units).
+    pub u_min: &'a [R],
+    /// Input upper bounds, NU.
+    pub u_max: &'a [R],
+    /// Scaled box lower bounds `u_min / D`, n.
+    pub lower: &'a [R],
+    /// Scaled box upper bounds `u_max / D`, n.
+    pub upper: &'a [R],
+    /// Lowest admissible reference, NY (the safe envelope).
+    pub reference_min: &'a [R],
+    /// Highest admissible reference, NY.
+    pub reference_max: &'a [R],
+}
+
+fn check_len<R>(s: &[R], len: usize, what: &'static str) -> Result<(), SetupError> {
+    if s.len() == len {
+        Ok(())
+    } else {
+        Err(SetupError::Dimension(what))
+    }
+}
+
+fn check_finite<R: Real>(s: &[R], what: &'static str) -> Result<(), SetupError> {
+    if all_finite(s) {
+        Ok(())
+    } else {
+        Err(SetupError::Value(what))
+    }
+}
+
+impl<'a, R: Real> ControllerData<'a, R> {
+    /// Checks and wraps the parts.
+    ///
+    /// # Errors
+    /// [`SetupError::Dimension`] naming the first slice whose length does not fit the
+    /// dimensions, [`SetupError::Value`] for non-finite entries, a non-positive scaling, or
+    /// bounds with `min > max`.
+    pub fn new(p: ControllerParts<'a, R>) -> Result<Self, SetupError> {
+        if p.nx == 0 || p.nu == 0 || p.ny == 0 || p.nc == 0 {
+            return Err(SetupError::Dimension("NX, NU, NY and NC must all be ≥ 1"));
+        }
+        let n = p.nc * p.nu;
+        let qp = BoxQp::new(n, p.hessian, p.inv_lipschitz, p.momentum)?;
+        check_len(p.state_gain, n * p.nx, "state_gain must be n × NX")?;
+        check_len(p.error_gain, n * p.ny, "error_gain must be n × NY")?;
+        check_len(p.input_gain, n * p.nu, "input_gain must be n × NU")?;
+        check_len(p.scaling, n, "scaling must have n entries")?;
+        check_len(p.lower, n, "lower must have n entries")?;
+        check_len(p.upper, n, "upper must have n entries")?;
+        check_len(p.u_min, p.nu, "u_min must have NU entries")?;
+        check_len(p.u_max, p.nu, "u_max must have NU entries")?;
+        check_len(p.reference_min, p.ny, "reference_min must have NY entries")?;
+        check_len(p.reference_max, p.ny, "reference_max must have NY entries")?;
+        check_finite(p.state_gain, "state_gain has a non-finite entry")?;
+        check_finite(p.error_gain, "error_gain has a non-finite entry")?;
+        check_finite(p.input_gain, "input_gain has a non-finite entry")?;
+        check_finite(p.u_min, "u_min has a non-finite entry")?;
+        check_finite(p.u_max, "u_max has a non-finite entry")?;
+        check_finite(p.lower, "lower has a non-finite entry")?;
+        check_finite(p.upper, "upper has a non-finite entry")?;
+        if !p.scaling.iter().all(|d| d.is_finite() && *d > R::ZERO) {
+            return Err(SetupError::Value("scaling entries must be finite and > 0"));
+        }
+        if p.u_min.iter().zip(p.u_max).any(|(lo, hi)| lo > hi) {
+            return Err(SetupError::Value("u_min must not exceed u_max"));
+        }
+        if p.lower.iter().zip(p.upper).any(|(lo, hi)| lo > hi) {
+            return Err(SetupError::Value("lower must not exceed upper"));
+        }
+        // NaN envelopes are refused; ±∞ means "unbounded".
+        if p.reference_min
+            .iter()
+            .zip(p.reference_max)
+            .any(|(lo, hi)| !(lo <= hi))
+        {
+            return Err(SetupError::Value(
+                "reference_min must not exceed reference_max",
+            ));
+        }
+        Ok(Self {
+            qp,
+            nx: p.nx,
+            nu: p.nu,
+            ny: p.ny,
+            state_gain: p.state_gain,
+            error_gain: p.error_gain,
+            input_gain: p.input_gain,
+            scaling: p.scaling,
+            lower: p.lower,
+            upper: p.upper,
+            u_min: p.u_min,
+            u_max: p.u_max,
+            reference_min: p.reference_min,
+            reference_max: p.reference_max,
+        })
+    }
+
+    /// Plant states NX.
+    pub fn nx(&self) -> usize {
+        self.nx
+    }
+    /// Inputs NU.
+    pub fn nu(&self) -> usize {
+        self.nu
+    }
+    /// Outputs NY.
+    pub fn ny(&self) -> usize {
+        self.ny
+    }
+    /// Decision variables n = NC · NU.
+    pub fn n(&self) -> usize {
+        self.qp.n()
+    }
+    /// Control horizon NC.
+    pub fn nc(&self) -> usize {
+        self.qp.n() / self.nu
+    }
+    /// The scaled box QP.
+    pub fn qp(&self) -> &BoxQp<'a, R> {
+        &self.qp
+    }
+    /// Diagonal scaling `D` (`U = D z`).
+    pub fn scaling(&self) -> &'a [R] {
+        self.scaling
+    }
+    /// Scaled lower bounds.
+    pub fn lower(&self) -> &'a [R] {
+        self.lower
+    }
+    /// Scaled upper bounds.
+    pub fn upper(&self) -> &'a [R] {
+        self.upper
+    }
+    /// Input lower bounds.
+    pub fn u_min(&self) -> &'a [R] {
+        self.u_min
+    }
+    /// Input upper bounds.
+    pub fn u_max(&self) -> &'a [R] {
+        self.u_max
+    }
+
+    /// Assembles the QP's linear term `f = F_Δx Δx + G (yʳ − y) + P u(k−1)` into `f`.
+    pub fn linear_term(&self, dx: &[R], error: &[R], u_prev: &[R], f: &mut [R]) {
+        let n = self.n();
+        for i in 0..n {
+            let mut acc = R::ZERO;
+            let row = &self.state_gain[i * self.nx..(i + 1) * self.nx];
+            for (a, b) in row.iter().zip(dx) {
+                acc += *a * *b;
+            }
+            let row = &self.error_gain[i * self.ny..(i + 1) * self.ny];
+            for (a, b) in row.iter().zip(error) {
+                acc += *a * *b;
+            }
+            let row = &self.input_gain[i * self.nu..(i + 1) * self.nu];
+            for (a, b) in row.iter().zip(u_prev) {
+                acc += *a * *b;
+            }
+            f[i] = acc;
+        }
+    }
+
+    /// Writes the cold start `U = [u(k−1); …; u(k−1)]` (ΔU = 0) in scaled variables.
+    pub fn cold_start(&self, u_prev: &[R], z: &mut [R]) {
+        let nu = self.nu;
+        for (i, zi) in z.iter_mut().enumerate().take(self.n()) {
+            *zi = u_prev[i % nu] / self.scaling[i];
+        }
+    }
+
+    /// Shifts the previous solution by one move and repeats the last (SPEC 2.5 warm start).
+    pub fn shift_warm_start(&self, z: &mut [R]) {
+        let (n, nu, d) = (self.n(), self.nu, self.scaling);
+        for i in 0..n.saturating_sub(nu) {
+            z[i] = z[i + nu] * d[i + nu] / d[i];
+        }
+        for i in n.saturating_sub(nu)..n {
+            // The last move is repeated; scaling differs per position.
+            z[i] = z[i] * d[i] / d[i];
+        }
+    }
+}
+
+/// Solver options that may change at run time without redesign.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Settings<R> {
+    /// FGM iteration budget and early-exit tolerance.
+    pub fgm: FgmSettings<R>,
+    /// Start from the shifted previous solution instead of ΔU = 0.
+    pub warm_start: bool,
+    /// Rounds of the exact active-set finish after the FGM (0 = the paper's plain FGM).
+    pub polish_rounds: u32,
+}
+
+impl<R: Real> Settings<R> {
+    /// The paper's method: `iterations` FGM steps, cold start, no early exit, no finish.
+    pub fn plain(iterations: u32) -> Self {
+        Self {
+            fgm: FgmSettings {
+                max_iterations: iterations,
+                tolerance: R::ZERO,
+            },
+            warm_start: false,
+            polish_rounds: 0,
+        }
+    }
+}
+
+/// Outcome of one control step. The applied input is always feasible.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Status {
+    /// The early-exit criterion was met, or the active-set finish proved optimality.
+    Converged = 0,
+    /// The iteration budget ran out (the usual case for a fixed count); the input is feasible.
+    MaxIterations = 1,
+    /// A measurement or reference was NaN/∞: the solver was not run and `u(k−1)` is held.
+    NonFiniteInput = 2,
+    /// A slice had the wrong length: nothing was computed and `u(k−1)` is held.
+    InvalidDimension = 3,
+    /// The reference lies outside the safe envelope: `u(k−1)` is held.
+    ReferenceOutOfRange = 4,
+}
+
+impl Status {
+    /// `true` when the solver ran (the input is the solver's, not a held one).
+    pub fn solved(self) -> bool {
+        matches!(self, Status::Converged | Status::MaxIterations)
+    }
+}
+
+/// What one [`Controller::step`] did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepReport<R> {
+    /// How the step ended.
+    pub status: Status,
+    /// FGM iterations performed.
+    pub iterations: u32,
+    /// Active-set finish rounds (0 if off or not run).
+    pub polish_rounds: u32,
+    /// Gradient-map norm of the last FGM iteration (scaled variables).
+    pub gradient_map_norm: R,
+}
+
+/// The controller's mutable state: previous input, previous plant state and warm start.
+///
+/// # Memory
+/// Borrows `NU + NX + n` scalars (see [`ControllerState::len`]).
+pub struct ControllerState<'a, R> {
+    u_prev: &'a mut [R],
+    x_prev: &'a mut [R],
+    solution: &'a mut [R],
+    started: bool,
+    solution_valid: bool,
+}
+
+impl<'a, R: Real> ControllerState<'a, R> {
+    /// Scalars needed for a controller with these dimensions.
+    pub const fn len(nx: usize, nu: usize, n: usize) -> usize {
+        nu + nx + n
+    }
+
+    /// Splits `buffer` (at least [`ControllerState::len`] scalars) into the state and sets the
+    /// previous input to `u_initial` clamped into the bounds.
+    ///
+    /// # Errors
+    /// [`SetupError::Dimension`] if `buffer` is too short or `u_initial` has the wrong length,
+    /// [`SetupError::Value`] if `u_initial` is not finite.
+    pub fn new(
+        data: &ControllerData<'_, R>,
+        buffer: &'a mut [R],
+        u_initial: &[R],
+    ) -> Result<Self, SetupError> {
+        let (nx, nu, n) = (data.nx, data.nu, data.n());
+        if buffer.len() < Self::len(nx, nu, n) {
+            return Err(SetupError::Dimension(
+                "state buffer shorter than NU + NX + n",
+            ));
+        }
+        check_len(u_initial, nu, "u_initial must have NU entries")?;
+        check_finite(u_initial, "u_initial has a non-finite entry")?;
+        let (u_prev, rest) = buffer.split_at_mut(nu);
+        let (x_prev, rest) = rest.split_at_mut(nx);
+        let solution = &mut rest[..n];
+        for i in 0..nu {
+            u_prev[i] = u_initial[i].clamp_to(data.u_min[i], data.u_max[i]);
+        }
+        Ok(Self {
+            u_prev,
+            x_prev,
+            solution,
+            started: false,
+            solution_valid: false,
+        })
+    }
+
+    /// The input applied last, `u(k−1)` before a step and `u(k)` after it.
+    pub fn input(&self) -> &[R] {
+        self.u_prev
+    }
+
+    /// The last solution in scaled absolute moves `z` (`U = D z`).
+    pub fn solution(&self) -> &[R] {
+        self.solution
+    }
+
+    /// Forgets the previous state and warm start (the next step uses the k = 0 rest
+    /// convention, Δx = 0); keeps the previous input.
+    pub fn restart(&mut self) {
+        self.started = false;
+        self.solution_valid = false;
+    }
+}
+
+/// Scratch vectors of one step.
+///
+/// # Memory
+/// `n² + 5n` scalars (see [`Workspace::len`]).
+pub struct Workspace<'a, R> {
+    f: &'a mut [R],
+    w: &'a mut [R],
+    gradient: &'a mut [R],
+    error: &'a mut [R],
+    dx: &'a mut [R],
+    polish: &'a mut [R],
+}
+
+impl<'a, R: Real> Workspace<'a, R> {
+    /// Scalars needed for `n` decision variables, NX states and NY outputs.
+    pub const fn len(nx: usize, ny: usize, n: usize) -> usize {
+        3 * n + nx + ny + PolishWork::<R>::len(n)
+    }
+
+    /// Splits `buffer` (at least [`Workspace::len`] scalars) into the work vectors.
+    ///
+    /// # Errors
+    /// [`SetupError::Dimension`] if `buffer` is too short.
+    pub fn new(data: &ControllerData<'_, R>, buffer: &'a mut [R]) -> Result<Self, SetupError> {
+        let (nx, ny, n) = (data.nx, data.ny, data.n());
+        if buffer.len() < Self::len(nx, ny, n) {
+            return Err(SetupError::Dimension("workspace buffer too short"));
+        }
+        let (f, rest) = buffer.split_at_mut(n);
+        let (w, rest) = rest.split_at_mut(n);
+        let (gradient, rest) = rest.split_at_mut(n);
+        let (error, rest) = rest.split_at_mut(ny);
+        let (dx, polish) = rest.split_at_mut(nx);
+        Ok(Self {
+            f,
+            w,
+            gradient,
+            error,
+            dx,
+            polish,
+        })
+    }
+
+    /// The QP linear term of the last step.
+    pub fn linear_term(&self) -> &[R] {
+        self.f
+    }
+}
+
+/// A controller: constant data plus solver settings.
+#[derive(Clone, Copy, Debug)]
+pub struct Controller<'a, R> {
+    /// Constant data.
+    pub data: ControllerData<'a, R>,
+    /// Solver options.
+    pub settings: Settings<R>,
+}
+
+impl<'a, R: Real> Controller<'a, R> {
+    /// Pairs data with settings.
+    pub fn new(data: ControllerData<'a, R>, settings: Settings<R>) -> Self {
+        Self { data, settings }
+    }
+
+    /// One control step from the measured plant state `x(k)`, the measured output `y(k)` and the
+    /// reference `yʳ` (constant over the horizon). On return `state.input()` is `u(k)`.
+    ///
+    /// Never fails: invalid measurements leave `u(k−1)` applied and say why in the status, and
+    /// the next good sample restarts Δx with the k = 0 convention.
+    pub fn step(
+        &self,
+        state: &mut ControllerState<'_, R>,
+        work: &mut Workspace<'_, R>,
+        x: &[R],
+        y: &[R],
+        reference: &[R],
+    ) -> StepReport<R> {
+        let d = &self.data;
+        let held = |status| StepReport {
+            status,
+            iterations: 0,
+            polish_rounds: 0,
+            gradient_map_norm: R::ZERO,
+        };
+        if x.len() != d.nx || y.len() != d.ny || reference.len() != d.ny {
+            state.restart();
+            return held(Status::InvalidDimension);
+        }
+        if !(all_finite(x) && all_finite(y) && all_finite(reference)) {
+            state.restart();
+            return held(Status::NonFiniteInput);
+        }
+        let in_envelope = reference
+            .iter()
+            .zip(d.reference_min.iter().zip(d.reference_max))
+            .all(|(r, (lo, hi))| r >= lo && r <= hi);
+        if !in_envelope {
+            return held(Status::ReferenceOutOfRange);
+        }
+        // k = 0 "rest" convention (SPEC 3.1): the state one sample earlier equals x(0).
+        if !state.started {
+            state.x_prev.copy_from_slice(x);
+        }
+        for i in 0..d.nx {
+            work.dx[i] = x[i] - state.x_prev[i];
+        }
+        for i in 0..d.ny {
+            work.error[i] = reference[i] - y[i];
+        }
+        d.linear_term(work.dx, work.error, state.u_prev, work.f);
+        if self.settings.warm_start && state.solution_valid {
+            d.shift_warm_start(state.solution);
+        } else {
+            d.cold_start(state.u_prev, state.solution);
+        }
+        let mut fgm_work = FgmWork {
+            w: work.w,
+            gradient: work.gradient,
+        };
+        let stats = fgm::solve(
+            &d.qp,
+            work.f,
+            d.lower,
+            d.upper,
+            state.solution,
+            &mut fgm_work,
+            &self.settings.fgm,
+        );
+        let mut status = if stats.converged {
+            Status::Converged
+        } else {
+            Status::MaxIterations
+        };
+        let mut polish_rounds = 0;
+        if self.settings.polish_rounds > 0 {
+            let n = d.n();
+            let (factor, rest) = work.polish.split_at_mut(n * n);
+            let (candidate, gradient) = rest.split_at_mut(n);
+            let mut pw = PolishWork {
+                factor,
+                candidate,
+                gradient,
+            };
+            let p = fgm::polish(
+                &d.qp,
+                work.f,
+                d.lower,
+                d.upper,
+                state.solution,
+                &mut pw,
+                self.settings.polish_rounds,
+            );
+            polish_rounds = p.rounds;
+            if p.outcome == PolishOutcome::Optimal {
+                status = Status::Converged;
+            }
+        }
+        for i in 0..d.nu {
+            // The clamp only guards against rounding in D·z; z is already inside the box.
+            state.u_prev[i] = (d.scaling[i] * state.solution[i]).clamp_to(d.u_min[i], d.u_max[i]);
+        }
+        state.x_prev.copy_from_slice(x);
+        state.started = true;
+        state.solution_valid = true;
+        StepReport {
+            status,
+            iterations: stats.iterations,
+            polish_rounds,
+            gradient_map_norm: stats.gradient_map_norm,
+        }
+    }
+}

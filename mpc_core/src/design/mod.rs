@@ -1,0 +1,14 @@
+//! Offline design (feature `design`, std + nalgebra, f64): discretise, augment, condense,
+//! precondition, bound, configure. Its output is plain data for the runtime
+//! ([`condense::ControllerBuffers`]).
+
+pub mod bounds;
+pub mod condense;
+pub mod config;
+pub mod model;
+pub mod predict;
+pub mod quadrotor;
+
+pub use condense::{ControllerBuffers, Design, DesignError, Preconditioner, Problem, QpInstance};
+pub use config::{ConfigError, ControllerConfig, SolverConfig};
+pub use model::DiscreteModel;

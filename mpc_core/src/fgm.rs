@@ -1,0 +1,550 @@
+//! The fast gradient method on a box-constrained QP (SPEC 2.5), and an optional exact finish on
+//! the active set the iterations identified (SPEC 2.7).
+//!
+//! Problem: minimise ½ zᵀ H z + fᵀ z subject to lb ≤ z ≤ ub, H symmetric positive definite
+//! (n × n, row-major). Constant-step Nesterov scheme for strongly convex functions:
+//!
+//! ```text
+//! z₀ = w₀ = P(initial guess)
+//! repeat i = 1..i_max:
+//!     z_new = P(w − (H w + f)/Lh)
+//!     w     = z_new + c (z_new − z_old)
+//!     z_old = z_new          (the paper's listing omits this step and diverges)
+//! ```
+//! with Lh = λ_max(H), μ = λ_min(H), c = (√Lh − √μ)/(√Lh + √μ) (paper eq. 15). Every iterate is
+//! feasible, so stopping at any iteration still yields a usable point.
+
+use crate::real::Real;
+
+/// Largest problem the active-set finish ([`polish`]) handles (bit masks of this width).
+pub const POLISH_MAX_VARIABLES: usize = 64;
+
+/// A box-constrained QP's constant data: the Hessian and the FGM step constants.
+///
+/// # Memory
+/// Borrows `n²` scalars (the Hessian); holds two more.
+#[derive(Clone, Copy, Debug)]
+pub struct BoxQp<'a, R> {
+    n: usize,
+    hessian: &'a [R],
+    inv_lipschitz: R,
+    momentum: R,
+}
+
+/// Why constant data was refused at construction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SetupError {
+    /// A slice has the wrong length; the context names which one.
+    Dimension(&'static str),
+    /// A value is NaN, infinite or outside its admissible range; the context names which one.
+    Value(&'static str),
+}
+
+impl core::fmt::Display for SetupError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            SetupError::Dimension(what) => write!(f, "wrong dimension: {what}"),
+            SetupError::Value(what) => write!(f, "invalid value: {what}"),
+        }
+    }
+}
+
+impl<'a, R: Real> BoxQp<'a, R> {
+    /// Wraps a Hessian with its step constants `1/Lh` and momentum `c`.
+    ///
+    /// # Errors
+    /// [`SetupError`] when `hessian.len() != n²`, `n == 0`, any entry is not finite,
+    /// `inv_lipschitz` is not positive or `momentum` is outside `[0, 1)`.
+    pub fn new(
+        n: usize,
+        hessian: &'a [R],
+        inv_lipschitz: R,
+        momentum: R,
+    ) -> Result<Self, SetupError> {
+        if n == 0 || hessian.len() != n * n {
+            return Err(SetupError::Dimension("hessian must be n×n with n ≥ 1"));
+        }
+        if !crate::real::all_finite(hessian) {
+            return Err(SetupError::Value("hessian has a non-finite entry"));
+        }
+        if !(inv_lipschitz.is_finite() && inv_lipschitz > R::ZERO) {
+            return Err(SetupError::Value("inv_lipschitz must be finite and > 0"));
+        }
+        if !(momentum.is_finite() && momentum >= R::ZERO && momentum < R::ONE) {
+            return Err(SetupError::Value("momentum must lie in [0, 1)"));
+        }
+        Ok(Self {
+            n,
+            hessian,
+            inv_lipschitz,
+            momentum,
+        })
+    }
+
+    /// Number of decision variables.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// The Hessian, row-major.
+    pub fn hessian(&self) -> &'a [R] {
+        self.hessian
+    }
+
+    /// The step `1/Lh`.
+    pub fn inv_lipschitz(&self) -> R {
+        self.inv_lipschitz
+    }
+
+    /// The momentum coefficient `c` of eq. 15.
+    pub fn momentum(&self) -> R {
+        self.momentum
+    }
+
+    /// `out = H v + f`.
+    pub fn gradient(&self, v: &[R], f: &[R], out: &mut [R]) {
+        gradient_dyn(self.hessian, f, v, out, self.n);
+    }
+
+    /// ½ vᵀ H v + fᵀ v.
+    pub fn cost(&self, v: &[R], f: &[R]) -> R {
+        let n = self.n;
+        let mut acc = R::ZERO;
+        for i in 0..n {
+            let row = &self.hessian[i * n..(i + 1) * n];
+            let mut hv = R::ZERO;
+            for j in 0..n {
+                hv += row[j] * v[j];
+            }
+            acc += v[i] * (R::from_f64(0.5) * hv + f[i]);
+        }
+        acc
+    }
+}
+
+/// When to stop iterating.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FgmSettings<R> {
+    /// The iteration budget `i_max`.
+    pub max_iterations: u32,
+    /// Early exit when the gradient map `Lh ‖z_new − w‖∞` falls to this value (same units as
+    /// the gradient). Zero or negative: always run `max_iterations` (deterministic cost).
+    pub tolerance: R,
+}
+
+/// What one FGM run did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FgmStats<R> {
+    /// Iterations performed.
+    pub iterations: u32,
+    /// `Lh ‖z_i − w_{i−1}‖∞` of the last iteration (the gradient-map norm; zero at a fixed point).
+    pub gradient_map_norm: R,
+    /// The early-exit criterion was met.
+    pub converged: bool,
+}
+
+/// Work vectors of the FGM: the extrapolated point `w` and the gradient.
+///
+/// # Memory
+/// `2n` scalars, borrowed.
+pub struct FgmWork<'a, R> {
+    /// Extrapolated point `w`.
+    pub w: &'a mut [R],
+    /// Gradient `H w + f`.
+    pub gradient: &'a mut [R],
+}
+
+/// Projects `z` onto `[lb, ub]` in place.
+pub fn project<R: Real>(z: &mut [R], lb: &[R], ub: &[R]) {
+    for ((zi, &l), &u) in z.iter_mut().zip(lb).zip(ub) {
+        *zi = zi.clamp_to(l, u);
+    }
+}
+
+/// Runs the FGM from the initial guess in `z` (projected first); the result is left in `z`.
+///
+/// Every slice must have length `qp.n()`; otherwise nothing is done and zero iterations are
+/// reported (the constructors of [`crate::controller`] make that impossible). `lb ≤ ub`
+/// elementwise is the caller's contract.
+pub fn solve<R: Real>(
+    qp: &BoxQp<'_, R>,
+    f: &[R],
+    lb: &[R],
+    ub: &[R],
+    z: &mut [R],
+    work: &mut FgmWork<'_, R>,
+    settings: &FgmSettings<R>,
+) -> FgmStats<R> {
+    let n = qp.n;
+    if f.len() != n
+        || lb.len() != n
+        || ub.len() != n
+        || z.len() != n
+        || work.w.len() != n
+        || work.gradient.len() != n
+    {
+        return FgmStats {
+            iterations: 0,
+            gradient_map_norm: R::ZERO,
+            converged: false,
+        };
+    }
+    project(z, lb, ub);
+    work.w.copy_from_slice(z);
+    // Sizes met in practice get a constant-size kernel: the compiler unrolls and vectorises the
+    // axpy loop (SPEC 7: 1.9× in f64, 2.6× in f32 over a runtime-size row-dot loop).
+    macro_rules! dispatch {
+        ($($size:literal),*) => {
+            match n {
+                $($size => iterate::<R, $size>(qp, f, lb, ub, z, work.w, work.gradient, settings),)*
+                _ => iterate_dyn(qp, f, lb, ub, z, work.w, work.gradient, settings, n),
+            }
+        };
+    }
+    dispatch!(3, 4, 5, 6, 8, 10, 12, 16, 20)
+}
+
+#[allow(clippy::too_many_arguments)] // the FGM's operands, kept apart so each can live where it must
+#[inline(never)]
+fn iterate<R: Real, const N: usize>(
+    qp: &BoxQp<'_, R>,
+    f: &[R],
+    lb: &[R],
+    ub: &[R],
+    z: &mut [R],
+    w: &mut [R],
+    g: &mut [R],
+    settings: &FgmSettings<R>,
+) -> FgmStats<R> {
+    iterate_dyn(qp, f, lb, ub, z, w, g, settings, N)
+}
+
+#[allow(clippy::too_many_arguments)] // see `iterate`
+#[inline(always)]
+fn iterate_dyn<R: Real>(
+    qp: &BoxQp<'_, R>,
+    f: &[R],
+    lb: &[R],
+    ub: &[R],
+    z: &mut [R],
+    w: &mut [R],
+    g: &mut [R],
+    settings: &FgmSettings<R>,
+    n: usize,
+) -> FgmStats<R> {
+    let (h, f, lb, ub) = (&qp.hessian[..n * n], &f[..n], &lb[..n], &ub[..n]);
+    let (z, w, g) = (&mut z[..n], &mut w[..n], &mut g[..n]);
+    let step = qp.inv_lipschitz;
+    let momentum = qp.momentum;
+    // Early exit compares ‖z_new − w‖∞ with tolerance/Lh, which saves a multiply per element.
+    let threshold = settings.tolerance * step;
+    let mut iterations = 0;
+    let mut last_move = R::ZERO;
+    let mut converged = false;
+    while iterations < settings.max_iterations {
+        gradient_dyn(h, f, w, g, n);
+        let mut largest = R::ZERO;
+        for i in 0..n {
+            let t = (w[i] - step * g[i]).clamp_to(lb[i], ub[i]);
+            let d = (t - w[i]).abs();
+            if d > largest {
+                largest = d;
+            }
+            w[i] = t + momentum * (t - z[i]);
+            z[i] = t;
+        }
+        iterations += 1;
+        last_move = largest;
+        if largest <= threshold {
+            converged = true;
+            break;
+        }
+    }
+    FgmStats {
+        iterations,
+        gradient_map_norm: last_move / step,
+        converged,
+    }
+}
+
+/// `g = H v + f` in column (axpy) order: H is symmetric, so row j is column j.
+#[inline(always)]
+fn gradient_dyn<R: Real>(h: &[R], f: &[R], v: &[R], g: &mut [R], n: usize) {
+    let (h, f, v, g) = (&h[..n * n], &f[..n], &v[..n], &mut g[..n]);
+    g.copy_from_slice(f);
+    for j in 0..n {
+        let vj = v[j];
+        let column = &h[j * n..(j + 1) * n];
+        for i in 0..n {
+            g[i] += column[i] * vj;
+        }
+    }
+}
+
+/// How the active-set finish ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PolishOutcome {
+    /// KKT conditions hold on the final active set: the point is the exact QP optimum (to
+    /// round-off).
+    Optimal,
+    /// The round budget ran out; the point is feasible and no worse than the FGM's.
+    RoundLimit,
+    /// A reduced system was not numerically positive definite, or the problem is larger than
+    /// [`POLISH_MAX_VARIABLES`]; the FGM point is kept.
+    Skipped,
+}
+
+/// Work space of [`polish`].
+///
+/// # Memory
+/// `n² + 2n` scalars, borrowed.
+pub struct PolishWork<'a, R> {
+    /// Cholesky factor of the reduced Hessian (`n²`).
+    pub factor: &'a mut [R],
+    /// Candidate point on the current face (`n`).
+    pub candidate: &'a mut [R],
+    /// Gradient / right-hand side (`n`).
+    pub gradient: &'a mut [R],
+}
+
+impl<R> PolishWork<'_, R> {
+    /// Scalars needed for `n` variables.
+    pub const fn len(n: usize) -> usize {
+        n * n + 2 * n
+    }
+}
+
+/// What [`polish`] did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PolishStats {
+    /// How it ended.
+    pub outcome: PolishOutcome,
+    /// Reduced systems solved.
+    pub rounds: u32,
+}
+
+/// Finishes an FGM point `z` (feasible) with a primal active-set method.
+///
+/// The bounds at which `z` sits with the gradient pointing outwards are taken as active; the QP
+/// restricted to the remaining variables is solved exactly (Cholesky). A candidate outside the box
+/// is approached as far as feasibility allows and the blocking bound is added; at a feasible
+/// candidate, a bound whose multiplier has the wrong sign is released. Each round lowers the
+/// cost (or keeps it), and `z` stays feasible throughout, so the result is never worse than the
+/// FGM's. With few FGM iterations the identified set is usually already right and one round
+/// gives the exact optimum.
+pub fn polish<R: Real>(
+    qp: &BoxQp<'_, R>,
+    f: &[R],
+    lb: &[R],
+    ub: &[R],
+    z: &mut [R],
+    work: &mut PolishWork<'_, R>,
+    max_rounds: u32,
+) -> PolishStats {
+    let n = qp.n;
+    let skipped = PolishStats {
+        outcome: PolishOutcome::Skipped,
+        rounds: 0,
+    };
+    if n > POLISH_MAX_VARIABLES
+        || f.len() != n
+        || lb.len() != n
+        || ub.len() != n
+        || z.len() != n
+        || work.factor.len() < n * n
+        || work.candidate.len() < n
+        || work.gradient.len() < n
+    {
+        return skipped;
+    }
+    let h = qp.hessian;
+    let g = &mut work.gradient[..n];
+    gradient_dyn(h, f, z, g, n);
+    let mut fixed: u64 = 0;
+    let mut at_upper: u64 = 0;
+    for i in 0..n {
+        if z[i] <= lb[i] && g[i] > R::ZERO {
+            fixed |= 1 << i;
+        } else if z[i] >= ub[i] && g[i] < R::ZERO {
+            fixed |= 1 << i;
+            at_upper |= 1 << i;
+        }
+    }
+    // Multipliers are gradients of magnitude ~ Lh·|z| + |f|; the tolerance is a few hundred ulps
+    // of that scale so round-off never releases a bound that is truly active.
+    let mut scale = R::ONE;
+    for i in 0..n {
+        let s = f[i].abs() + z[i].abs() / qp.inv_lipschitz;
+        if s > scale {
+            scale = s;
+        }
+    }
+    let tolerance = R::from_f64(256.0) * R::EPSILON * scale;
+    let mut rounds = 0;
+    while rounds < max_rounds {
+        rounds += 1;
+        if !solve_face(
+            h,
+            f,
+            z,
+            fixed,
+            n,
+            work.factor,
+            work.candidate,
+            work.gradient,
+        ) {
+            return PolishStats {
+                outcome: PolishOutcome::Skipped,
+                rounds,
+            };
+        }
+        let candidate = &work.candidate[..n];
+        let mut alpha = R::ONE;
+        let mut blocking: Option<(usize, bool)> = None;
+        for i in 0..n {
+            if fixed & (1 << i) != 0 {
+                continue;
+            }
+            let d = candidate[i] - z[i];
+            if candidate[i] < lb[i] && d < R::ZERO {
+                let a = (lb[i] - z[i]) / d;
+                if a < alpha {
+                    alpha = a;
+                    blocking = Some((i, false));
+                }
+            } else if candidate[i] > ub[i] && d > R::ZERO {
+                let a = (ub[i] - z[i]) / d;
+                if a < alpha {
+                    alpha = a;
+                    blocking = Some((i, true));
+                }
+            }
+        }
+        for i in 0..n {
+            if fixed & (1 << i) == 0 {
+                z[i] = (z[i] + alpha * (candidate[i] - z[i])).clamp_to(lb[i], ub[i]);
+            }
+        }
+        if let Some((i, upper)) = blocking {
+            z[i] = if upper { ub[i] } else { lb[i] };
+            fixed |= 1 << i;
+            if upper {
+                at_upper |= 1 << i;
+            } else {
+                at_upper &= !(1 << i);
+            }
+            continue;
+        }
+        let g = &mut work.gradient[..n];
+        gradient_dyn(h, f, z, g, n);
+        let mut worst: Option<usize> = None;
+        let mut worst_violation = tolerance;
+        for i in 0..n {
+            if fixed & (1 << i) == 0 {
+                continue;
+            }
+            // At a lower bound the gradient must point up (g ≥ 0), at an upper bound down.
+            let violation = if at_upper & (1 << i) != 0 {
+                g[i]
+            } else {
+                -g[i]
+            };
+            if violation > worst_violation {
+                worst_violation = violation;
+                worst = Some(i);
+            }
+        }
+        match worst {
+            None => {
+                return PolishStats {
+                    outcome: PolishOutcome::Optimal,
+                    rounds,
+                }
+            }
+            Some(i) => {
+                fixed &= !(1 << i);
+                at_upper &= !(1 << i);
+            }
+        }
+    }
+    PolishStats {
+        outcome: PolishOutcome::RoundLimit,
+        rounds,
+    }
+}
+
+/// Minimises the QP over the free variables with the fixed ones held at their current values:
+/// `H_FF x_F = −(f_F + H_FA z_A)`, by Cholesky. Writes the full point (fixed entries copied) to
+/// `candidate`. Returns `false` when the reduced Hessian is not numerically positive definite.
+#[allow(clippy::too_many_arguments)] // the reduced system's operands
+fn solve_face<R: Real>(
+    h: &[R],
+    f: &[R],
+    z: &[R],
+    fixed: u64,
+    n: usize,
+    factor: &mut [R],
+    candidate: &mut [R],
+    rhs: &mut [R],
+) -> bool {
+    // Gather the free indices into the front of `candidate`'s index space: `map[k]` = variable.
+    let mut map = [0usize; POLISH_MAX_VARIABLES];
+    let mut m = 0;
+    for (i, slot) in (0..n).filter(|i| fixed & (1 << i) == 0).zip(0..) {
+        map[slot] = i;
+        m += 1;
+    }
+    candidate[..n].copy_from_slice(&z[..n]);
+    if m == 0 {
+        return true;
+    }
+    for a in 0..m {
+        let i = map[a];
+        let mut r = -f[i];
+        for j in 0..n {
+            if fixed & (1 << j) != 0 {
+                r -= h[i * n + j] * z[j];
+            }
+        }
+        rhs[a] = r;
+        for b in 0..=a {
+            factor[a * m + b] = h[i * n + map[b]];
+        }
+    }
+    // In-place lower Cholesky, then forward and back substitution.
+    for a in 0..m {
+        for b in 0..=a {
+            let mut s = factor[a * m + b];
+            for k in 0..b {
+                s -= factor[a * m + k] * factor[b * m + k];
+            }
+            if a == b {
+                if !(s > R::EPSILON * h[map[a] * n + map[a]].abs()) {
+                    return false;
+                }
+                factor[a * m + a] = s.sqrt();
+            } else {
+                factor[a * m + b] = s / factor[b * m + b];
+            }
+        }
+    }
+    for a in 0..m {
+        let mut s = rhs[a];
+        for k in 0..a {
+            s -= factor[a * m + k] * rhs[k];
+        }
+        rhs[a] = s / factor[a * m + a];
+    }
+    for a in (0..m).rev() {
+        let mut s = rhs[a];
+        for k in a + 1..m {
+            s -= factor[k * m + a] * rhs[k];
+        }
+        rhs[a] = s / factor[a * m + a];
+    }
+    for a in 0..m {
+        candidate[map[a]] = rhs[a];
+    }
+    rhs[..n].fill(R::ZERO);
+    true
+}
