@@ -13,3 +13,5 @@ pub mod plant;
 pub mod real;
 #[cfg(feature = "std")]
 pub mod sim;
+#[cfg(feature = "std")]
+pub mod sim;
