@@ -1,1 +1,425 @@
-//! ROS 2 command-line conventions.
+//! A thin wrapper over `ros2-client`: a DDS participant restricted to loopback, a node that
+//! `ros2 node list` sees (ros_discovery_info) and that logs to `/rosout`, and typed publishers
+//! and subscriptions whose topic names and QoS follow SPEC 5.
+//!
+//! ```no_run
+//! use mpc_ros::{args::{DdsEnv, RosArgs}, msg::Odometry, node::{NodeConfig, RosNode}, qos};
+//! let (_rest, ros_args) = RosArgs::parse(std::env::args().skip(1))?;
+//! let config = NodeConfig::from_command_line("mpc_node", "/quadrotor", &ros_args, &DdsEnv::from_env()?)?;
+//! let mut node = RosNode::new(config)?;
+//! let state = node.subscription::<Odometry>("state", qos::state())?;   // rt/quadrotor/state
+//! let clock = node.clock_subscription()?;                               // rt/clock
+//! if let Some((odom, _info)) = state.recv_timeout(std::time::Duration::from_millis(100))? {
+//!     println!("{:?}", odom.pose.pose.position);
+//! }
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use std::net::{IpAddr, Ipv4Addr};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use futures::{future::Either, StreamExt};
+use ros2_client::{
+    log::LogLevel, rosout::RosoutRaw, Context, MessageInfo, Name, NodeLoggingHandle, NodeName,
+    NodeOptions, QosProfile,
+};
+use rustdds::DomainParticipantBuilder;
+
+use crate::args::{ArgsError, DdsEnv, NameResolver, RosArgs};
+use crate::msg::{Clock, RosMessage, Time};
+use crate::qos;
+
+/// A failure to set up or use the node; the message says which entity.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// Bad names or arguments.
+    #[error(transparent)]
+    Args(#[from] ArgsError),
+    /// DDS refused to create something.
+    #[error("{what}: {reason}")]
+    Dds {
+        /// What was being created or done (e.g. `publisher rt/quadrotor/cmd`).
+        what: String,
+        /// The DDS error.
+        reason: String,
+    },
+}
+
+fn dds_error(what: impl Into<String>, e: impl std::fmt::Display) -> NodeError {
+    NodeError::Dds {
+        what: what.into(),
+        reason: e.to_string(),
+    }
+}
+
+/// Everything needed to create a node.
+#[derive(Clone, Debug)]
+pub struct NodeConfig {
+    /// Names: node, namespace and topic remaps.
+    pub names: NameResolver,
+    /// DDS domain.
+    pub domain_id: u16,
+    /// Use only 127.0.0.1 for multicast and advertised locators.
+    pub localhost_only: bool,
+    /// Publish log lines on `/rosout`.
+    pub rosout: bool,
+}
+
+impl NodeConfig {
+    /// A node `name` in namespace `namespace` on domain 0, restricted to loopback, with rosout.
+    ///
+    /// # Errors
+    /// A name or namespace that breaks the ROS naming rules.
+    pub fn new(name: &str, namespace: &str) -> Result<Self, ArgsError> {
+        Ok(Self {
+            names: NameResolver::new(name, namespace, &RosArgs::default())?,
+            domain_id: 0,
+            localhost_only: true,
+            rosout: true,
+        })
+    }
+
+    /// The configuration the command line and environment ask for (`__node`, `__ns`, remaps,
+    /// `--disable-rosout-logs`, `ROS_DOMAIN_ID`, localhost-only).
+    ///
+    /// # Errors
+    /// A name, namespace or remap that breaks the ROS naming rules.
+    pub fn from_command_line(
+        default_name: &str,
+        default_namespace: &str,
+        args: &RosArgs,
+        env: &DdsEnv,
+    ) -> Result<Self, ArgsError> {
+        let name = args.node_name(default_name);
+        let namespace = args.namespace(default_name, default_namespace);
+        Ok(Self {
+            names: NameResolver::new(&name, &namespace, args)?,
+            domain_id: env.domain_id,
+            localhost_only: env.localhost_only,
+            rosout: args.rosout.unwrap_or(true),
+        })
+    }
+}
+
+/// The DDS topic name of a fully qualified ROS topic name (rmw convention: `rt` prefix).
+pub fn dds_topic_name(fq_topic: &str) -> String {
+    format!("rt{fq_topic}")
+}
+
+/// A ros2-client context on a RustDDS participant of `domain_id`; with `localhost_only`, only
+/// 127.0.0.1 is used for multicast and advertised in discovery. (RustDDS still binds its
+/// unicast sockets to 0.0.0.0, so run tests inside a loopback-only network namespace too.)
+///
+/// # Errors
+/// The participant cannot be created (e.g. no free participant id or sockets).
+pub fn create_context(domain_id: u16, localhost_only: bool) -> Result<Context, NodeError> {
+    let mut builder = DomainParticipantBuilder::new(domain_id);
+    if localhost_only {
+        builder = builder.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
+    }
+    let participant = builder
+        .build()
+        .map_err(|e| dds_error(format!("DDS participant on domain {domain_id}"), e))?;
+    Context::from_domain_participant(participant).map_err(|e| dds_error("ros2-client context", e))
+}
+
+/// A running ROS 2 node: its ros2-client node, the spinner thread that answers discovery
+/// (ros_discovery_info) and parameter services, and name resolution.
+pub struct RosNode {
+    // `Option` so that Drop can drop the node (which stops the spinner) before joining it.
+    node: Option<ros2_client::Node>,
+    names: NameResolver,
+    logger: NodeLoggingHandle,
+    spinner: Option<JoinHandle<()>>,
+}
+
+impl RosNode {
+    /// Creates the context, the node and its spinner thread.
+    ///
+    /// # Errors
+    /// DDS entities cannot be created.
+    pub fn new(config: NodeConfig) -> Result<Self, NodeError> {
+        let context = create_context(config.domain_id, config.localhost_only)?;
+        Self::with_context(&context, config)
+    }
+
+    /// Creates a node on an existing context (several nodes can share one participant).
+    ///
+    /// # Errors
+    /// DDS entities cannot be created.
+    pub fn with_context(context: &Context, config: NodeConfig) -> Result<Self, NodeError> {
+        let names = config.names;
+        let fq = names.fully_qualified_node();
+        let node_name = NodeName::new(&names.namespace, &names.node)
+            .map_err(|e| dds_error(format!("node name {fq}"), e))?;
+        let mut node = context
+            .new_node(node_name, NodeOptions::new().enable_rosout(config.rosout))
+            .map_err(|e| dds_error(format!("node {fq}"), e))?;
+        let spinner = node
+            .spinner()
+            .map_err(|e| dds_error(format!("spinner of {fq}"), e))?;
+        let thread = std::thread::Builder::new()
+            .name(format!("spin {fq}"))
+            .spawn(move || {
+                if let Err(e) = futures::executor::block_on(spinner.spin()) {
+                    eprintln!("ros2-client spinner stopped: {e}");
+                }
+            })
+            .map_err(|e| dds_error(format!("spinner thread of {fq}"), e))?;
+        let logger = node.logging_handle();
+        Ok(Self {
+            node: Some(node),
+            names,
+            logger,
+            spinner: Some(thread),
+        })
+    }
+
+    fn node_mut(&mut self) -> &mut ros2_client::Node {
+        // Only Drop takes the node out.
+        self.node.as_mut().unwrap_or_else(|| unreachable!())
+    }
+
+    /// The underlying ros2-client node, for what this wrapper does not cover.
+    pub fn ros2(&mut self) -> &mut ros2_client::Node {
+        self.node_mut()
+    }
+
+    /// Name resolution of this node.
+    pub fn names(&self) -> &NameResolver {
+        &self.names
+    }
+
+    /// The fully qualified, remapped ROS name of topic `name` (e.g. `state` → `/quadrotor/state`).
+    ///
+    /// # Errors
+    /// A name that breaks the naming rules.
+    pub fn resolve_topic(&self, name: &str) -> Result<String, NodeError> {
+        Ok(self.names.resolve(name)?)
+    }
+
+    fn topic<M: RosMessage>(
+        &mut self,
+        name: &str,
+        qos: &QosProfile,
+    ) -> Result<(String, rustdds::Topic), NodeError> {
+        let fq = self.resolve_topic(name)?;
+        let topic_name = Name::parse(&fq).map_err(|e| dds_error(format!("topic {fq}"), e))?;
+        let topic = self
+            .node_mut()
+            .create_topic(&topic_name, M::info().message_type_name(), qos)
+            .map_err(|e| dds_error(format!("topic {}", dds_topic_name(&fq)), e))?;
+        Ok((fq, topic))
+    }
+
+    /// A publisher of `M` on topic `name` (resolved against the namespace and remaps) with QoS
+    /// `qos` (use the [`crate::qos`] profiles).
+    ///
+    /// # Errors
+    /// Bad topic name, or DDS cannot create the writer.
+    pub fn publisher<M: RosMessage>(
+        &mut self,
+        name: &str,
+        qos: QosProfile,
+    ) -> Result<Publisher<M>, NodeError> {
+        let (fq, topic) = self.topic::<M>(name, &qos)?;
+        let inner = self
+            .node_mut()
+            .create_publisher(&topic, Some(qos.clone()))
+            .map_err(|e| dds_error(format!("publisher {}", dds_topic_name(&fq)), e))?;
+        Ok(Publisher {
+            inner,
+            topic: fq,
+            qos,
+        })
+    }
+
+    /// A subscription to `M` on topic `name` with QoS `qos`.
+    ///
+    /// # Errors
+    /// Bad topic name, or DDS cannot create the reader.
+    pub fn subscription<M: RosMessage>(
+        &mut self,
+        name: &str,
+        qos: QosProfile,
+    ) -> Result<Subscription<M>, NodeError> {
+        let (fq, topic) = self.topic::<M>(name, &qos)?;
+        let inner = self
+            .node_mut()
+            .create_subscription(&topic, Some(qos.clone()))
+            .map_err(|e| dds_error(format!("subscription {}", dds_topic_name(&fq)), e))?;
+        Ok(Subscription {
+            inner,
+            topic: fq,
+            qos,
+        })
+    }
+
+    /// A subscription to `/clock` as `rosgraph_msgs/msg/Clock` with [`qos::clock`].
+    /// (ros2-client's own `use_sim_time` reads `/clock` as `builtin_interfaces/msg/Time`, which
+    /// no standard `/clock` publisher on another DDS vendor matches; SPEC 5.)
+    ///
+    /// # Errors
+    /// DDS cannot create the reader.
+    pub fn clock_subscription(&mut self) -> Result<Subscription<Clock>, NodeError> {
+        self.subscription("/clock", qos::clock())
+    }
+
+    /// A `/clock` publisher (`rosgraph_msgs/msg/Clock`, [`qos::clock`]), for the simulator.
+    ///
+    /// # Errors
+    /// DDS cannot create the writer.
+    pub fn clock_publisher(&mut self) -> Result<Publisher<Clock>, NodeError> {
+        self.publisher("/clock", qos::clock())
+    }
+
+    /// Logs `msg` on `/rosout` (stamped `stamp`, e.g. simulated time) and on stderr.
+    pub fn log(&self, level: LogLevel, stamp: Time, msg: &str) {
+        let ros_stamp = ros2_client::builtin_interfaces::Time::new(stamp.sec, stamp.nanosec);
+        self.logger.rosout_raw(
+            ros_stamp,
+            level,
+            &self.names.node,
+            msg,
+            file!(),
+            "RosNode::log",
+            line!(),
+        );
+        let level_name = match level {
+            LogLevel::Fatal => "FATAL",
+            LogLevel::Error => "ERROR",
+            LogLevel::Warn => "WARN",
+            LogLevel::Info => "INFO",
+            LogLevel::Debug => "DEBUG",
+        };
+        eprintln!(
+            "[{level_name}] [{:.9}] [{}]: {msg}",
+            stamp.to_secs_f64(),
+            self.names.node
+        );
+    }
+}
+
+impl Drop for RosNode {
+    fn drop(&mut self) {
+        // Dropping the node tells its spinner to stop; then wait for the thread.
+        drop(self.node.take());
+        if let Some(thread) = self.spinner.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// A typed publisher that knows its topic and offered QoS (for bag metadata).
+pub struct Publisher<M: RosMessage> {
+    inner: ros2_client::Publisher<M>,
+    topic: String,
+    qos: QosProfile,
+}
+
+impl<M: RosMessage> Publisher<M> {
+    /// Publishes `msg`.
+    ///
+    /// # Errors
+    /// DDS could not send (e.g. a reliable writer's history stayed full for its blocking time).
+    pub fn publish(&self, msg: M) -> Result<(), NodeError> {
+        self.inner
+            .publish(msg)
+            .map_err(|e| dds_error(format!("publish on {}", dds_topic_name(&self.topic)), e))
+    }
+
+    /// The fully qualified ROS topic name (`/quadrotor/cmd`).
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
+    /// The offered QoS.
+    pub fn qos(&self) -> &QosProfile {
+        &self.qos
+    }
+
+    /// The ros2-client publisher.
+    pub fn inner(&self) -> &ros2_client::Publisher<M> {
+        &self.inner
+    }
+}
+
+/// A typed subscription that knows its topic and requested QoS.
+pub struct Subscription<M: RosMessage> {
+    inner: ros2_client::Subscription<M>,
+    topic: String,
+    qos: QosProfile,
+}
+
+impl<M: RosMessage> Subscription<M> {
+    /// The next received message, if one is waiting.
+    ///
+    /// # Errors
+    /// A sample that does not decode as `M`.
+    pub fn take(&self) -> Result<Option<(M, MessageInfo)>, NodeError> {
+        self.inner
+            .take()
+            .map_err(|e| dds_error(format!("take from {}", dds_topic_name(&self.topic)), e))
+    }
+
+    /// Waits up to `timeout` for the next message.
+    ///
+    /// # Errors
+    /// A sample that does not decode as `M`.
+    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<(M, MessageInfo)>, NodeError> {
+        if let Some(m) = self.take()? {
+            return Ok(Some(m));
+        }
+        let stream = self.inner.async_stream();
+        futures::pin_mut!(stream);
+        let next = stream.next();
+        let timer = async_io::Timer::after(timeout);
+        match async_io::block_on(futures::future::select(next, timer)) {
+            Either::Left((Some(Ok(m)), _)) => Ok(Some(m)),
+            Either::Left((Some(Err(e)), _)) => Err(dds_error(
+                format!("receive from {}", dds_topic_name(&self.topic)),
+                e,
+            )),
+            Either::Left((None, _)) | Either::Right(_) => Ok(None),
+        }
+    }
+
+    /// The fully qualified ROS topic name.
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
+    /// The requested QoS.
+    pub fn qos(&self) -> &QosProfile {
+        &self.qos
+    }
+
+    /// The ros2-client subscription (e.g. for `async_stream`).
+    pub fn inner(&self) -> &ros2_client::Subscription<M> {
+        &self.inner
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_from_command_line() {
+        let (_, args) =
+            RosArgs::parse(["--ros-args", "-r", "__ns:=/lab", "--disable-rosout-logs"]).unwrap();
+        let env = DdsEnv {
+            domain_id: 7,
+            localhost_only: true,
+        };
+        let c = NodeConfig::from_command_line("sim_node", "/quadrotor", &args, &env).unwrap();
+        assert_eq!(c.names.fully_qualified_node(), "/lab/sim_node");
+        assert_eq!(c.domain_id, 7);
+        assert!(!c.rosout);
+        assert_eq!(
+            dds_topic_name(&c.names.resolve("state").unwrap()),
+            "rt/lab/state"
+        );
+    }
+}
