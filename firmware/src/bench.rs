@@ -1,0 +1,124 @@
+//! Benchmarks timed with a [`Counter`]: DWT cycles on the board, instructions under QEMU.
+//!
+//! Each benchmark runs its function `reps` times between two counter readings and subtracts the
+//! cost of the same loop around an empty function, so the figure is the function's own cost.
+//! Under QEMU the counter ticks once per 40 instructions, so repeating the call also refines the
+//! resolution to 40 / `reps` instructions.
+
+use crate::counter::{unit, Counter};
+use core::fmt::Write;
+use core::hint::black_box;
+use mpc_core::link::{
+    crc32, encode, serialize, Decoder, Measurement, Message, Vector, MAX_ENCODED, MAX_FRAME,
+    MAX_REFERENCE, MAX_STATE,
+};
+
+/// Cycles per instruction assumed to turn QEMU instruction counts into an estimated time on the
+/// 80 MHz board, in tenths (15 = 1.5: flash wait states at 80 MHz, 2-cycle loads, 3-cycle vmla).
+/// An assumption, stated wherever it is used; DWT on the board gives real cycles.
+pub const ASSUMED_CPI_TENTHS: u32 = 15;
+
+/// One benchmark result.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Measured {
+    /// Calls timed.
+    pub reps: u32,
+    /// Counts for all calls, loop overhead subtracted.
+    pub total: u32,
+}
+
+impl Measured {
+    /// Counts per call in tenths.
+    pub fn per_call_tenths(&self) -> u32 {
+        (u64::from(self.total) * 10 / u64::from(self.reps.max(1))) as u32
+    }
+}
+
+/// Times `reps` calls of `f`, minus the same loop around an empty function.
+pub fn measure<K: Counter>(counter: &K, reps: u32, mut f: impl FnMut()) -> Measured {
+    let start = counter.now();
+    for _ in 0..black_box(reps) {
+        black_box(());
+    }
+    let empty = counter.since(start);
+    let start = counter.now();
+    for _ in 0..black_box(reps) {
+        f();
+    }
+    let full = counter.since(start);
+    Measured {
+        reps,
+        total: full.saturating_sub(empty),
+    }
+}
+
+/// Prints one result line: `bench <name> reps=R total=T per_call=P.p <unit>`, plus, for
+/// instruction counts, the estimated time at 80 MHz with [`ASSUMED_CPI_TENTHS`].
+pub fn report<K: Counter>(out: &mut impl Write, name: &str, m: Measured) -> core::fmt::Result {
+    let p = m.per_call_tenths();
+    write!(
+        out,
+        "bench {name} reps={} total={} per_call={}.{} {}",
+        m.reps,
+        m.total,
+        p / 10,
+        p % 10,
+        unit(K::KIND)
+    )?;
+    if K::KIND == mpc_core::link::CountKind::Instructions {
+        // us = instructions * CPI / 80 MHz; in tenths of a microsecond.
+        let tenth_us = u64::from(p) * u64::from(ASSUMED_CPI_TENTHS) / 800;
+        write!(
+            out,
+            " est_at_80MHz_cpi{}.{}={}.{}us",
+            ASSUMED_CPI_TENTHS / 10,
+            ASSUMED_CPI_TENTHS % 10,
+            tenth_us / 10,
+            tenth_us % 10
+        )?;
+    }
+    writeln!(out)
+}
+
+fn full_measurement() -> Message {
+    let mut state = [0f32; MAX_STATE];
+    for (i, x) in state.iter_mut().enumerate() {
+        *x = i as f32 * 0.25 - 1.0;
+    }
+    Message::Measurement(Measurement {
+        seq: 12345,
+        stamp_ns: Some(1_000_000_000),
+        state: Vector::from_slice(&state).unwrap_or_default(),
+        reference: Vector::from_slice(&[1.0; MAX_REFERENCE]).unwrap_or_default(),
+    })
+}
+
+/// Link benchmarks: CRC-32 over the largest raw frame, encoding it, and decoding it byte by byte.
+pub fn link_benches<K: Counter>(counter: &K, out: &mut impl Write) -> core::fmt::Result {
+    let msg = full_measurement();
+    let mut raw = [0u8; MAX_FRAME];
+    let n = serialize(&msg, &mut raw);
+    let m = measure(counter, 100, || {
+        black_box(crc32(black_box(&raw[..n - 4])));
+    });
+    report::<K>(out, "crc32_113B", m)?;
+
+    let mut frame = [0u8; MAX_ENCODED];
+    let m = measure(counter, 100, || {
+        black_box(encode(black_box(&msg), &mut frame).ok());
+    });
+    report::<K>(out, "encode_measurement_16x8", m)?;
+
+    let len = encode(&msg, &mut frame).unwrap_or(0);
+    let mut decoder = Decoder::new();
+    let mut frames = 0u32;
+    let m = measure(counter, 100, || {
+        for &b in black_box(&frame[..len]) {
+            if let Some(Ok(msg)) = decoder.push(b) {
+                frames += u32::from(matches!(msg, Message::Measurement(_)));
+            }
+        }
+    });
+    black_box(frames);
+    report::<K>(out, "decode_measurement_16x8", m)
+}

@@ -1,0 +1,127 @@
+//! fgmpc on QEMU `-M mps2-an386` (Cortex-M4F), linked for the LM4F120 memory map.
+//!
+//! The mode is the semihosting command line (`-semihosting-config enable=on,target=native,
+//! arg=MODE`): `selftest` (link decoder checks), `calibrate` (SysTick against a counted loop),
+//! `bench`, `link` (serve the link on UART0 with the built-in controller), `link-probe` (serve
+//! it with the test double of `selftest`). Without one (`cargo run`), it runs calibrate,
+//! selftest and bench. The exit status is the result: 0 on success, 1 on failure or panic.
+#![no_std]
+#![no_main]
+
+mod board;
+
+use board::{Console, SysTickInstructions, Uart};
+use core::fmt::Write;
+use cortex_m_rt::entry;
+use fgmpc_firmware::app::{App, ControlLaw, NotConfigured};
+use fgmpc_firmware::selftest::ProbeLaw;
+use fgmpc_firmware::{bench, selftest};
+use mpc_core::link::Endpoint;
+
+// The vector table's device interrupts come from the TM4C123x PAC (same image as the board);
+// QEMU's interrupts are never enabled here.
+use tm4c123x_hal as _;
+
+#[entry]
+fn main() -> ! {
+    let Some(cp) = cortex_m::Peripherals::take() else {
+        board::exit(false)
+    };
+    let mut dwt = cp.DWT;
+    let mut dcb = cp.DCB;
+    let counter = SysTickInstructions::start(cp.SYST);
+    let mut out = Console;
+    let mut buf = [0u8; 128];
+    let cmdline = board::cmdline(&mut buf);
+    let mode = cmdline
+        .split_ascii_whitespace()
+        .find(|w| {
+            matches!(
+                *w,
+                "selftest" | "calibrate" | "bench" | "link" | "link-probe"
+            )
+        })
+        .unwrap_or("all");
+
+    let ok = match mode {
+        "link" => serve(NotConfigured, counter),
+        "link-probe" => serve(ProbeLaw::default(), counter),
+        "selftest" => run_selftest(&mut out),
+        "calibrate" => calibrate(&mut out, &mut dcb, &mut dwt),
+        "bench" => bench::link_benches(&counter, &mut out).is_ok(),
+        _ => {
+            calibrate(&mut out, &mut dcb, &mut dwt)
+                && run_selftest(&mut out)
+                && bench::link_benches(&counter, &mut out).is_ok()
+        }
+    };
+    writeln!(out, "qemu {mode}: {}", if ok { "ok" } else { "FAILED" }).ok();
+    board::exit(ok)
+}
+
+fn run_selftest(out: &mut Console) -> bool {
+    match selftest::run(SysTickInstructions, out) {
+        Ok(_) => true,
+        Err(what) => {
+            writeln!(out, "selftest FAILED: {what}").ok();
+            false
+        }
+    }
+}
+
+/// Checks that SysTick counts one tick per 40 instructions under `-icount shift=0` by timing a
+/// loop of exactly 2 instructions per pass. Also shows that DWT CYCCNT does not count in QEMU.
+fn calibrate(
+    out: &mut Console,
+    dcb: &mut cortex_m::peripheral::DCB,
+    dwt: &mut cortex_m::peripheral::DWT,
+) -> bool {
+    const PASSES: u32 = 100_000;
+    dcb.enable_trace();
+    dwt.enable_cycle_counter();
+    let cyc0 = cortex_m::peripheral::DWT::cycle_count();
+    let start = cortex_m::peripheral::SYST::get_current();
+    // SAFETY: a register-only countdown loop (subs + bne per pass).
+    unsafe {
+        core::arch::asm!(
+            "2:",
+            "subs {n}, {n}, #1",
+            "bne 2b",
+            n = inout(reg) PASSES => _,
+            options(nomem, nostack)
+        );
+    }
+    let ticks = SysTickInstructions::ticks_since(start);
+    let cycles = cortex_m::peripheral::DWT::cycle_count().wrapping_sub(cyc0);
+    let expected = 2 * PASSES / board::INSTRUCTIONS_PER_TICK;
+    writeln!(
+        out,
+        "calibrate: {} instructions -> {ticks} SysTick ticks (expected {expected} at {} \
+         instructions per tick); DWT CYCCNT advanced by {cycles}",
+        2 * PASSES,
+        board::INSTRUCTIONS_PER_TICK
+    )
+    .ok();
+    ticks.abs_diff(expected) <= 2
+}
+
+/// Serves the link on UART0 forever.
+fn serve<L: ControlLaw>(law: L, counter: SysTickInstructions) -> bool {
+    // SAFETY: the only UART0 handle.
+    let uart = unsafe { Uart::uart0() };
+    let mut app = App::new(Endpoint::Qemu, law, counter);
+    let mut tx = |bytes: &[u8]| uart.write_all(bytes);
+    let hello = app.hello();
+    app.send(&hello, &mut tx);
+    loop {
+        if let Some(b) = uart.try_read() {
+            app.on_byte(b, &mut tx);
+        }
+    }
+}
+
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    writeln!(Console, "panic: {info}").ok();
+    board::exit(false)
+}

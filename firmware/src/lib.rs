@@ -1,0 +1,12 @@
+//! fgmpc firmware application, shared by the `lm4f120` board binary and the `qemu` binary.
+//!
+//! Board setup (clocks, UART, timers) lives in each binary's `board` module; everything here is
+//! plain logic over the [`mpc_core::link`] protocol, a [`counter::Counter`] and a
+//! [`app::ControlLaw`], so the two binaries run the same code.
+#![no_std]
+#![warn(missing_docs)]
+
+pub mod app;
+pub mod bench;
+pub mod counter;
+pub mod selftest;
