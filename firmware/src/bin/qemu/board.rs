@@ -133,3 +133,39 @@ pub fn exit(success: bool) -> ! {
     #[allow(clippy::empty_loop)] // Unreachable: QEMU has exited; the loop satisfies `!`.
     loop {}
 }
+
+extern "C" {
+    /// End of .bss/.uninit: the lowest address the stack may grow to (cortex-m-rt).
+    static _stack_end: u32;
+    /// Initial stack pointer, the top of RAM (cortex-m-rt).
+    static _stack_start: u32;
+}
+
+const PAINT: u32 = 0xA5A5_5A5A;
+
+/// Fills the unused stack (from the end of .bss up to just below the current stack pointer)
+/// with a pattern, so [`stack_high_water`] can tell how deep the stack went.
+pub fn paint_stack() {
+    let bottom = core::ptr::addr_of!(_stack_end) as usize;
+    let sp = cortex_m::register::msp::read() as usize;
+    let mut a = bottom;
+    // Leave 64 bytes below the stack pointer for this function's own frame.
+    while a + 4 <= sp.saturating_sub(64) {
+        // SAFETY: [bottom, sp - 64) is RAM that no live object occupies.
+        unsafe { write_volatile(a as *mut u32, PAINT) };
+        a += 4;
+    }
+}
+
+/// Bytes of stack used since [`paint_stack`]: from the top of RAM down to the deepest word
+/// that lost its pattern.
+pub fn stack_high_water() -> usize {
+    let bottom = core::ptr::addr_of!(_stack_end) as usize;
+    let top = core::ptr::addr_of!(_stack_start) as usize;
+    let mut a = bottom;
+    // SAFETY: reads of RAM between the end of .bss and the top of the stack.
+    while a < top && unsafe { read_volatile(a as *const u32) } == PAINT {
+        a += 4;
+    }
+    top - a
+}

@@ -27,6 +27,7 @@ fn main() -> ! {
     let Some(cp) = cortex_m::Peripherals::take() else {
         board::exit(false)
     };
+    board::paint_stack();
     let mut dwt = cp.DWT;
     let mut dcb = cp.DCB;
     let counter = SysTickInstructions::start(cp.SYST);
@@ -55,6 +56,12 @@ fn main() -> ! {
                 && bench::link_benches(&counter, &mut out).is_ok()
         }
     };
+    writeln!(
+        out,
+        "stack high-water: {} bytes (mode {mode})",
+        board::stack_high_water()
+    )
+    .ok();
     writeln!(out, "qemu {mode}: {}", if ok { "ok" } else { "FAILED" }).ok();
     board::exit(ok)
 }
