@@ -8,10 +8,11 @@ pub mod controller;
 #[cfg(feature = "design")]
 pub mod design;
 pub mod fgm;
+pub mod kalman;
+#[cfg(feature = "design")]
+pub mod kalman_design;
 pub mod link;
 pub mod plant;
 pub mod real;
-#[cfg(feature = "std")]
-pub mod sim;
 #[cfg(feature = "std")]
 pub mod sim;
