@@ -161,7 +161,9 @@ impl fmt::Display for BagInfo {
         writeln!(f, "Files:             {}", self.file)?;
         writeln!(f, "Bag size:          {}", format_size(self.size_bytes))?;
         writeln!(f, "Storage id:        mcap")?;
-        writeln!(f, "ROS Distro:        {}", self.ros_distro)?;
+        if !self.ros_distro.is_empty() {
+            writeln!(f, "ROS Distro:        {}", self.ros_distro)?;
+        }
         writeln!(
             f,
             "Duration:          {}.{:09}s",

@@ -476,8 +476,14 @@ impl State {
                     metadata,
                     message_count: 0,
                 };
+                let same = |known: &Channel| {
+                    known.schema_id == channel.schema_id
+                        && known.topic == channel.topic
+                        && known.message_encoding == channel.message_encoding
+                        && known.metadata == channel.metadata
+                };
                 match self.channels.get(&id) {
-                    Some(known) if *known != channel => Err(BagError::Inconsistent {
+                    Some(known) if !same(known) => Err(BagError::Inconsistent {
                         at,
                         reason: format!(
                             "channel id {id} is defined again with other content (topic {:?} vs \
