@@ -12,8 +12,13 @@
 //! f = F_Δx · Δx(k) + G · (yʳ − y(k)) + P · u(k−1)
 //! ```
 
+// Index loops mirror the matrix algebra (rows of row-major slices) and keep bounds checks
+// hoistable; iterator chains over several slices read worse here.
+#![allow(clippy::needless_range_loop)]
+
 use crate::fgm::{self, BoxQp, FgmSettings, FgmWork, PolishOutcome, PolishWork, SetupError};
 use crate::real::{all_finite, Real};
+use core::marker::PhantomData;
 
 /// The controller's constant data: dimensions, the scaled condensed QP, its gains and bounds.
 ///
@@ -137,7 +142,7 @@ impl<'a, R: Real> ControllerData<'a, R> {
         if p.reference_min
             .iter()
             .zip(p.reference_max)
-            .any(|(lo, hi)| !(lo <= hi))
+            .any(|(lo, hi)| lo.partial_cmp(hi).is_none_or(|o| o.is_gt()))
         {
             return Err(SetupError::Value(
                 "reference_min must not exceed reference_max",
@@ -238,12 +243,9 @@ impl<'a, R: Real> ControllerData<'a, R> {
     /// Shifts the previous solution by one move and repeats the last (SPEC 2.5 warm start).
     pub fn shift_warm_start(&self, z: &mut [R]) {
         let (n, nu, d) = (self.n(), self.nu, self.scaling);
+        // U_new[k] = U_old[k+1]; the last move stays where it is (repeated).
         for i in 0..n.saturating_sub(nu) {
             z[i] = z[i + nu] * d[i + nu] / d[i];
-        }
-        for i in n.saturating_sub(nu)..n {
-            // The last move is repeated; scaling differs per position.
-            z[i] = z[i] * d[i] / d[i];
         }
     }
 }
@@ -311,66 +313,31 @@ pub struct StepReport<R> {
 
 /// The controller's mutable state: previous input, previous plant state and warm start.
 ///
+/// Generic over its storage `B` (`&mut [R]`, an array, or a `Vec` on the host).
+///
 /// # Memory
-/// Borrows `NU + NX + n` scalars (see [`ControllerState::len`]).
-pub struct ControllerState<'a, R> {
-    u_prev: &'a mut [R],
-    x_prev: &'a mut [R],
-    solution: &'a mut [R],
+/// `NU + NX + n` scalars (see [`state_len`]) plus two flags.
+pub struct ControllerState<R, B> {
+    buffer: B,
+    scalar: PhantomData<R>,
+    nx: usize,
+    nu: usize,
+    n: usize,
     started: bool,
     solution_valid: bool,
 }
 
-impl<'a, R: Real> ControllerState<'a, R> {
-    /// Scalars needed for a controller with these dimensions.
-    pub const fn len(nx: usize, nu: usize, n: usize) -> usize {
-        nu + nx + n
-    }
+/// Scalars a [`ControllerState`] needs for NX states, NU inputs and n decision variables.
+pub const fn state_len(nx: usize, nu: usize, n: usize) -> usize {
+    nu + nx + n
+}
 
-    /// Splits `buffer` (at least [`ControllerState::len`] scalars) into the state and sets the
-    /// previous input to `u_initial` clamped into the bounds.
-    ///
-    /// # Errors
-    /// [`SetupError::Dimension`] if `buffer` is too short or `u_initial` has the wrong length,
-    /// [`SetupError::Value`] if `u_initial` is not finite.
-    pub fn new(
-        data: &ControllerData<'_, R>,
-        buffer: &'a mut [R],
-        u_initial: &[R],
-    ) -> Result<Self, SetupError> {
-        let (nx, nu, n) = (data.nx, data.nu, data.n());
-        if buffer.len() < Self::len(nx, nu, n) {
-            return Err(SetupError::Dimension(
-                "state buffer shorter than NU + NX + n",
-            ));
-        }
-        check_len(u_initial, nu, "u_initial must have NU entries")?;
-        check_finite(u_initial, "u_initial has a non-finite entry")?;
-        let (u_prev, rest) = buffer.split_at_mut(nu);
-        let (x_prev, rest) = rest.split_at_mut(nx);
-        let solution = &mut rest[..n];
-        for i in 0..nu {
-            u_prev[i] = u_initial[i].clamp_to(data.u_min[i], data.u_max[i]);
-        }
-        Ok(Self {
-            u_prev,
-            x_prev,
-            solution,
-            started: false,
-            solution_valid: false,
-        })
-    }
+/// Scalars a [`Workspace`] needs for NX states, NY outputs and n decision variables.
+pub const fn workspace_len(nx: usize, ny: usize, n: usize) -> usize {
+    3 * n + nx + ny + n * n + 2 * n
+}
 
-    /// The input applied last, `u(k−1)` before a step and `u(k)` after it.
-    pub fn input(&self) -> &[R] {
-        self.u_prev
-    }
-
-    /// The last solution in scaled absolute moves `z` (`U = D z`).
-    pub fn solution(&self) -> &[R] {
-        self.solution
-    }
-
+impl<R, B> ControllerState<R, B> {
     /// Forgets the previous state and warm start (the next step uses the k = 0 rest
     /// convention, Δx = 0); keeps the previous input.
     pub fn restart(&mut self) {
@@ -379,52 +346,95 @@ impl<'a, R: Real> ControllerState<'a, R> {
     }
 }
 
-/// Scratch vectors of one step.
-///
-/// # Memory
-/// `n² + 5n` scalars (see [`Workspace::len`]).
-pub struct Workspace<'a, R> {
-    f: &'a mut [R],
-    w: &'a mut [R],
-    gradient: &'a mut [R],
-    error: &'a mut [R],
-    dx: &'a mut [R],
-    polish: &'a mut [R],
-}
-
-impl<'a, R: Real> Workspace<'a, R> {
-    /// Scalars needed for `n` decision variables, NX states and NY outputs.
-    pub const fn len(nx: usize, ny: usize, n: usize) -> usize {
-        3 * n + nx + ny + PolishWork::<R>::len(n)
-    }
-
-    /// Splits `buffer` (at least [`Workspace::len`] scalars) into the work vectors.
+impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> ControllerState<R, B> {
+    /// Takes `buffer` (at least [`state_len`] scalars) as the state and sets the
+    /// previous input to `u_initial` clamped into the bounds.
     ///
     /// # Errors
-    /// [`SetupError::Dimension`] if `buffer` is too short.
-    pub fn new(data: &ControllerData<'_, R>, buffer: &'a mut [R]) -> Result<Self, SetupError> {
-        let (nx, ny, n) = (data.nx, data.ny, data.n());
-        if buffer.len() < Self::len(nx, ny, n) {
-            return Err(SetupError::Dimension("workspace buffer too short"));
+    /// [`SetupError::Dimension`] if `buffer` is too short or `u_initial` has the wrong length,
+    /// [`SetupError::Value`] if `u_initial` is not finite.
+    pub fn new(
+        data: &ControllerData<'_, R>,
+        mut buffer: B,
+        u_initial: &[R],
+    ) -> Result<Self, SetupError> {
+        let (nx, nu, n) = (data.nx, data.nu, data.n());
+        if buffer.as_ref().len() < state_len(nx, nu, n) {
+            return Err(SetupError::Dimension(
+                "state buffer shorter than NU + NX + n",
+            ));
         }
-        let (f, rest) = buffer.split_at_mut(n);
-        let (w, rest) = rest.split_at_mut(n);
-        let (gradient, rest) = rest.split_at_mut(n);
-        let (error, rest) = rest.split_at_mut(ny);
-        let (dx, polish) = rest.split_at_mut(nx);
+        check_len(u_initial, nu, "u_initial must have NU entries")?;
+        check_finite(u_initial, "u_initial has a non-finite entry")?;
+        let b = buffer.as_mut();
+        for i in 0..nu {
+            b[i] = u_initial[i].clamp_to(data.u_min[i], data.u_max[i]);
+        }
         Ok(Self {
-            f,
-            w,
-            gradient,
-            error,
-            dx,
-            polish,
+            buffer,
+            scalar: PhantomData,
+            nx,
+            nu,
+            n,
+            started: false,
+            solution_valid: false,
         })
     }
 
-    /// The QP linear term of the last step.
-    pub fn linear_term(&self) -> &[R] {
-        self.f
+    /// The input applied last, `u(k−1)` before a step and `u(k)` after it.
+    pub fn input(&self) -> &[R] {
+        &self.buffer.as_ref()[..self.nu]
+    }
+
+    /// The last solution in scaled absolute moves `z` (`U = D z`).
+    pub fn solution(&self) -> &[R] {
+        &self.buffer.as_ref()[self.nu + self.nx..self.nu + self.nx + self.n]
+    }
+
+    /// Replaces the previous input (e.g. after a hold decided outside the controller); clamps it.
+    pub fn set_input(&mut self, data: &ControllerData<'_, R>, u: &[R]) {
+        if u.len() == self.nu && all_finite(u) {
+            let b = self.buffer.as_mut();
+            for i in 0..self.nu {
+                b[i] = u[i].clamp_to(data.u_min[i], data.u_max[i]);
+            }
+        }
+    }
+
+    fn parts(&mut self) -> (&mut [R], &mut [R], &mut [R]) {
+        let (u_prev, rest) = self.buffer.as_mut().split_at_mut(self.nu);
+        let (x_prev, rest) = rest.split_at_mut(self.nx);
+        (u_prev, x_prev, &mut rest[..self.n])
+    }
+}
+
+/// Scratch vectors of one step, generic over storage as [`ControllerState`].
+///
+/// # Memory
+/// `n² + 5n + NX + NY` scalars (see [`workspace_len`]).
+pub struct Workspace<R, B> {
+    buffer: B,
+    scalar: PhantomData<R>,
+}
+
+impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> Workspace<R, B> {
+    /// Takes `buffer` (at least [`workspace_len`] scalars) as the work vectors.
+    ///
+    /// # Errors
+    /// [`SetupError::Dimension`] if `buffer` is too short.
+    pub fn new(data: &ControllerData<'_, R>, buffer: B) -> Result<Self, SetupError> {
+        if buffer.as_ref().len() < workspace_len(data.nx, data.ny, data.n()) {
+            return Err(SetupError::Dimension("workspace buffer too short"));
+        }
+        Ok(Self {
+            buffer,
+            scalar: PhantomData,
+        })
+    }
+
+    /// The QP linear term `f` of the last step (first n scalars).
+    pub fn linear_term(&self, n: usize) -> &[R] {
+        &self.buffer.as_ref()[..n]
     }
 }
 
@@ -448,14 +458,18 @@ impl<'a, R: Real> Controller<'a, R> {
     ///
     /// Never fails: invalid measurements leave `u(k−1)` applied and say why in the status, and
     /// the next good sample restarts Δx with the k = 0 convention.
-    pub fn step(
+    pub fn step<S, W>(
         &self,
-        state: &mut ControllerState<'_, R>,
-        work: &mut Workspace<'_, R>,
+        state: &mut ControllerState<R, S>,
+        work: &mut Workspace<R, W>,
         x: &[R],
         y: &[R],
         reference: &[R],
-    ) -> StepReport<R> {
+    ) -> StepReport<R>
+    where
+        S: AsRef<[R]> + AsMut<[R]>,
+        W: AsRef<[R]> + AsMut<[R]>,
+    {
         let d = &self.data;
         let held = |status| StepReport {
             status,
@@ -478,33 +492,38 @@ impl<'a, R: Real> Controller<'a, R> {
         if !in_envelope {
             return held(Status::ReferenceOutOfRange);
         }
+        let n = d.n();
+        let started = state.started;
+        let solution_valid = state.solution_valid;
+        let (u_prev, x_prev, solution) = state.parts();
+        let (f, rest) = work.buffer.as_mut().split_at_mut(n);
+        let (w, rest) = rest.split_at_mut(n);
+        let (gradient, rest) = rest.split_at_mut(n);
+        let (error, rest) = rest.split_at_mut(d.ny);
+        let (dx, polish) = rest.split_at_mut(d.nx);
         // k = 0 "rest" convention (SPEC 3.1): the state one sample earlier equals x(0).
-        if !state.started {
-            state.x_prev.copy_from_slice(x);
+        if !started {
+            x_prev.copy_from_slice(x);
         }
         for i in 0..d.nx {
-            work.dx[i] = x[i] - state.x_prev[i];
+            dx[i] = x[i] - x_prev[i];
         }
         for i in 0..d.ny {
-            work.error[i] = reference[i] - y[i];
+            error[i] = reference[i] - y[i];
         }
-        d.linear_term(work.dx, work.error, state.u_prev, work.f);
-        if self.settings.warm_start && state.solution_valid {
-            d.shift_warm_start(state.solution);
+        d.linear_term(dx, error, u_prev, f);
+        if self.settings.warm_start && solution_valid {
+            d.shift_warm_start(solution);
         } else {
-            d.cold_start(state.u_prev, state.solution);
+            d.cold_start(u_prev, solution);
         }
-        let mut fgm_work = FgmWork {
-            w: work.w,
-            gradient: work.gradient,
-        };
         let stats = fgm::solve(
             &d.qp,
-            work.f,
+            f,
             d.lower,
             d.upper,
-            state.solution,
-            &mut fgm_work,
+            solution,
+            &mut FgmWork { w, gradient },
             &self.settings.fgm,
         );
         let mut status = if stats.converged {
@@ -514,21 +533,19 @@ impl<'a, R: Real> Controller<'a, R> {
         };
         let mut polish_rounds = 0;
         if self.settings.polish_rounds > 0 {
-            let n = d.n();
-            let (factor, rest) = work.polish.split_at_mut(n * n);
+            let (factor, rest) = polish.split_at_mut(n * n);
             let (candidate, gradient) = rest.split_at_mut(n);
-            let mut pw = PolishWork {
-                factor,
-                candidate,
-                gradient,
-            };
             let p = fgm::polish(
                 &d.qp,
-                work.f,
+                f,
                 d.lower,
                 d.upper,
-                state.solution,
-                &mut pw,
+                solution,
+                &mut PolishWork {
+                    factor,
+                    candidate,
+                    gradient,
+                },
                 self.settings.polish_rounds,
             );
             polish_rounds = p.rounds;
@@ -538,9 +555,9 @@ impl<'a, R: Real> Controller<'a, R> {
         }
         for i in 0..d.nu {
             // The clamp only guards against rounding in D·z; z is already inside the box.
-            state.u_prev[i] = (d.scaling[i] * state.solution[i]).clamp_to(d.u_min[i], d.u_max[i]);
+            u_prev[i] = (d.scaling[i] * solution[i]).clamp_to(d.u_min[i], d.u_max[i]);
         }
-        state.x_prev.copy_from_slice(x);
+        x_prev.copy_from_slice(x);
         state.started = true;
         state.solution_valid = true;
         StepReport {

@@ -14,6 +14,10 @@
 //! with Lh = λ_max(H), μ = λ_min(H), c = (√Lh − √μ)/(√Lh + √μ) (paper eq. 15). Every iterate is
 //! feasible, so stopping at any iteration still yields a usable point.
 
+// Index loops mirror the matrix algebra (rows of row-major slices) and keep bounds checks
+// hoistable; iterator chains over several slices read worse here.
+#![allow(clippy::needless_range_loop)]
+
 use crate::real::Real;
 
 /// Largest problem the active-set finish ([`polish`]) handles (bit masks of this width).
@@ -519,7 +523,7 @@ fn solve_face<R: Real>(
                 s -= factor[a * m + k] * factor[b * m + k];
             }
             if a == b {
-                if !(s > R::EPSILON * h[map[a] * n + map[a]].abs()) {
+                if !s.is_finite() || s <= R::EPSILON * h[map[a] * n + map[a]].abs() {
                     return false;
                 }
                 factor[a * m + a] = s.sqrt();
@@ -545,6 +549,5 @@ fn solve_face<R: Real>(
     for a in 0..m {
         candidate[map[a]] = rhs[a];
     }
-    rhs[..n].fill(R::ZERO);
     true
 }

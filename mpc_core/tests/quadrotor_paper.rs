@@ -1,9 +1,12 @@
 //! The quadrotor QP of the paper (SPEC 3.1): the reference numbers, the oracle, and the solver
 //! variants to convergence.
 
-mod common;
+#[path = "../../mpc_node/src/oracle.rs"]
+mod oracle;
 
-use mpc_core::controller::{Controller, ControllerState, Settings, Workspace};
+use mpc_core::controller::{
+    state_len, workspace_len, Controller, ControllerState, Settings, Workspace,
+};
 use mpc_core::design::quadrotor::{paper_problem, paper_scenario};
 use mpc_core::design::{Design, Preconditioner};
 use mpc_core::fgm::FgmSettings;
@@ -47,11 +50,7 @@ fn unconstrained_and_bounded_optima_match_spec() {
         (j_free - 8.27736).abs() < 5e-6,
         "J* unbounded = {j_free:.10}"
     );
-    let z = common::clamp(
-        &common::clarabel_box_qp(&qp.hessian, &qp.linear, &qp.lower, &qp.upper),
-        &qp.lower,
-        &qp.upper,
-    );
+    let z = oracle::box_qp(&qp.hessian, &qp.linear, &qp.lower, &qp.upper).unwrap();
     let j = qp.cost(&z);
     // SPEC 3.1 / 7: 8.492770479498 with the bounds (two independent computations agree to 1e-12).
     assert!((j - 8.492770479498).abs() < 1e-9, "J* bounded = {j:.12}");
@@ -88,10 +87,10 @@ fn runtime_cost(p: Preconditioner, settings: Settings<f64>) -> (f64, u32) {
     let data = buf.data().unwrap();
     let params = QuadrotorParams::default();
     let s = paper_scenario(&params);
-    let mut state_buf = vec![0.0; ControllerState::<f64>::len(data.nx(), data.nu(), data.n())];
-    let mut work_buf = vec![0.0; Workspace::<f64>::len(data.nx(), data.ny(), data.n())];
-    let mut state = ControllerState::new(&data, &mut state_buf, &s.u_prev).unwrap();
-    let mut work = Workspace::new(&data, &mut work_buf).unwrap();
+    let state_buf = vec![0.0; state_len(data.nx(), data.nu(), data.n())];
+    let work_buf = vec![0.0; workspace_len(data.nx(), data.ny(), data.n())];
+    let mut state = ControllerState::new(&data, state_buf, &s.u_prev).unwrap();
+    let mut work = Workspace::new(&data, work_buf).unwrap();
     let c = Controller::new(data, settings);
     let y = QuadrotorParams::output(&s.x0);
     let rep = c.step(&mut state, &mut work, &s.x0, &y, &s.reference);

@@ -1,1 +1,5 @@
-//! mpc_node library
+//! The ROS 2 MPC controller node and the `fgmpc` tool: reports, closed-loop runs, bags.
+#![warn(missing_docs)]
+
+pub mod oracle;
+pub mod report;

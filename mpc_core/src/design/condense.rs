@@ -220,7 +220,7 @@ impl Design {
         let mut hessian = &d * &hessian_u * &d;
         symmetrise(&mut hessian);
         let (convexity, lipschitz) = spectrum(&hessian);
-        if !(convexity > 0.0) {
+        if convexity.is_nan() || convexity <= 0.0 {
             return Err(DesignError::NotStronglyConvex(convexity));
         }
         let momentum =
@@ -317,7 +317,7 @@ impl Design {
                 w * w
             })
             .sum();
-        r2.is_finite().then(|| 0.5 * self.lipschitz * r2)
+        r2.is_finite().then_some(0.5 * self.lipschitz * r2)
     }
 
     /// Iterations that certify suboptimality `epsilon` from a cold start (SPEC 2.6), if the box

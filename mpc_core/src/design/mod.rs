@@ -5,10 +5,12 @@
 pub mod bounds;
 pub mod condense;
 pub mod config;
+pub mod host;
 pub mod model;
 pub mod predict;
 pub mod quadrotor;
 
 pub use condense::{ControllerBuffers, Design, DesignError, Preconditioner, Problem, QpInstance};
 pub use config::{ConfigError, ControllerConfig, SolverConfig};
+pub use host::HostController;
 pub use model::DiscreteModel;

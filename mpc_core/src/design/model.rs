@@ -28,7 +28,7 @@ impl DiscreteModel {
     }
 
     /// The velocity-form model of eqs. 6–7: state x̃ = [Δx; y], input Δu,
-    /// Ã = [[A, 0], [C A, I]], B̃ = [[B], [C B]], C̃ = [0, I].
+    /// `Ã = [[A, 0], [C A, I]]`, `B̃ = [[B], [C B]]`, `C̃ = [0, I]`.
     pub fn augmented(&self) -> DiscreteModel {
         let (nx, nu, ny) = (self.nx(), self.nu(), self.ny());
         let mut a = DMatrix::zeros(nx + ny, nx + ny);

@@ -1,1 +1,96 @@
-fn main() {}
+//! `fgmpc`: design, inspect, run and replay the embedded MPC of Novak & Chalupa.
+
+use anyhow::{anyhow, bail, Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use mpc_node::report;
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(
+    name = "fgmpc",
+    version,
+    about = "Embedded MPC with the fast gradient method"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum PlantName {
+    Quadrotor,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum VariantName {
+    /// The paper's plain FGM (no scaling).
+    Plain,
+    /// FGM on the Jacobi-scaled QP.
+    Jacobi,
+    /// Jacobi-scaled FGM finished by the exact active-set step.
+    Polished,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// The paper's Table I beside ours (J(0), gap to J*, host time per step, f32 and f64).
+    Table1 {
+        /// Skip the host timing columns (faster).
+        #[arg(long)]
+        no_timing: bool,
+    },
+    /// Dimensions, spectra, iteration bounds and memory of a controller.
+    Info {
+        /// Which plant's controller.
+        plant: PlantName,
+    },
+    /// Export the k = 0 QP (unscaled absolute moves) as JSON so other tools can check our numbers.
+    ExportQp {
+        /// Which plant.
+        plant: PlantName,
+        /// FGM iterations for `z`.
+        #[arg(long, default_value_t = 30)]
+        iterations: u32,
+        /// Solver variant for `z`.
+        #[arg(long, value_enum, default_value_t = VariantName::Jacobi)]
+        variant: VariantName,
+        /// Output file (stdout if omitted).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Table1 { no_timing } => {
+            print!("{}", report::table1(!no_timing).map_err(|e| anyhow!(e))?);
+        }
+        Command::Info {
+            plant: PlantName::Quadrotor,
+        } => print!("{}", report::info_quadrotor()),
+        Command::ExportQp {
+            plant: PlantName::Quadrotor,
+            iterations,
+            variant,
+            output,
+        } => {
+            if iterations == 0 {
+                bail!("--iterations: must be ≥ 1, got 0");
+            }
+            let variant = match variant {
+                VariantName::Plain => report::VARIANTS[0],
+                VariantName::Jacobi => report::VARIANTS[1],
+                VariantName::Polished => report::VARIANTS[2],
+            };
+            let json = report::export_qp(iterations, variant).map_err(|e| anyhow!(e))?;
+            let text = serde_json::to_string_pretty(&json)? + "\n";
+            match output {
+                Some(path) => std::fs::write(&path, text)
+                    .with_context(|| format!("writing {}", path.display()))?,
+                None => print!("{text}"),
+            }
+        }
+    }
+    Ok(())
+}
