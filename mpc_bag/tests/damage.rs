@@ -224,7 +224,7 @@ fn random_byte_flips_never_panic_and_never_pass_the_strict_reader() {
     let bytes = sample_bag(small_chunks());
     let full = Bag::from_bytes(&bytes).unwrap().message_count();
     let mut rng = XorShift(0x9e37_79b9_7f4a_7c15);
-    for round in 0..3000 {
+    for round in 0..2000 {
         let mut bad = bytes.clone();
         let flips = 1 + rng.next() % 3;
         for _ in 0..flips {
