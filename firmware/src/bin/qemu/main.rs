@@ -3,7 +3,7 @@
 //! The mode is the semihosting command line (`-semihosting-config enable=on,target=native,
 //! arg=MODE`): `selftest` (link decoder checks), `calibrate` (SysTick against a counted loop),
 //! `bench`, `link` (serve the link on UART0 with the built-in controller), `link-probe` (serve
-//! it with the test double of `selftest`). Without one (`cargo run`), it runs calibrate,
+//! it with the test double of `selftest`), `panic` (exit status 1 through the panic handler). Without one (`cargo run`), it runs calibrate,
 //! selftest and bench. The exit status is the result: 0 on success, 1 on failure or panic.
 #![no_std]
 #![no_main]
@@ -39,13 +39,15 @@ fn main() -> ! {
         .find(|w| {
             matches!(
                 *w,
-                "selftest" | "calibrate" | "bench" | "link" | "link-probe"
+                "selftest" | "calibrate" | "bench" | "link" | "link-probe" | "panic"
             )
         })
         .unwrap_or("all");
 
     let ok = match mode {
         "link" => serve(NotConfigured, counter),
+        // Proves that a failing run cannot pass: the panic handler exits with status 1.
+        "panic" => panic!("panic requested on the command line"),
         "link-probe" => serve(ProbeLaw::default(), counter),
         "selftest" => run_selftest(&mut out),
         "calibrate" => calibrate(&mut out, &mut dcb, &mut dwt),

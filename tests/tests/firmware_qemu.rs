@@ -1,0 +1,301 @@
+//! The QEMU firmware as a test: builds `firmware/` for thumbv7em-none-eabihf, boots the `qemu`
+//! image on `qemu-system-arm -M mps2-an386 -icount shift=0` under `timeout`, and judges it by
+//! its exit status (semihosting `debug::exit`: 0 on success, 1 on failure or panic). The link
+//! test talks to the firmware's UART0 over QEMU's stdio (no network).
+//!
+//! Skipped (with a message) when `qemu-system-arm` is not installed.
+
+use mpc_core::link::{
+    cobs_encode, crc32, encode, serialize, Decoder, FaultCode, FrameError, Measurement, Message,
+    Vector, MAX_ENCODED, MAX_FRAME,
+};
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::{mpsc, OnceLock};
+use std::time::Duration;
+
+fn firmware_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../firmware")
+}
+
+fn have_qemu() -> bool {
+    Command::new("qemu-system-arm")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+/// Builds both firmware binaries once per test process and returns the QEMU image.
+fn qemu_image() -> &'static Path {
+    static IMAGE: OnceLock<PathBuf> = OnceLock::new();
+    IMAGE.get_or_init(|| {
+        let dir = firmware_dir();
+        // Cargo reads .cargo/config.toml (target, rustflags, linker script) from the current
+        // directory, so the build must run inside firmware/ with its own target directory.
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let status = Command::new(cargo)
+            .args(["build", "--release", "--locked"])
+            .current_dir(&dir)
+            .env("CARGO_TARGET_DIR", dir.join("target"))
+            .status()
+            .expect("run cargo in firmware/");
+        assert!(status.success(), "firmware build failed");
+        dir.join("target/thumbv7em-none-eabihf/release/qemu")
+    })
+}
+
+fn qemu_args(mode: &str) -> Vec<String> {
+    [
+        "-M",
+        "mps2-an386",
+        "-cpu",
+        "cortex-m4",
+        "-icount",
+        "shift=0",
+        "-display",
+        "none",
+        "-monitor",
+        "none",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([
+        "-semihosting-config".into(),
+        format!("enable=on,target=native,arg={mode}"),
+        "-kernel".into(),
+        qemu_image().display().to_string(),
+    ])
+    .collect()
+}
+
+/// Runs the image in `mode` to completion (at most 60 s) with the serial port unconnected.
+fn run_mode(mode: &str) -> Output {
+    Command::new("timeout")
+        .args(["60", "qemu-system-arm"])
+        .args(qemu_args(mode))
+        .args(["-serial", "null"])
+        .stdin(Stdio::null())
+        .output()
+        .expect("run qemu-system-arm under timeout")
+}
+
+macro_rules! require_qemu {
+    () => {
+        if !have_qemu() {
+            eprintln!("skipped: qemu-system-arm not installed");
+            return;
+        }
+    };
+}
+
+#[test]
+fn selftest_calibration_and_bench_pass_under_qemu() {
+    require_qemu!();
+    let out = run_mode("all");
+    let text = String::from_utf8_lossy(&out.stdout);
+    println!("{text}");
+    assert_eq!(out.status.code(), Some(0), "qemu run failed:\n{text}");
+    assert!(text.contains("qemu all: ok"));
+    // SPEC 4: one SysTick tick per 40 instructions under -icount shift=0, DWT does not count.
+    // The reading may straddle one tick boundary, so 5000 ± 1.
+    let ticks: u32 = text
+        .split("200000 instructions -> ")
+        .nth(1)
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no calibration line in\n{text}"));
+    assert!(ticks.abs_diff(5000) <= 1, "{ticks} ticks");
+    assert!(text.contains("DWT CYCCNT advanced by 0"), "{text}");
+    assert!(text.contains("selftest link: 18 checks passed"), "{text}");
+    let benches: Vec<&str> = text.lines().filter(|l| l.starts_with("bench ")).collect();
+    assert!(benches.len() >= 3, "{text}");
+    assert!(benches.iter().all(|l| l.contains(" instructions ")));
+}
+
+#[test]
+fn instruction_counts_repeat_exactly() {
+    require_qemu!();
+    let a = run_mode("bench");
+    let b = run_mode("bench");
+    assert_eq!(a.status.code(), Some(0));
+    assert_eq!(
+        String::from_utf8_lossy(&a.stdout),
+        String::from_utf8_lossy(&b.stdout)
+    );
+}
+
+#[test]
+fn a_panic_fails_the_run() {
+    require_qemu!();
+    let out = run_mode("panic");
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("panic requested"));
+}
+
+/// The firmware in `link-probe` mode behind QEMU's stdio serial port.
+struct Link {
+    child: std::process::Child,
+    stdin: std::process::ChildStdin,
+    rx: mpsc::Receiver<u8>,
+    decoder: Decoder,
+}
+
+impl Link {
+    fn start() -> Self {
+        // Spawned directly (not under `timeout`) so that Drop's kill reaches QEMU itself; every
+        // wait below is bounded.
+        let mut child = Command::new("qemu-system-arm")
+            .args(qemu_args("link-probe"))
+            .args(["-serial", "stdio"])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("start qemu-system-arm");
+        let stdin = child.stdin.take().expect("piped stdin");
+        let mut stdout = child.stdout.take().expect("piped stdout");
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 256];
+            while let Ok(n) = stdout.read(&mut buf) {
+                if n == 0 || buf[..n].iter().any(|&b| tx.send(b).is_err()) {
+                    break;
+                }
+            }
+        });
+        Self {
+            child,
+            stdin,
+            rx,
+            decoder: Decoder::new(),
+        }
+    }
+
+    fn send(&mut self, bytes: &[u8]) {
+        self.stdin.write_all(bytes).expect("write to qemu serial");
+        self.stdin.flush().expect("flush qemu serial");
+    }
+
+    fn send_msg(&mut self, msg: &Message) {
+        let mut buf = [0u8; MAX_ENCODED];
+        let n = encode(msg, &mut buf).expect("encode");
+        self.send(&buf[..n]);
+    }
+
+    /// The next frame from the board within `wait`, or `None`.
+    fn recv(&mut self, wait: Duration) -> Option<Result<Message, FrameError>> {
+        let deadline = std::time::Instant::now() + wait;
+        loop {
+            let left = deadline.checked_duration_since(std::time::Instant::now())?;
+            let b = self.rx.recv_timeout(left).ok()?;
+            if let Some(r) = self.decoder.push(b) {
+                return Some(r);
+            }
+        }
+    }
+}
+
+impl Drop for Link {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn measurement(seq: u32, state0: f32) -> Message {
+    let mut state = [0.0f32; 12];
+    state[0] = state0;
+    state[2] = 1.0;
+    Message::Measurement(Measurement {
+        seq,
+        stamp_ns: Some(u64::from(seq) * 50_000_000),
+        state: Vector::from_slice(&state).unwrap(),
+        reference: Vector::from_slice(&[0.25, 0.0, 1.0, 0.0, 0.0, 0.0]).unwrap(),
+    })
+}
+
+/// A frame of `msg` with its raw bytes edited and the CRC recomputed.
+fn edited(msg: &Message, edit: impl FnOnce(&mut Vec<u8>)) -> Vec<u8> {
+    let mut raw = [0u8; MAX_FRAME];
+    let n = serialize(msg, &mut raw);
+    let mut content = raw[..n - 4].to_vec();
+    edit(&mut content);
+    content.extend_from_slice(&crc32(&content).to_le_bytes());
+    let mut out = vec![0u8; content.len() + content.len() / 254 + 2];
+    let k = cobs_encode(&content, &mut out).unwrap();
+    out.truncate(k);
+    out.push(0);
+    out
+}
+
+const REPLY: Duration = Duration::from_secs(10);
+
+#[test]
+fn bad_frames_over_the_uart_are_counted_and_ignored() {
+    require_qemu!();
+    let mut link = Link::start();
+    let hello = link.recv(Duration::from_secs(30));
+    assert!(
+        matches!(hello, Some(Ok(Message::Hello(h))) if h.n_state == 12 && h.n_input == 4),
+        "{hello:?}"
+    );
+
+    link.send_msg(&measurement(1, 0.5));
+    let Some(Ok(Message::Command(c))) = link.recv(REPLY) else {
+        panic!("no command for a good measurement")
+    };
+    // The probe law (a test double, not a controller) answers input[i] = state[i] + ref[i].
+    assert_eq!((c.seq, c.input.as_slice()), (1, &[0.75, 0.0, 2.0, 0.0][..]));
+
+    let mut good = [0u8; MAX_ENCODED];
+    let n = encode(&measurement(2, 9.0), &mut good).unwrap();
+    let mut corrupted = good[..n].to_vec();
+    // Flip one bit, never into a 0x00 (which would split the frame into two bad ones).
+    corrupted[n / 2] ^= if corrupted[n / 2] == 0x40 { 0x20 } else { 0x40 };
+    link.send(&corrupted);
+    link.send(&good[..n / 3]);
+    link.send(&[0]);
+    link.send(&[0x77; 3 * MAX_ENCODED]);
+    link.send(&[0]);
+    link.send(&edited(&measurement(3, 9.0), |raw| raw[0] = 2));
+    link.send(&edited(&measurement(4, 9.0), |raw| raw[1] = 0x55));
+    link.send(&edited(&measurement(5, 9.0), |raw| {
+        raw.truncate(raw.len() - 4)
+    }));
+    let Message::Measurement(mut m) = measurement(6, 9.0) else {
+        unreachable!()
+    };
+    m.reference = Vector::from_slice(&[f32::NAN, 0.0, 1.0, 0.0, 0.0, 0.0]).unwrap();
+    link.send_msg(&Message::Measurement(m));
+    let fault = link.recv(REPLY);
+    assert!(
+        matches!(fault, Some(Ok(Message::Fault(f))) if f.code == FaultCode::NonFiniteMeasurement && f.seq == 6),
+        "{fault:?}"
+    );
+
+    link.send_msg(&Message::StatsRequest);
+    let Some(Ok(Message::Stats(s))) = link.recv(REPLY) else {
+        panic!("no stats")
+    };
+    let c = s.counters;
+    // Hello from us was not sent; good frames: measurement 1 and the stats request.
+    assert_eq!(c.frames_ok, 2, "{c:?}");
+    assert_eq!(c.non_finite, 1, "{c:?}");
+    assert_eq!(c.oversized, 1, "{c:?}");
+    assert_eq!(
+        (c.wrong_version, c.unknown_type, c.wrong_length),
+        (1, 1, 1),
+        "{c:?}"
+    );
+    // The corrupted frame fails its CRC; the one-third frame fails COBS or CRC.
+    assert_eq!(c.bad_crc + c.truncated, 2, "{c:?}");
+    assert_eq!((s.commands, s.faults), (1, 1));
+
+    // Still running, and nothing bad reached the law.
+    link.send_msg(&measurement(7, -0.25));
+    let Some(Ok(Message::Command(c))) = link.recv(REPLY) else {
+        panic!("no command after the bad frames")
+    };
+    assert_eq!((c.seq, c.input.as_slice()), (7, &[0.0, 0.0, 2.0, 0.0][..]));
+    assert_eq!(link.decoder.counters().dropped(), 0);
+}
