@@ -166,6 +166,16 @@ impl<'a, R: Real> ControllerData<'a, R> {
         })
     }
 
+    /// Adds H⁻¹ of the scaled Hessian (n × n, computed offline), which enables the exact
+    /// active-set finish (`Settings::polish_rounds`); without it the finish is skipped.
+    ///
+    /// # Errors
+    /// [`SetupError`] for a wrong length or a non-finite entry.
+    pub fn with_hessian_inverse(mut self, inverse: &'a [R]) -> Result<Self, SetupError> {
+        self.qp = self.qp.with_inverse(inverse)?;
+        Ok(self)
+    }
+
     /// Plant states NX.
     pub fn nx(&self) -> usize {
         self.nx
@@ -334,7 +344,7 @@ pub const fn state_len(nx: usize, nu: usize, n: usize) -> usize {
 
 /// Scalars a [`Workspace`] needs for NX states, NY outputs and n decision variables.
 pub const fn workspace_len(nx: usize, ny: usize, n: usize) -> usize {
-    3 * n + nx + ny + n * n + 2 * n
+    3 * n + nx + ny + n * n + 4 * n
 }
 
 impl<R, B> ControllerState<R, B> {
@@ -411,7 +421,7 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> ControllerState<R, B> {
 /// Scratch vectors of one step, generic over storage as [`ControllerState`].
 ///
 /// # Memory
-/// `n² + 5n + NX + NY` scalars (see [`workspace_len`]).
+/// `n² + 7n + NX + NY` scalars (see [`workspace_len`]).
 pub struct Workspace<R, B> {
     buffer: B,
     scalar: PhantomData<R>,
@@ -534,7 +544,9 @@ impl<'a, R: Real> Controller<'a, R> {
         let mut polish_rounds = 0;
         if self.settings.polish_rounds > 0 {
             let (factor, rest) = polish.split_at_mut(n * n);
-            let (candidate, gradient) = rest.split_at_mut(n);
+            let (unconstrained, rest) = rest.split_at_mut(n);
+            let (candidate, rest) = rest.split_at_mut(n);
+            let (multipliers, start) = rest.split_at_mut(n);
             let p = fgm::polish(
                 &d.qp,
                 f,
@@ -543,8 +555,10 @@ impl<'a, R: Real> Controller<'a, R> {
                 solution,
                 &mut PolishWork {
                     factor,
+                    unconstrained,
                     candidate,
-                    gradient,
+                    multipliers,
+                    start,
                 },
                 self.settings.polish_rounds,
             );

@@ -31,6 +31,7 @@ pub const POLISH_MAX_VARIABLES: usize = 64;
 pub struct BoxQp<'a, R> {
     n: usize,
     hessian: &'a [R],
+    inverse: &'a [R],
     inv_lipschitz: R,
     momentum: R,
 }
@@ -80,9 +81,30 @@ impl<'a, R: Real> BoxQp<'a, R> {
         Ok(Self {
             n,
             hessian,
+            inverse: &[],
             inv_lipschitz,
             momentum,
         })
+    }
+
+    /// Adds H⁻¹ (n × n, row-major, computed offline), which the exact finish ([`polish`]) needs.
+    ///
+    /// # Errors
+    /// [`SetupError`] when `inverse.len() != n²` or an entry is not finite.
+    pub fn with_inverse(mut self, inverse: &'a [R]) -> Result<Self, SetupError> {
+        if inverse.len() != self.n * self.n {
+            return Err(SetupError::Dimension("hessian_inverse must be n×n"));
+        }
+        if !crate::real::all_finite(inverse) {
+            return Err(SetupError::Value("hessian_inverse has a non-finite entry"));
+        }
+        self.inverse = inverse;
+        Ok(self)
+    }
+
+    /// H⁻¹ if given (empty otherwise).
+    pub fn inverse(&self) -> &'a [R] {
+        self.inverse
     }
 
     /// Number of decision variables.
@@ -293,28 +315,32 @@ pub enum PolishOutcome {
     Optimal,
     /// The round budget ran out; the point is feasible and no worse than the FGM's.
     RoundLimit,
-    /// A reduced system was not numerically positive definite, or the problem is larger than
-    /// [`POLISH_MAX_VARIABLES`]; the FGM point is kept.
+    /// No H⁻¹ was given, the problem is larger than [`POLISH_MAX_VARIABLES`], or a reduced
+    /// system was not numerically positive definite; the FGM point is kept.
     Skipped,
 }
 
 /// Work space of [`polish`].
 ///
 /// # Memory
-/// `n² + 2n` scalars, borrowed.
+/// `n² + 4n` scalars, borrowed.
 pub struct PolishWork<'a, R> {
-    /// Cholesky factor of the reduced Hessian (`n²`).
+    /// Cholesky factor of the active block of H⁻¹ (up to `n²`).
     pub factor: &'a mut [R],
+    /// Unconstrained minimiser −H⁻¹ f (`n`).
+    pub unconstrained: &'a mut [R],
     /// Candidate point on the current face (`n`).
     pub candidate: &'a mut [R],
-    /// Gradient / right-hand side (`n`).
-    pub gradient: &'a mut [R],
+    /// Multipliers of the active bounds, = the gradient there (`n`).
+    pub multipliers: &'a mut [R],
+    /// The FGM point the finish started from (`n`).
+    pub start: &'a mut [R],
 }
 
 impl<R> PolishWork<'_, R> {
     /// Scalars needed for `n` variables.
     pub const fn len(n: usize) -> usize {
-        n * n + 2 * n
+        n * n + 4 * n
     }
 }
 
@@ -329,13 +355,16 @@ pub struct PolishStats {
 
 /// Finishes an FGM point `z` (feasible) with a primal active-set method.
 ///
-/// The bounds at which `z` sits with the gradient pointing outwards are taken as active; the QP
-/// restricted to the remaining variables is solved exactly (Cholesky). A candidate outside the box
-/// is approached as far as feasibility allows and the blocking bound is added; at a feasible
-/// candidate, a bound whose multiplier has the wrong sign is released. Each round lowers the
-/// cost (or keeps it), and `z` stays feasible throughout, so the result is never worse than the
-/// FGM's. With few FGM iterations the identified set is usually already right and one round
-/// gives the exact optimum.
+/// The bounds that one more projected gradient step would clamp `z` to are taken as active and
+/// `z` snaps to them. On a face (active set A held at its bounds b) the minimiser is
+/// `z = z_u + H⁻¹[:, A] ν` with `z_u = −H⁻¹ f` and `H⁻¹[A, A] ν = b − z_u[A]`, and ν is the
+/// gradient on A, i.e. the bounds' multipliers: only a |A| × |A| system is factorised per round,
+/// using the H⁻¹ precomputed offline. A candidate outside the box is approached as far as
+/// feasibility allows and the blocking bound is added; at a feasible candidate, a bound whose
+/// multiplier has the wrong sign is released. `z` stays feasible and every round lowers the
+/// cost; `Optimal` means the KKT conditions hold (the exact optimum), and a finish that runs out
+/// of rounds falls back to the FGM point if that was better, so the result is never worse than
+/// the FGM's.
 pub fn polish<R: Real>(
     qp: &BoxQp<'_, R>,
     f: &[R],
@@ -346,33 +375,54 @@ pub fn polish<R: Real>(
     max_rounds: u32,
 ) -> PolishStats {
     let n = qp.n;
-    let skipped = PolishStats {
+    let skipped = |rounds| PolishStats {
         outcome: PolishOutcome::Skipped,
-        rounds: 0,
+        rounds,
     };
     if n > POLISH_MAX_VARIABLES
+        || qp.inverse.len() != n * n
         || f.len() != n
         || lb.len() != n
         || ub.len() != n
         || z.len() != n
         || work.factor.len() < n * n
+        || work.unconstrained.len() < n
         || work.candidate.len() < n
-        || work.gradient.len() < n
+        || work.multipliers.len() < n
+        || work.start.len() < n
     {
-        return skipped;
+        return skipped(0);
     }
-    let h = qp.hessian;
-    let g = &mut work.gradient[..n];
+    let (h, inv) = (qp.hessian, qp.inverse);
+    let zu = &mut work.unconstrained[..n];
+    // The gradient at z picks the initial active set; z_u = −H⁻¹ f serves every face.
+    let g = &mut work.candidate[..n];
     gradient_dyn(h, f, z, g, n);
     let mut fixed: u64 = 0;
     let mut at_upper: u64 = 0;
+    // A bound is taken as active when one more projected gradient step would clamp the
+    // variable there (the FGM's own identification of the active set); the variable snaps to it.
+    let step = qp.inv_lipschitz;
+    let start = &mut work.start[..n];
+    start.copy_from_slice(z);
     for i in 0..n {
-        if z[i] <= lb[i] && g[i] > R::ZERO {
+        let trial = z[i] - step * g[i];
+        if trial <= lb[i] && g[i] > R::ZERO {
             fixed |= 1 << i;
-        } else if z[i] >= ub[i] && g[i] < R::ZERO {
+            z[i] = lb[i];
+        } else if trial >= ub[i] && g[i] < R::ZERO {
             fixed |= 1 << i;
             at_upper |= 1 << i;
+            z[i] = ub[i];
         }
+    }
+    for i in 0..n {
+        let row = &inv[i * n..(i + 1) * n];
+        let mut acc = R::ZERO;
+        for j in 0..n {
+            acc -= row[j] * f[j];
+        }
+        zu[i] = acc;
     }
     // Multipliers are gradients of magnitude ~ Lh·|z| + |f|; the tolerance is a few hundred ulps
     // of that scale so round-off never releases a bound that is truly active.
@@ -388,19 +438,18 @@ pub fn polish<R: Real>(
     while rounds < max_rounds {
         rounds += 1;
         if !solve_face(
-            h,
-            f,
-            z,
+            inv,
+            zu,
+            lb,
+            ub,
             fixed,
+            at_upper,
             n,
             work.factor,
             work.candidate,
-            work.gradient,
+            work.multipliers,
         ) {
-            return PolishStats {
-                outcome: PolishOutcome::Skipped,
-                rounds,
-            };
+            return skipped(rounds);
         }
         let candidate = &work.candidate[..n];
         let mut alpha = R::ONE;
@@ -425,9 +474,11 @@ pub fn polish<R: Real>(
             }
         }
         for i in 0..n {
-            if fixed & (1 << i) == 0 {
-                z[i] = (z[i] + alpha * (candidate[i] - z[i])).clamp_to(lb[i], ub[i]);
-            }
+            z[i] = if fixed & (1 << i) != 0 {
+                candidate[i]
+            } else {
+                (z[i] + alpha * (candidate[i] - z[i])).clamp_to(lb[i], ub[i])
+            };
         }
         if let Some((i, upper)) = blocking {
             z[i] = if upper { ub[i] } else { lb[i] };
@@ -439,20 +490,13 @@ pub fn polish<R: Real>(
             }
             continue;
         }
-        let g = &mut work.gradient[..n];
-        gradient_dyn(h, f, z, g, n);
+        // Full step: z is the face's minimiser and ν its multipliers.
         let mut worst: Option<usize> = None;
         let mut worst_violation = tolerance;
-        for i in 0..n {
-            if fixed & (1 << i) == 0 {
-                continue;
-            }
-            // At a lower bound the gradient must point up (g ≥ 0), at an upper bound down.
-            let violation = if at_upper & (1 << i) != 0 {
-                g[i]
-            } else {
-                -g[i]
-            };
+        for (slot, i) in (0..n).filter(|i| fixed & (1 << i) != 0).enumerate() {
+            let nu = work.multipliers[slot];
+            // At a lower bound the gradient must point up (ν ≥ 0), at an upper bound down.
+            let violation = if at_upper & (1 << i) != 0 { nu } else { -nu };
             if violation > worst_violation {
                 worst_violation = violation;
                 worst = Some(i);
@@ -471,83 +515,104 @@ pub fn polish<R: Real>(
             }
         }
     }
+    // Snapping to the identified bounds may have cost more than the rounds recovered: keep the
+    // better of the finish and the FGM point.
+    if qp.cost(z, f) > qp.cost(&work.start[..n], f) {
+        z.copy_from_slice(&work.start[..n]);
+    }
     PolishStats {
         outcome: PolishOutcome::RoundLimit,
         rounds,
     }
 }
 
-/// Minimises the QP over the free variables with the fixed ones held at their current values:
-/// `H_FF x_F = −(f_F + H_FA z_A)`, by Cholesky. Writes the full point (fixed entries copied) to
-/// `candidate`. Returns `false` when the reduced Hessian is not numerically positive definite.
+/// The minimiser on the face where the `fixed` variables sit at their bounds (upper where
+/// `at_upper`): `candidate = z_u + H⁻¹[:, A] ν` with `H⁻¹[A, A] ν = b − z_u[A]` (Cholesky of the
+/// k × k block, k = |A|). Writes ν (in the order of A) to `multipliers`. Returns `false` when the
+/// block is not numerically positive definite.
 #[allow(clippy::too_many_arguments)] // the reduced system's operands
 fn solve_face<R: Real>(
-    h: &[R],
-    f: &[R],
-    z: &[R],
+    inv: &[R],
+    zu: &[R],
+    lb: &[R],
+    ub: &[R],
     fixed: u64,
+    at_upper: u64,
     n: usize,
     factor: &mut [R],
     candidate: &mut [R],
-    rhs: &mut [R],
+    multipliers: &mut [R],
 ) -> bool {
-    // Gather the free indices into the front of `candidate`'s index space: `map[k]` = variable.
-    let mut map = [0usize; POLISH_MAX_VARIABLES];
-    let mut m = 0;
-    for (i, slot) in (0..n).filter(|i| fixed & (1 << i) == 0).zip(0..) {
-        map[slot] = i;
-        m += 1;
-    }
-    candidate[..n].copy_from_slice(&z[..n]);
-    if m == 0 {
-        return true;
-    }
-    for a in 0..m {
-        let i = map[a];
-        let mut r = -f[i];
-        for j in 0..n {
-            if fixed & (1 << j) != 0 {
-                r -= h[i * n + j] * z[j];
-            }
-        }
-        rhs[a] = r;
-        for b in 0..=a {
-            factor[a * m + b] = h[i * n + map[b]];
+    let mut active = [0u8; POLISH_MAX_VARIABLES];
+    let mut k = 0;
+    for i in 0..n {
+        if fixed & (1 << i) != 0 {
+            active[k] = i as u8;
+            k += 1;
         }
     }
-    // In-place lower Cholesky, then forward and back substitution.
-    for a in 0..m {
+    let active = &active[..k];
+    let nu = &mut multipliers[..k];
+    for (a, &i) in active.iter().enumerate() {
+        let i = usize::from(i);
+        let bound = if at_upper & (1 << i) != 0 {
+            ub[i]
+        } else {
+            lb[i]
+        };
+        nu[a] = bound - zu[i];
+        for (b, &j) in active[..=a].iter().enumerate() {
+            factor[a * k + b] = inv[i * n + usize::from(j)];
+        }
+    }
+    // In-place lower Cholesky of H⁻¹[A, A], then forward and back substitution for ν.
+    for a in 0..k {
         for b in 0..=a {
-            let mut s = factor[a * m + b];
-            for k in 0..b {
-                s -= factor[a * m + k] * factor[b * m + k];
+            let mut s = factor[a * k + b];
+            for c in 0..b {
+                s -= factor[a * k + c] * factor[b * k + c];
             }
             if a == b {
-                if !s.is_finite() || s <= R::EPSILON * h[map[a] * n + map[a]].abs() {
+                let i = usize::from(active[a]);
+                if !s.is_finite() || s <= R::EPSILON * inv[i * n + i].abs() {
                     return false;
                 }
-                factor[a * m + a] = s.sqrt();
+                factor[a * k + a] = s.sqrt();
             } else {
-                factor[a * m + b] = s / factor[b * m + b];
+                factor[a * k + b] = s / factor[b * k + b];
             }
         }
     }
-    for a in 0..m {
-        let mut s = rhs[a];
-        for k in 0..a {
-            s -= factor[a * m + k] * rhs[k];
+    for a in 0..k {
+        let mut s = nu[a];
+        for c in 0..a {
+            s -= factor[a * k + c] * nu[c];
         }
-        rhs[a] = s / factor[a * m + a];
+        nu[a] = s / factor[a * k + a];
     }
-    for a in (0..m).rev() {
-        let mut s = rhs[a];
-        for k in a + 1..m {
-            s -= factor[k * m + a] * rhs[k];
+    for a in (0..k).rev() {
+        let mut s = nu[a];
+        for c in a + 1..k {
+            s -= factor[c * k + a] * nu[c];
         }
-        rhs[a] = s / factor[a * m + a];
+        nu[a] = s / factor[a * k + a];
     }
-    for a in 0..m {
-        candidate[map[a]] = rhs[a];
+    for i in 0..n {
+        let row = &inv[i * n..(i + 1) * n];
+        let mut acc = zu[i];
+        for (a, &j) in active.iter().enumerate() {
+            acc += row[usize::from(j)] * nu[a];
+        }
+        candidate[i] = acc;
+    }
+    // On the face the active entries are exactly their bounds (not round-off away from them).
+    for &i in active {
+        let i = usize::from(i);
+        candidate[i] = if at_upper & (1 << i) != 0 {
+            ub[i]
+        } else {
+            lb[i]
+        };
     }
     true
 }

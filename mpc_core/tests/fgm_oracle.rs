@@ -67,7 +67,18 @@ fn run(q: &RandomQp, iterations: u32, polish: u32) -> (DVector<f64>, Option<Poli
     let n = q.f.len();
     let (step, c) = constants(&q.h);
     let h: Vec<f64> = q.h.transpose().as_slice().to_vec(); // row-major (symmetric anyway)
-    let qp = BoxQp::new(n, &h, step, c).unwrap();
+    let inv: Vec<f64> =
+        q.h.clone()
+            .cholesky()
+            .unwrap()
+            .inverse()
+            .transpose()
+            .as_slice()
+            .to_vec();
+    let qp = BoxQp::new(n, &h, step, c)
+        .unwrap()
+        .with_inverse(&inv)
+        .unwrap();
     let (mut z, mut w, mut g) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let settings = FgmSettings {
         max_iterations: iterations,
@@ -89,7 +100,9 @@ fn run(q: &RandomQp, iterations: u32, polish: u32) -> (DVector<f64>, Option<Poli
     if polish > 0 {
         let mut buf = vec![0.0; PolishWork::<f64>::len(n)];
         let (factor, rest) = buf.split_at_mut(n * n);
-        let (candidate, gradient) = rest.split_at_mut(n);
+        let (unconstrained, rest) = rest.split_at_mut(n);
+        let (candidate, rest) = rest.split_at_mut(n);
+        let (multipliers, start) = rest.split_at_mut(n);
         let stats = fgm::polish(
             &qp,
             q.f.as_slice(),
@@ -98,8 +111,10 @@ fn run(q: &RandomQp, iterations: u32, polish: u32) -> (DVector<f64>, Option<Poli
             &mut z,
             &mut PolishWork {
                 factor,
+                unconstrained,
                 candidate,
-                gradient,
+                multipliers,
+                start,
             },
             polish,
         );

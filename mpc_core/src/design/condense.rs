@@ -248,6 +248,18 @@ impl Design {
         self.hessian.nrows()
     }
 
+    /// (D H_U D)⁻¹, in f64 from a Cholesky factorisation (the Hessian is positive definite).
+    pub fn hessian_inverse(&self) -> DMatrix<f64> {
+        let mut inv = self
+            .hessian
+            .clone()
+            .cholesky()
+            .map(|c| c.inverse())
+            .unwrap_or_else(|| DMatrix::zeros(self.n(), self.n()));
+        symmetrise(&mut inv);
+        inv
+    }
+
     /// κ = Lh/μ of the scaled Hessian.
     pub fn condition_number(&self) -> f64 {
         self.lipschitz / self.convexity
@@ -353,6 +365,7 @@ impl Design {
             ny,
             nc: p.control_horizon,
             hessian: row_major(&self.hessian, false),
+            hessian_inverse: row_major(&self.hessian_inverse(), false),
             inv_lipschitz,
             momentum: R::from_f64(self.momentum),
             state_gain: row_major(&self.state_gain_u, true),
@@ -388,6 +401,8 @@ pub struct ControllerBuffers<R> {
     pub ny: usize,
     pub nc: usize,
     pub hessian: Vec<R>,
+    /// H⁻¹ of the scaled Hessian, for the exact finish (empty: finish unavailable).
+    pub hessian_inverse: Vec<R>,
     pub inv_lipschitz: R,
     pub momentum: R,
     pub state_gain: Vec<R>,
@@ -427,11 +442,19 @@ impl<R: Real> ControllerBuffers<R> {
             reference_min: &self.reference_min,
             reference_max: &self.reference_max,
         })
+        .and_then(|d| {
+            if self.hessian_inverse.is_empty() {
+                Ok(d)
+            } else {
+                d.with_hessian_inverse(&self.hessian_inverse)
+            }
+        })
     }
 
     /// Scalars of constant data (what goes to flash).
     pub fn constant_len(&self) -> usize {
         self.hessian.len()
+            + self.hessian_inverse.len()
             + 2
             + self.state_gain.len()
             + self.error_gain.len()
