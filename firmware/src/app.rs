@@ -49,6 +49,12 @@ pub trait ControlLaw {
     /// Computes `input` (length `n_input`) from `state` (length `n_state`) and `reference`
     /// (length `n_reference`). Returns `None` if the law cannot run (no controller built in).
     fn step(&mut self, state: &[f32], reference: &[f32], input: &mut [f32]) -> Option<StepSummary>;
+
+    /// Cost of the last step's solution, computed after the step so that it is not timed;
+    /// `None` to report the summary's `cost`.
+    fn cost(&self) -> Option<f32> {
+        None
+    }
 }
 
 /// The law of a firmware built without controller data: every Measurement is answered with a
@@ -219,6 +225,7 @@ impl<L: ControlLaw, K: Counter> App<L, K> {
                 detail: 0,
             });
         };
+        let cost = self.law.cost().unwrap_or(summary.cost);
         let input = Vector::from_slice(&input[..n_input]).unwrap_or_default();
         self.last_input = input;
         Message::Command(Command {
@@ -227,7 +234,7 @@ impl<L: ControlLaw, K: Counter> App<L, K> {
             iterations: summary.iterations,
             count_kind: K::KIND,
             count,
-            cost: summary.cost,
+            cost,
             input,
         })
     }

@@ -122,3 +122,106 @@ pub fn link_benches<K: Counter>(counter: &K, out: &mut impl Write) -> core::fmt:
     black_box(frames);
     report::<K>(out, "decode_measurement_16x8", m)
 }
+
+/// Iteration counts benchmarked for the quadrotor step (Table I's 5, 10, 30, 60 and between).
+pub const QUADROTOR_ITERATIONS: [u32; 8] = [5, 10, 15, 20, 25, 30, 40, 60];
+
+/// The paper's k = 0 scenario (SPEC 3.1): initial state, hover reference.
+pub const PAPER_STATE: [f32; 12] = [0.1, 0.0, -0.2, 0.0, 1.2, 0.0, 0.1, 0.0, -0.1, 0.0, 0.2, 0.0];
+/// Hover reference at (0, 0, 1) with zero angles.
+pub const PAPER_REFERENCE: [f32; 6] = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+
+/// One quadrotor control step (measurement → input, the whole `ControlLaw::step`: y = C x,
+/// linear term, cold start, plain FGM with Jacobi scaling) at the paper's k = 0 scenario, for
+/// each of [`QUADROTOR_ITERATIONS`]. Each timed call starts from the same cold state; the reset
+/// is timed separately and subtracted.
+pub fn quadrotor_benches<K: Counter>(counter: &K, out: &mut impl Write) -> core::fmt::Result {
+    for iterations in QUADROTOR_ITERATIONS {
+        quadrotor_bench(counter, out, iterations)?;
+    }
+    Ok(())
+}
+
+/// One iteration count; kept out of line so that the loop above does not give each unrolled
+/// pass its own copy of the controller on the stack.
+#[inline(never)]
+fn quadrotor_bench<K: Counter>(
+    counter: &K,
+    out: &mut impl Write,
+    iterations: u32,
+) -> core::fmt::Result {
+    use crate::app::ControlLaw;
+    use crate::control::QuadrotorMpc;
+    use mpc_core::controller::Settings;
+
+    const REPS: u32 = 10;
+    let Ok(mut mpc) = QuadrotorMpc::new(Settings::plain(iterations)) else {
+        return writeln!(out, "bench quadrotor: controller data rejected");
+    };
+    let mut input = [0f32; 4];
+    let mut summary = None;
+    let with_step = measure(counter, REPS, || {
+        mpc.reset();
+        summary = mpc.step(
+            black_box(&PAPER_STATE),
+            black_box(&PAPER_REFERENCE),
+            &mut input,
+        );
+    });
+    let reset_only = measure(counter, REPS, || {
+        mpc.reset();
+        black_box(&mpc);
+    });
+    let m = Measured {
+        reps: REPS,
+        total: with_step.total.saturating_sub(reset_only.total),
+    };
+    let mut name = heapless_name::<24>();
+    let _ = write!(name, "quadrotor_step_it{iterations}");
+    report::<K>(out, name.as_str(), m)?;
+    if let Some(s) = summary {
+        writeln!(
+            out,
+            "  status={} iterations={} objective={:.6} u=[{:.6}, {:.6}, {:.6}, {:.6}]",
+            s.status,
+            s.iterations,
+            mpc.objective(),
+            input[0],
+            input[1],
+            input[2],
+            input[3]
+        )?;
+    }
+    Ok(())
+}
+
+/// A small fixed-capacity string for benchmark names (no heap).
+struct NameBuf<const N: usize> {
+    buf: [u8; N],
+    len: usize,
+}
+
+fn heapless_name<const N: usize>() -> NameBuf<N> {
+    NameBuf {
+        buf: [0; N],
+        len: 0,
+    }
+}
+
+impl<const N: usize> NameBuf<N> {
+    fn as_str(&self) -> &str {
+        core::str::from_utf8(&self.buf[..self.len]).unwrap_or("?")
+    }
+}
+
+impl<const N: usize> Write for NameBuf<N> {
+    fn write_str(&mut self, s: &str) -> core::fmt::Result {
+        let dst = self
+            .buf
+            .get_mut(self.len..self.len + s.len())
+            .ok_or(core::fmt::Error)?;
+        dst.copy_from_slice(s.as_bytes());
+        self.len += s.len();
+        Ok(())
+    }
+}

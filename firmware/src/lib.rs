@@ -8,5 +8,7 @@
 
 pub mod app;
 pub mod bench;
+pub mod control;
 pub mod counter;
+pub mod generated;
 pub mod selftest;

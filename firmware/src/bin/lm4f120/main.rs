@@ -8,7 +8,8 @@ mod board;
 
 use board::Board;
 use cortex_m_rt::entry;
-use fgmpc_firmware::app::{App, NotConfigured};
+use fgmpc_firmware::app::{App, ControlLaw, NotConfigured};
+use fgmpc_firmware::control::{quadrotor_settings, QuadrotorMpc};
 use fgmpc_firmware::counter::Counter;
 use mpc_core::link::{Endpoint, Fault, FaultCode, Message};
 
@@ -25,14 +26,25 @@ fn main() -> ! {
     if cfg!(feature = "board-bench") {
         let mut out = board::UartText(&mut b.uart);
         loop {
-            // Each pass takes well under a watchdog period.
+            // Each bench group takes well under a watchdog period (60 iterations ≈ 1 ms).
             let _ = fgmpc_firmware::bench::link_benches(&board::DwtCycles, &mut out);
+            b.watchdog.feed();
+            let _ = fgmpc_firmware::bench::quadrotor_benches(&board::DwtCycles, &mut out);
             b.watchdog.feed();
             b.led.toggle();
         }
     }
 
-    let mut app = App::new(Endpoint::Lm4f120, NotConfigured, board::DwtCycles);
+    match QuadrotorMpc::new(quadrotor_settings()) {
+        Ok(mpc) => serve(b, mpc),
+        // Unreachable with consistent generated data; the board still answers on the link.
+        Err(_) => serve(b, NotConfigured),
+    }
+}
+
+/// Serves the link forever: feeds the watchdog, blinks the heartbeat, answers frames.
+fn serve<L: ControlLaw>(mut b: Board, law: L) -> ! {
+    let mut app = App::new(Endpoint::Lm4f120, law, board::DwtCycles);
     let uart = &mut b.uart;
     let hello = app.hello();
     app.send(&hello, &mut |bytes: &[u8]| Board::write_all(uart, bytes));

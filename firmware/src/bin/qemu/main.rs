@@ -2,7 +2,7 @@
 //!
 //! The mode is the semihosting command line (`-semihosting-config enable=on,target=native,
 //! arg=MODE`): `selftest` (link decoder checks), `calibrate` (SysTick against a counted loop),
-//! `bench`, `link` (serve the link on UART0 with the built-in controller), `link-probe` (serve
+//! `bench`, `link` (serve the link on UART0 with the generated quadrotor MPC), `link-probe` (serve
 //! it with the test double of `selftest`), `panic` (exit status 1 through the panic handler). Without one (`cargo run`), it runs calibrate,
 //! selftest and bench. The exit status is the result: 0 on success, 1 on failure or panic.
 #![no_std]
@@ -13,10 +13,11 @@ mod board;
 use board::{Console, SysTickInstructions, Uart};
 use core::fmt::Write;
 use cortex_m_rt::entry;
-use fgmpc_firmware::app::{App, ControlLaw, NotConfigured};
+use fgmpc_firmware::app::{App, ControlLaw};
+use fgmpc_firmware::control::{quadrotor_settings, QuadrotorMpc};
 use fgmpc_firmware::selftest::ProbeLaw;
 use fgmpc_firmware::{bench, selftest};
-use mpc_core::link::Endpoint;
+use mpc_core::link::{encode, Endpoint, Measurement, Message, Vector, MAX_ENCODED};
 
 // The vector table's device interrupts come from the TM4C123x PAC (same image as the board);
 // QEMU's interrupts are never enabled here.
@@ -45,17 +46,23 @@ fn main() -> ! {
         .unwrap_or("all");
 
     let ok = match mode {
-        "link" => serve(NotConfigured, counter),
+        "link" => match QuadrotorMpc::new(quadrotor_settings()) {
+            Ok(mpc) => serve(mpc, counter),
+            Err(e) => {
+                writeln!(out, "controller data rejected: {e}").ok();
+                false
+            }
+        },
         // Proves that a failing run cannot pass: the panic handler exits with status 1.
         "panic" => panic!("panic requested on the command line"),
         "link-probe" => serve(ProbeLaw::default(), counter),
         "selftest" => run_selftest(&mut out),
         "calibrate" => calibrate(&mut out, &mut dcb, &mut dwt),
-        "bench" => bench::link_benches(&counter, &mut out).is_ok(),
+        "bench" => run_benches(&counter, &mut out),
         _ => {
             calibrate(&mut out, &mut dcb, &mut dwt)
                 && run_selftest(&mut out)
-                && bench::link_benches(&counter, &mut out).is_ok()
+                && run_benches(&counter, &mut out)
         }
     };
     writeln!(
@@ -68,6 +75,53 @@ fn main() -> ! {
     board::exit(ok)
 }
 
+#[inline(never)]
+fn run_benches(counter: &SysTickInstructions, out: &mut Console) -> bool {
+    writeln!(
+        out,
+        "bench counts: instructions under QEMU -icount shift=0 (SysTick x{}), not cycles",
+        board::INSTRUCTIONS_PER_TICK
+    )
+    .ok();
+    bench::link_benches(counter, out).is_ok()
+        && bench::quadrotor_benches(counter, out).is_ok()
+        && link_stack(out)
+}
+
+/// Stack depth of the link application with the quadrotor MPC (what the board runs): repaints
+/// the free stack, serves ten Measurement frames of the paper scenario from memory, and reports
+/// the high-water mark below this function's caller.
+#[inline(never)]
+fn link_stack(out: &mut Console) -> bool {
+    let Ok(mpc) = QuadrotorMpc::new(quadrotor_settings()) else {
+        return false;
+    };
+    board::paint_stack();
+    let mut app = App::new(Endpoint::Qemu, mpc, SysTickInstructions);
+    let mut commands = 0u32;
+    for seq in 0..10 {
+        let msg = Message::Measurement(Measurement {
+            seq,
+            stamp_ns: None,
+            state: Vector::from_slice(&bench::PAPER_STATE).unwrap_or_default(),
+            reference: Vector::from_slice(&bench::PAPER_REFERENCE).unwrap_or_default(),
+        });
+        let mut frame = [0u8; MAX_ENCODED];
+        let n = encode(&msg, &mut frame).unwrap_or(0);
+        for &b in &frame[..n] {
+            app.on_byte(b, &mut |_: &[u8]| commands += 1);
+        }
+    }
+    writeln!(
+        out,
+        "stack high-water of the link app with the quadrotor MPC: {} bytes ({commands} commands)",
+        board::stack_high_water()
+    )
+    .ok();
+    commands == 10
+}
+
+#[inline(never)]
 fn run_selftest(out: &mut Console) -> bool {
     match selftest::run(SysTickInstructions, out) {
         Ok(_) => true,
@@ -78,6 +132,7 @@ fn run_selftest(out: &mut Console) -> bool {
     }
 }
 
+#[inline(never)]
 /// Checks that SysTick counts one tick per 40 instructions under `-icount shift=0` by timing a
 /// loop of exactly 2 instructions per pass. Also shows that DWT CYCCNT does not count in QEMU.
 fn calibrate(

@@ -1,0 +1,136 @@
+//! The MPC control law of `mpc_core::controller` over the generated constants, for the link.
+
+use crate::app::{ControlLaw, LawInfo, StepSummary};
+use crate::generated::quadrotor as q;
+use mpc_core::controller::{
+    state_len, workspace_len, Controller, ControllerData, ControllerParts, ControllerState,
+    Settings, Workspace,
+};
+use mpc_core::fgm::{FgmSettings, SetupError};
+
+const STATE_LEN: usize = state_len(q::NX, q::NU, q::N);
+const WORK_LEN: usize = workspace_len(q::NX, q::NY, q::N);
+const _: () = assert!(q::N == q::NC * q::NU);
+
+/// The quadrotor MPC (SPEC 3.1) with its generated f32 data.
+///
+/// # Memory
+/// Constants in flash (see `generated::quadrotor`); in RAM `STATE_LEN + WORK_LEN` = 250 f32
+/// (1000 bytes) plus the controller's slice headers.
+pub struct QuadrotorMpc {
+    controller: Controller<'static, f32>,
+    state: ControllerState<f32, [f32; STATE_LEN]>,
+    work: Workspace<f32, [f32; WORK_LEN]>,
+    output: [f32; q::NY],
+}
+
+/// The generated quadrotor data as checked runtime data.
+///
+/// # Errors
+/// [`SetupError`] if the generated slices do not fit each other (a generator bug).
+pub fn quadrotor_data() -> Result<ControllerData<'static, f32>, SetupError> {
+    ControllerData::new(ControllerParts {
+        nx: q::NX,
+        nu: q::NU,
+        ny: q::NY,
+        nc: q::NC,
+        hessian: &q::HESSIAN,
+        inv_lipschitz: q::INV_LIPSCHITZ,
+        momentum: q::MOMENTUM,
+        state_gain: &q::STATE_GAIN,
+        error_gain: &q::ERROR_GAIN,
+        input_gain: &q::INPUT_GAIN,
+        scaling: &q::SCALING,
+        u_min: &q::U_MIN,
+        u_max: &q::U_MAX,
+        lower: &q::LOWER,
+        upper: &q::UPPER,
+        reference_min: &q::REFERENCE_MIN,
+        reference_max: &q::REFERENCE_MAX,
+    })
+}
+
+/// The generated solver settings (iterations, tolerance, warm start, finish rounds).
+pub fn quadrotor_settings() -> Settings<f32> {
+    Settings {
+        fgm: FgmSettings {
+            max_iterations: q::ITERATIONS,
+            tolerance: q::TOLERANCE,
+        },
+        warm_start: q::WARM_START,
+        polish_rounds: q::POLISH_ROUNDS,
+    }
+}
+
+impl QuadrotorMpc {
+    /// The controller with `settings`, starting from the hover input.
+    ///
+    /// # Errors
+    /// [`SetupError`] from the data checks.
+    pub fn new(settings: Settings<f32>) -> Result<Self, SetupError> {
+        let data = quadrotor_data()?;
+        let state = ControllerState::new(&data, [0.0; STATE_LEN], &q::U_INITIAL)?;
+        let work = Workspace::new(&data, [0.0; WORK_LEN])?;
+        Ok(Self {
+            controller: Controller::new(data, settings),
+            state,
+            work,
+            output: [0.0; q::NY],
+        })
+    }
+
+    /// Forgets the previous state and warm start and sets the previous input back to hover:
+    /// the next step is a k = 0 step.
+    pub fn reset(&mut self) {
+        self.state.restart();
+        self.state.set_input(&self.controller.data, &q::U_INITIAL);
+    }
+
+    /// QP objective `½ zᵀ H z + fᵀ z` of the last solution in scaled variables (without the
+    /// measurement-dependent constant of SPEC 2.3's full J, which the host can add).
+    pub fn objective(&self) -> f32 {
+        let qp = self.controller.data.qp();
+        qp.cost(self.state.solution(), self.work.linear_term(q::N))
+    }
+}
+
+impl ControlLaw for QuadrotorMpc {
+    fn info(&self) -> LawInfo {
+        LawInfo {
+            n_state: q::NX as u8,
+            n_reference: q::NY as u8,
+            n_input: q::NU as u8,
+            n_models: 1,
+            max_iterations: self.controller.settings.fgm.max_iterations.min(65_535) as u16,
+            sample_period_us: q::SAMPLE_PERIOD_US,
+            controller_hash: q::CONTROLLER_HASH,
+        }
+    }
+
+    fn step(&mut self, state: &[f32], reference: &[f32], input: &mut [f32]) -> Option<StepSummary> {
+        // y = C x (eq. 29: positions and angles).
+        for (i, y) in self.output.iter_mut().enumerate() {
+            let row = &q::OUTPUT_MATRIX[i * q::NX..(i + 1) * q::NX];
+            *y = row.iter().zip(state).map(|(c, x)| c * x).sum();
+        }
+        let report = self.controller.step(
+            &mut self.state,
+            &mut self.work,
+            state,
+            &self.output,
+            reference,
+        );
+        for (u, v) in input.iter_mut().zip(self.state.input()) {
+            *u = *v;
+        }
+        Some(StepSummary {
+            status: report.status as u8,
+            iterations: report.iterations.min(65_535) as u16,
+            cost: 0.0,
+        })
+    }
+
+    fn cost(&self) -> Option<f32> {
+        Some(self.objective())
+    }
+}

@@ -1,0 +1,6 @@
+//! Controller constants generated from the host design (f32, in flash). Regenerated and diffed
+//! by `tests/tests/firmware_qemu.rs`; never edited by hand.
+
+// Laid out by the generator, which the regenerate-and-diff test compares byte for byte.
+#[rustfmt::skip]
+pub mod quadrotor;
