@@ -133,7 +133,7 @@ fn a_panic_fails_the_run() {
     assert!(String::from_utf8_lossy(&out.stdout).contains("panic requested"));
 }
 
-/// The firmware in `link-probe` mode behind QEMU's stdio serial port.
+/// The firmware in a link mode behind QEMU's stdio serial port.
 struct Link {
     child: std::process::Child,
     stdin: std::process::ChildStdin,
@@ -142,11 +142,11 @@ struct Link {
 }
 
 impl Link {
-    fn start() -> Self {
+    fn start(mode: &str) -> Self {
         // Spawned directly (not under `timeout`) so that Drop's kill reaches QEMU itself; every
         // wait below is bounded.
         let mut child = Command::new("qemu-system-arm")
-            .args(qemu_args("link-probe"))
+            .args(qemu_args(mode))
             .args(["-serial", "stdio"])
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
@@ -233,7 +233,7 @@ const REPLY: Duration = Duration::from_secs(10);
 #[test]
 fn bad_frames_over_the_uart_are_counted_and_ignored() {
     require_qemu!();
-    let mut link = Link::start();
+    let mut link = Link::start("link-probe");
     let hello = link.recv(Duration::from_secs(30));
     assert!(
         matches!(hello, Some(Ok(Message::Hello(h))) if h.n_state == 12 && h.n_input == 4),
@@ -321,19 +321,47 @@ fn render_quadrotor_constants() -> String {
         .collect();
     let settings = config.settings::<f32>();
     let arrays: [(&str, &str, &[f32]); 13] = [
-        ("HESSIAN", "Scaled Hessian `D H_U D`, n × n, row-major.", &b.hessian),
+        (
+            "HESSIAN",
+            "Scaled Hessian `D H_U D`, n × n, row-major.",
+            &b.hessian,
+        ),
         ("STATE_GAIN", "`F_Δx`, n × NX.", &b.state_gain),
-        ("ERROR_GAIN", "`G`, n × NY (applied to `yʳ − y`).", &b.error_gain),
-        ("INPUT_GAIN", "`P`, n × NU (applied to `u(k−1)`).", &b.input_gain),
-        ("SCALING", "Diagonal scaling `D` (`U = D z`), n.", &b.scaling),
+        (
+            "ERROR_GAIN",
+            "`G`, n × NY (applied to `yʳ − y`).",
+            &b.error_gain,
+        ),
+        (
+            "INPUT_GAIN",
+            "`P`, n × NU (applied to `u(k−1)`).",
+            &b.input_gain,
+        ),
+        (
+            "SCALING",
+            "Diagonal scaling `D` (`U = D z`), n.",
+            &b.scaling,
+        ),
         ("U_MIN", "Input lower bounds, NU.", &b.u_min),
         ("U_MAX", "Input upper bounds, NU.", &b.u_max),
         ("LOWER", "Scaled box lower bounds, n.", &b.lower),
         ("UPPER", "Scaled box upper bounds, n.", &b.upper),
-        ("REFERENCE_MIN", "Lowest admissible reference, NY.", &b.reference_min),
-        ("REFERENCE_MAX", "Highest admissible reference, NY.", &b.reference_max),
+        (
+            "REFERENCE_MIN",
+            "Lowest admissible reference, NY.",
+            &b.reference_min,
+        ),
+        (
+            "REFERENCE_MAX",
+            "Highest admissible reference, NY.",
+            &b.reference_max,
+        ),
         ("OUTPUT_MATRIX", "`C`, NY × NX: y = C x.", &output_matrix),
-        ("U_INITIAL", "Input before the first step (hover), NU.", &u_initial),
+        (
+            "U_INITIAL",
+            "Input before the first step (hover), NU.",
+            &u_initial,
+        ),
     ];
     // The hash identifies the data in the link's Hello: CRC-32 over the dimensions, the scalars
     // and every array's little-endian bytes, in this order.
@@ -385,7 +413,11 @@ fn render_quadrotor_constants() -> String {
         crc32(&bytes),
     );
     for (name, doc, a) in arrays {
-        let _ = write!(s, "\n/// {doc}\npub static {name}: [f32; {}] = [\n", a.len());
+        let _ = write!(
+            s,
+            "\n/// {doc}\npub static {name}: [f32; {}] = [\n",
+            a.len()
+        );
         for row in a.chunks(6) {
             let items: Vec<String> = row.iter().map(|v| format!("{v:?}")).collect();
             let _ = writeln!(s, "    {},", items.join(", "));
@@ -419,4 +451,87 @@ fn generated_quadrotor_constants_are_current() {
             fresh.lines().nth(first)
         );
     }
+}
+
+/// Parity: the QEMU firmware (generated f32 constants, thumbv7em code) and the host's f32
+/// controller (same design, x86-64 code) return bit-identical commands over a closed loop on the
+/// nonlinear quadrotor from the paper's initial state. Both evaluate the same f32 operations in
+/// the same order and Rust does not contract a*b+c into FMAs, so no ulp allowance is needed.
+#[test]
+fn qemu_commands_match_the_host_f32_controller_bit_for_bit() {
+    use mpc_core::design::{ControllerConfig, HostController, SolverConfig};
+    use mpc_core::plant::quadrotor::QuadrotorParams;
+    use mpc_core::sim::{Plant, QuadrotorPlant};
+
+    require_qemu!();
+    let config = ControllerConfig::quadrotor(SolverConfig::default());
+    let design = config.design().expect("quadrotor design");
+    let buffers = design.buffers::<f32>();
+    let params = QuadrotorParams::default();
+    let u0: Vec<f32> = params.hover_input().iter().map(|&u| u as f32).collect();
+    let mut host = HostController::new(&buffers, config.settings::<f32>(), &u0).unwrap();
+    let c = &design.problem.model.c;
+    let c32: Vec<f32> = (0..c.nrows())
+        .flat_map(|i| (0..c.ncols()).map(move |j| c[(i, j)] as f32))
+        .collect();
+    let (nx, ny) = (c.ncols(), c.nrows());
+
+    let mut plant = QuadrotorPlant::new(params);
+    let mut x0 = vec![0.0; nx];
+    for (i, v) in [0.1, 0.0, -0.2, 0.0, 1.2, 0.0, 0.1, 0.0, -0.1, 0.0, 0.2, 0.0]
+        .into_iter()
+        .enumerate()
+    {
+        x0[i] = v;
+    }
+    plant.set_state(&x0).unwrap();
+    let reference = [0.0f32, 0.0, 1.0, 0.0, 0.0, 0.0];
+
+    let mut link = Link::start("link");
+    let hello = link.recv(Duration::from_secs(30));
+    assert!(
+        matches!(hello, Some(Ok(Message::Hello(h))) if usize::from(h.n_state) == nx && h.max_iterations == 30),
+        "{hello:?}"
+    );
+    for k in 0..40u32 {
+        let x: Vec<f32> = plant.state().iter().map(|&v| v as f32).collect();
+        // The firmware's y = C x, in the same order.
+        let y: Vec<f32> = (0..ny)
+            .map(|i| {
+                c32[i * nx..(i + 1) * nx]
+                    .iter()
+                    .zip(&x)
+                    .map(|(c, x)| c * x)
+                    .sum()
+            })
+            .collect();
+        let report = host.step(&x, &y, &reference);
+        link.send_msg(&Message::Measurement(Measurement {
+            seq: k,
+            stamp_ns: Some(u64::from(k) * 50_000_000),
+            state: Vector::from_slice(&x).unwrap(),
+            reference: Vector::from_slice(&reference).unwrap(),
+        }));
+        let Some(Ok(Message::Command(cmd))) = link.recv(REPLY) else {
+            panic!("no command at step {k}")
+        };
+        let host_bits: Vec<u32> = host.input().iter().map(|v| v.to_bits()).collect();
+        let board_bits: Vec<u32> = cmd.input.as_slice().iter().map(|v| v.to_bits()).collect();
+        assert_eq!(
+            (cmd.seq, cmd.status, u32::from(cmd.iterations)),
+            (k, report.status as u8, report.iterations)
+        );
+        assert_eq!(
+            board_bits,
+            host_bits,
+            "step {k}: board {:?} host {:?}",
+            cmd.input.as_slice(),
+            host.input()
+        );
+        let u: Vec<f64> = host.input().iter().map(|&v| f64::from(v)).collect();
+        plant.step(&u, 0.05).unwrap();
+    }
+    // The loop settles towards hover at z = 1 (a sanity check that this was a real loop).
+    let z = plant.state()[4];
+    assert!((z - 1.0).abs() < 0.2, "z = {z}");
 }
