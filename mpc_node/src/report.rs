@@ -231,7 +231,84 @@ pub fn table1(timing: bool) -> Result<String, String> {
         }
         let _ = writeln!(out);
     }
+    let (design, scenario) = quadrotor(Preconditioner::Jacobi);
+    let _ = writeln!(out, "Warm start (SPEC 2.5) at k = 1, after an exact k = 0 step on the nonlinear plant; FGM + Jacobi, f64:");
+    let _ = writeln!(
+        out,
+        "  {:>5} | {:>10} {:>10} | {:>10} {:>10}",
+        "iter", "gap cold", "gap warm", "+finish c", "+finish w"
+    );
+    for &iterations in &TABLE1_ITERATIONS {
+        let mut gaps = [0.0; 4];
+        for (slot, (warm, polish)) in [(false, 0), (true, 0), (false, 12), (true, 12)]
+            .into_iter()
+            .enumerate()
+        {
+            let settings = Settings {
+                fgm: FgmSettings {
+                    max_iterations: iterations,
+                    tolerance: 0.0,
+                },
+                warm_start: warm,
+                polish_rounds: polish,
+            };
+            let (j, j_star) = solve_k1(&design, &scenario, settings)?;
+            gaps[slot] = (j - j_star) / j_star;
+        }
+        let _ = writeln!(
+            out,
+            "  {:>5} | {:>10.2e} {:>10.2e} | {:>10.2e} {:>10.2e}",
+            iterations, gaps[0], gaps[1], gaps[2], gaps[3]
+        );
+    }
     Ok(out)
+}
+
+/// One k = 1 solve after an exact k = 0 step on the nonlinear plant: (full J of the plan, J*).
+///
+/// # Errors
+/// The plant integrator's or the oracle's failure, as text.
+pub fn solve_k1(
+    design: &Design,
+    scenario: &Scenario,
+    settings: Settings<f64>,
+) -> Result<(f64, f64), String> {
+    use mpc_core::sim::{Plant, QuadrotorPlant};
+    let buffers = design.buffers::<f64>();
+    let exact = Settings {
+        fgm: FgmSettings {
+            max_iterations: 200,
+            tolerance: 0.0,
+        },
+        warm_start: false,
+        polish_rounds: 24,
+    };
+    let mut c =
+        HostController::new(&buffers, exact, &scenario.u_prev).map_err(|e| e.to_string())?;
+    let y0 = QuadrotorParams::output(&scenario.x0);
+    c.step(&scenario.x0, &y0, &scenario.reference);
+    let u0 = c.input().to_vec();
+    let mut plant = QuadrotorPlant::new(QuadrotorParams::default());
+    plant.set_state(&scenario.x0).map_err(|e| e.to_string())?;
+    plant
+        .step(&u0, mpc_core::plant::quadrotor::SAMPLE_TIME_S)
+        .map_err(|e| e.to_string())?;
+    let x1 = plant.state().to_vec();
+    let mut x1a = [0.0; mpc_core::plant::quadrotor::NX];
+    x1a.copy_from_slice(&x1);
+    let y1 = QuadrotorParams::output(&x1a);
+    c.controller.settings = settings;
+    c.step(&x1, &y1, &scenario.reference);
+    let moves = DVector::from_vec(c.planned_moves());
+    let dx = DVector::from_iterator(x1.len(), x1.iter().zip(&scenario.x0).map(|(a, b)| a - b));
+    let qp = design.qp_instance(
+        &dx,
+        &DVector::from_row_slice(&y1),
+        &DVector::from_row_slice(&scenario.reference),
+        &DVector::from_vec(u0),
+    );
+    let z = crate::oracle::box_qp(&qp.hessian, &qp.linear, &qp.lower, &qp.upper)?;
+    Ok((qp.cost(&moves), qp.cost(&z)))
 }
 
 /// `fgmpc info quadrotor`: dimensions, spectra, iteration bounds and memory.

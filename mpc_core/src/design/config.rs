@@ -10,7 +10,7 @@
 //! input_rate_weights: [1, 1, 1, 1]        # diagonal of R_Δu
 //! input_min: [2.2956, -0.1291, -0.1291, -0.0439]   # optional; the plant's box by default
 //! input_max: [6.8869, 0.1291, 0.1291, 0.0439]
-//! solver: { iterations: 30, tolerance: 0.0, preconditioner: jacobi, warm_start: true, polish_rounds: 0 }
+//! solver: { iterations: 30, tolerance: 0.0, preconditioner: jacobi, warm_start: true, polish_rounds: 8 }
 //! ```
 
 use super::condense::{Design, Preconditioner, Problem};
@@ -97,7 +97,7 @@ pub struct SolverConfig {
     pub preconditioner: PreconditionerConfig,
     /// Warm start from the shifted previous solution.
     pub warm_start: bool,
-    /// Rounds of the exact active-set finish (0 = off).
+    /// Rounds of the exact active-set finish (0 = the paper's plain FGM; default 8).
     pub polish_rounds: u32,
 }
 
@@ -119,7 +119,7 @@ impl Default for SolverConfig {
             tolerance: 0.0,
             preconditioner: PreconditionerConfig::Jacobi,
             warm_start: true,
-            polish_rounds: 0,
+            polish_rounds: 8,
         }
     }
 }
