@@ -1,1 +1,27 @@
-fn main() {}
+//! `sim_node`: the plant simulator. `sim_node --ros-args -p plant:=ph -p mode:=paced …`;
+//! parameters in [`sim_node::config`].
+
+use anyhow::{Context, Result};
+use mpc_ros::args::{DdsEnv, RosArgs};
+use mpc_ros::node::{NodeConfig, RosNode};
+use sim_node::config::SimConfig;
+
+fn main() -> Result<()> {
+    let stop = sim_node::signals::install().map_err(anyhow::Error::msg)?;
+    let (_rest, ros_args) = RosArgs::parse(std::env::args().skip(1))?;
+    let env = DdsEnv::from_env()?;
+    // The plant parameter picks the default namespace, so read it under either.
+    let probe = NodeConfig::from_command_line("sim_node", "/", &ros_args, &env)?;
+    let plant = ros_args
+        .parameters(&probe.names.fully_qualified_node())?
+        .string("plant")?
+        .unwrap_or_else(|| "quadrotor".into());
+    let node_config =
+        NodeConfig::from_command_line("sim_node", &format!("/{plant}"), &ros_args, &env)?;
+    let params = ros_args.parameters(&node_config.names.fully_qualified_node())?;
+    let config = SimConfig::from_parameters(&params).context("sim_node parameters")?;
+    let mut node = RosNode::new(node_config)?;
+    let summary = sim_node::run::run(&mut node, &config, stop)?;
+    println!("SIM_SUMMARY {}", serde_json::to_string(&summary)?);
+    Ok(())
+}

@@ -1,0 +1,290 @@
+//! The simulator's parameters (`-p name:=value` / `--params-file`), with defaults and checks.
+//!
+//! | parameter | default | meaning |
+//! |---|---|---|
+//! | `plant` | `quadrotor` | `quadrotor` or `ph` |
+//! | `mode` | `lockstep` | `lockstep` (wait for the command of each step) or `paced` |
+//! | `real_time_factor` | 1.0 | paced mode: simulated seconds per wall second |
+//! | `sample_time` | 0.05 / 30 | Ts in s (quadrotor / pH) |
+//! | `duration` | 0 | simulated seconds to run (0: until stopped) |
+//! | `lockstep_timeout` | 1.0 | wall seconds to wait for a command before holding the last one |
+//! | `startup_timeout` | 30.0 | wall seconds to wait for subscribers and the first command |
+//! | `wait_for_subscribers` | 1 | state subscribers (controller, recorder) to wait for |
+//! | `initial_state` | SPEC 3.1 scenario / steady state | 12 or 3 numbers |
+//! | `initial_input` | hover / the flow of `initial_ph` | 4 or 1 numbers (ZOH before the first command) |
+//! | `initial_ph` | 7.0 | pH: start at the steady state of this pH |
+//! | `reference_times` | none | simulated times (s) at which the scenario publishes a reference |
+//! | `reference_values` | none | per time: `x, y, z, yaw` (quadrotor) or a pH |
+//! | `input_step_time`, `input_step` | none | actuator offset from that time on |
+//! | `output_step_time`, `output_step` | none | measurement offset (NY numbers) |
+//! | `output_noise_std`, `state_noise_std`, `noise_seed` | none, none, 0 | Gaussian noise |
+
+use anyhow::{bail, Context, Result};
+use mpc_core::plant::{quadrotor, PhParams, QuadrotorParams};
+use mpc_core::sim::{Disturbances, NoiseSpec, StepDisturbance};
+use mpc_ros::args::Parameters;
+
+use crate::convert::PlantKind;
+
+/// How simulated time advances.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Mode {
+    /// Wait for the command of step k (matched by stamp) before integrating to k + 1.
+    Lockstep,
+    /// Advance at `real_time_factor` simulated seconds per wall second.
+    Paced {
+        /// Simulated seconds per wall second (> 0).
+        real_time_factor: f64,
+    },
+}
+
+/// One reference change of the scenario.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReferenceChange {
+    /// Simulated time from which it holds, s.
+    pub time_s: f64,
+    /// `x, y, z, yaw` (quadrotor) or `[pH]`.
+    pub value: Vec<f64>,
+}
+
+/// Everything the simulator needs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimConfig {
+    /// The plant.
+    pub plant: PlantKind,
+    /// Time mode.
+    pub mode: Mode,
+    /// Ts, s.
+    pub sample_time: f64,
+    /// Simulated run length, s (`None`: until stopped).
+    pub duration: Option<f64>,
+    /// Wall-time wait for a lockstep command, s.
+    pub lockstep_timeout: f64,
+    /// Wall-time wait for subscribers and the first command, s.
+    pub startup_timeout: f64,
+    /// State subscribers to wait for before the first step.
+    pub wait_for_subscribers: usize,
+    /// Initial plant state.
+    pub initial_state: Vec<f64>,
+    /// Input held until the first command arrives.
+    pub initial_input: Vec<f64>,
+    /// Scenario references, in time order.
+    pub references: Vec<ReferenceChange>,
+    /// Disturbances and noise.
+    pub disturbances: Disturbances,
+}
+
+fn array(p: &Parameters, name: &str, len: usize) -> Result<Option<Vec<f64>>> {
+    match p.f64_array(name)? {
+        Some(v) if v.len() != len => {
+            bail!("parameter {name}: expected {len} numbers, got {}", v.len())
+        }
+        Some(v) if v.iter().any(|x| !x.is_finite()) => bail!("parameter {name}: must be finite"),
+        other => Ok(other),
+    }
+}
+
+fn positive(p: &Parameters, name: &str, default: f64) -> Result<f64> {
+    let v = p.f64(name)?.unwrap_or(default);
+    if !(v.is_finite() && v > 0.0) {
+        bail!("parameter {name}: must be a positive number, got {v}");
+    }
+    Ok(v)
+}
+
+fn step(p: &Parameters, time: &str, name: &str, len: usize) -> Result<Option<StepDisturbance>> {
+    match (p.f64(time)?, array(p, name, len)?) {
+        (None, None) => Ok(None),
+        (t, Some(magnitude)) => Ok(Some(StepDisturbance {
+            time_s: t.unwrap_or(0.0),
+            magnitude,
+        })),
+        (Some(_), None) => bail!("parameter {time} given without {name}"),
+    }
+}
+
+impl SimConfig {
+    /// Reads the parameters.
+    ///
+    /// # Errors
+    /// A parameter of the wrong type, length or range (the message names it).
+    pub fn from_parameters(p: &Parameters) -> Result<Self> {
+        let plant = PlantKind::parse(&p.string("plant")?.unwrap_or_else(|| "quadrotor".into()))
+            .map_err(anyhow::Error::msg)
+            .context("parameter plant")?;
+        let mode = match p.string("mode")?.as_deref().unwrap_or("lockstep") {
+            "lockstep" => Mode::Lockstep,
+            "paced" => Mode::Paced {
+                real_time_factor: positive(p, "real_time_factor", 1.0)?,
+            },
+            other => bail!("parameter mode: expected lockstep or paced, got {other:?}"),
+        };
+        let (nx, nu, ny, ts) = match plant {
+            PlantKind::Quadrotor => (
+                quadrotor::NX,
+                quadrotor::NU,
+                quadrotor::NY,
+                quadrotor::SAMPLE_TIME_S,
+            ),
+            PlantKind::Ph => (3, 1, 1, PhParams::default().sample_time_s),
+        };
+        let sample_time = positive(p, "sample_time", ts)?;
+        let duration = match p.f64("duration")? {
+            None => None,
+            Some(0.0) => None,
+            Some(d) if d.is_finite() && d > 0.0 => Some(d),
+            Some(d) => bail!("parameter duration: must be ≥ 0, got {d}"),
+        };
+        let (default_state, default_input) = match plant {
+            PlantKind::Quadrotor => {
+                let q = QuadrotorParams::default();
+                let s = mpc_core::design::quadrotor::paper_scenario(&q);
+                (s.x0.to_vec(), s.u_prev.to_vec())
+            }
+            PlantKind::Ph => {
+                let params = PhParams::default();
+                let ph = p.f64("initial_ph")?.unwrap_or(7.0);
+                let qb = params
+                    .base_flow_for_ph(ph)
+                    .with_context(|| format!("parameter initial_ph: {ph} is not reachable"))?;
+                let x = params
+                    .steady_state(qb)
+                    .context("parameter initial_ph: no steady state")?;
+                (x.to_vec(), vec![qb])
+            }
+        };
+        let initial_state = array(p, "initial_state", nx)?.unwrap_or(default_state);
+        let initial_input = array(p, "initial_input", nu)?.unwrap_or(default_input);
+        let per_reference = match plant {
+            PlantKind::Quadrotor => 4,
+            PlantKind::Ph => 1,
+        };
+        let times = p.f64_array("reference_times")?.unwrap_or_default();
+        let values = p.f64_array("reference_values")?.unwrap_or_default();
+        if values.len() != times.len() * per_reference {
+            bail!(
+                "parameter reference_values: expected {per_reference} numbers per entry of \
+                 reference_times ({} numbers), got {}",
+                times.len() * per_reference,
+                values.len()
+            );
+        }
+        if times.windows(2).any(|w| w[0] > w[1]) || times.iter().any(|t| !t.is_finite()) {
+            bail!("parameter reference_times: must be finite and non-decreasing");
+        }
+        let references = times
+            .iter()
+            .zip(values.chunks(per_reference))
+            .map(|(t, v)| ReferenceChange {
+                time_s: *t,
+                value: v.to_vec(),
+            })
+            .collect();
+        let seed = p.i64("noise_seed")?.unwrap_or(0) as u64;
+        let noise = |name: &str, len| -> Result<Option<NoiseSpec>> {
+            Ok(array(p, name, len)?.map(|std_dev| NoiseSpec { std_dev, seed }))
+        };
+        let disturbances = Disturbances {
+            input_step: step(p, "input_step_time", "input_step", nu)?,
+            output_step: step(p, "output_step_time", "output_step", ny)?,
+            output_noise: noise("output_noise_std", ny)?,
+            // A different stream for the state noise, so that both can be on at once.
+            state_noise: noise("state_noise_std", nx)?.map(|mut n| {
+                n.seed = n.seed.wrapping_add(0x5EED);
+                n
+            }),
+        };
+        let wait = p.i64("wait_for_subscribers")?.unwrap_or(1);
+        if wait < 0 {
+            bail!("parameter wait_for_subscribers: must be ≥ 0, got {wait}");
+        }
+        Ok(Self {
+            plant,
+            mode,
+            sample_time,
+            duration,
+            lockstep_timeout: positive(p, "lockstep_timeout", 1.0)?,
+            startup_timeout: positive(p, "startup_timeout", 30.0)?,
+            wait_for_subscribers: wait as usize,
+            initial_state,
+            initial_input,
+            references,
+            disturbances,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mpc_ros::args::RosArgs;
+
+    fn params(args: &[&str]) -> Parameters {
+        let mut all = vec!["--ros-args"];
+        all.extend_from_slice(args);
+        let (_, ros) = RosArgs::parse(all).unwrap();
+        ros.parameters("/quadrotor/sim_node").unwrap()
+    }
+
+    #[test]
+    fn defaults_are_the_paper_scenario_in_lockstep() {
+        let c = SimConfig::from_parameters(&params(&[])).unwrap();
+        assert_eq!(c.plant, PlantKind::Quadrotor);
+        assert_eq!(c.mode, Mode::Lockstep);
+        assert_eq!(c.sample_time, 0.05);
+        assert_eq!(c.initial_state[quadrotor::Z], 1.2);
+        assert_eq!(c.duration, None);
+    }
+
+    #[test]
+    fn ph_scenario_and_disturbances_parse() {
+        let c = SimConfig::from_parameters(&params(&[
+            "-p",
+            "plant:=ph",
+            "-p",
+            "mode:=paced",
+            "-p",
+            "real_time_factor:=100.0",
+            "-p",
+            "reference_times:=[0.0, 600.0]",
+            "-p",
+            "reference_values:=[7.0, 4.5]",
+            "-p",
+            "output_noise_std:=[0.01]",
+            "-p",
+            "input_step:=[0.01]",
+        ]))
+        .unwrap();
+        assert_eq!(
+            c.mode,
+            Mode::Paced {
+                real_time_factor: 100.0
+            }
+        );
+        assert_eq!(c.sample_time, 30.0);
+        assert_eq!(c.references[1].value, vec![4.5]);
+        assert_eq!(c.disturbances.input_step.as_ref().unwrap().time_s, 0.0);
+        assert!((c.initial_input[0] - 0.369).abs() < 2e-3);
+    }
+
+    #[test]
+    fn bad_parameters_are_named() {
+        let e = SimConfig::from_parameters(&params(&["-p", "initial_state:=[1.0, 2.0]"]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("initial_state: expected 12 numbers"), "{e}");
+        let e = SimConfig::from_parameters(&params(&["-p", "mode:=fast"]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("parameter mode"), "{e}");
+        let e = SimConfig::from_parameters(&params(&[
+            "-p",
+            "reference_times:=[1.0]",
+            "-p",
+            "reference_values:=[1.0]",
+        ]))
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("4 numbers per entry"), "{e}");
+    }
+}

@@ -1,0 +1,405 @@
+//! The simulator loop: publish `/clock` and the state of step k, take the command stamped with
+//! step k (zero-order hold), integrate to k + 1.
+//!
+//! Lockstep waits for that command (up to `lockstep_timeout` of wall time, then holds the last
+//! one and counts a missed deadline), so a run is deterministic and as fast as the loop allows;
+//! the wait from publishing the state to receiving its command is the state → command latency.
+//! Paced mode advances one sample every `Ts / real_time_factor` of wall time and applies whatever
+//! command arrived by then. Scenario references are published before the state of their step,
+//! so the controller has them when it computes that step.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Result};
+use mpc_core::plant::{quadrotor, PhParams, QuadrotorParams};
+use mpc_core::sim::{Disturbed, PhPlant, Plant, QuadrotorPlant};
+use mpc_ros::msg::{
+    Clock, Float64, FlowCommand, Odometry, PhState, PoseStamped, Time, WrenchStamped,
+};
+use mpc_ros::node::{Publisher, RosNode, Subscription};
+use mpc_ros::qos;
+use mpc_ros::ros2_client::log::LogLevel;
+use serde::Serialize;
+
+use crate::config::{Mode, SimConfig};
+use crate::convert::{self, PlantKind};
+
+/// Median, 99th percentile and maximum of a set of durations, µs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
+pub struct LatencyStats {
+    /// Number of samples.
+    pub count: usize,
+    /// Median, µs.
+    pub median_us: f64,
+    /// 99th percentile (nearest rank), µs.
+    pub p99_us: f64,
+    /// Maximum, µs.
+    pub max_us: f64,
+}
+
+impl LatencyStats {
+    /// The statistics of `samples_us` (any order).
+    pub fn of(samples_us: &[f64]) -> Self {
+        let mut s = samples_us.to_vec();
+        s.sort_by(f64::total_cmp);
+        let rank = |q: f64| {
+            if s.is_empty() {
+                0.0
+            } else {
+                // Nearest-rank percentile: the smallest value with at least q of the samples ≤ it.
+                let i = ((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1;
+                s[i]
+            }
+        };
+        Self {
+            count: s.len(),
+            median_us: rank(0.5),
+            p99_us: rank(0.99),
+            max_us: s.last().copied().unwrap_or(0.0),
+        }
+    }
+}
+
+/// What a run did; printed by the binary as one `SIM_SUMMARY {json}` line on stdout.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
+pub struct SimSummary {
+    /// States published (steps k = 0 … n).
+    pub steps: u64,
+    /// Steps whose command did not arrive in time (lockstep timeout or paced deadline): the
+    /// previous command was held.
+    pub missed_deadlines: u64,
+    /// State publish → matching command receipt, over the steps whose command arrived.
+    pub latency: LatencyStats,
+    /// Wall time of the stepping loop, s.
+    pub wall_s: f64,
+    /// Steps per wall second.
+    pub steps_per_s: f64,
+    /// Simulated time of the last state, s.
+    pub final_time_s: f64,
+}
+
+/// The plant-specific topics.
+enum Io {
+    Quadrotor {
+        state: Publisher<Odometry>,
+        cmd: Subscription<WrenchStamped>,
+        reference: Publisher<PoseStamped>,
+    },
+    Ph {
+        state: Publisher<PhState>,
+        cmd: Subscription<FlowCommand>,
+        reference: Publisher<Float64>,
+    },
+}
+
+impl Io {
+    fn new(node: &mut RosNode, plant: PlantKind) -> Result<Self> {
+        Ok(match plant {
+            PlantKind::Quadrotor => Self::Quadrotor {
+                state: node.publisher("state", qos::state())?,
+                cmd: node.subscription("cmd", qos::command())?,
+                reference: node.publisher("reference", qos::reference())?,
+            },
+            PlantKind::Ph => Self::Ph {
+                state: node.publisher("state", qos::state())?,
+                cmd: node.subscription("cmd", qos::command())?,
+                reference: node.publisher("reference", qos::reference())?,
+            },
+        })
+    }
+
+    /// (state subscribers, reference subscribers, command publishers) as discovery sees them.
+    fn matched(&self, node: &mut RosNode) -> (usize, usize, usize) {
+        let n = node.ros2();
+        match self {
+            Self::Quadrotor {
+                state,
+                cmd,
+                reference,
+            } => (
+                state.inner().get_subscription_count(n),
+                reference.inner().get_subscription_count(n),
+                cmd.inner().get_publisher_count(n),
+            ),
+            Self::Ph {
+                state,
+                cmd,
+                reference,
+            } => (
+                state.inner().get_subscription_count(n),
+                reference.inner().get_subscription_count(n),
+                cmd.inner().get_publisher_count(n),
+            ),
+        }
+    }
+
+    fn publish_state(&self, plant: &mut dyn Plant, config: &SimConfig, stamp: Time) -> Result<()> {
+        match self {
+            Self::Quadrotor { state, .. } => {
+                let mut x = [0.0; quadrotor::NX];
+                plant.measure_state(&mut x)?;
+                let d = &config.disturbances;
+                if d.output_step.is_some() || d.output_noise.is_some() {
+                    let mut y = [0.0; quadrotor::NY];
+                    plant.measure(&mut y)?;
+                    for (i, s) in quadrotor::OUTPUT_STATES.iter().enumerate() {
+                        x[*s] = y[i];
+                    }
+                }
+                state.publish(convert::odometry_from_state(&x, stamp))?;
+            }
+            Self::Ph { state, .. } => {
+                let mut x = [0.0; 3];
+                plant.measure_state(&mut x)?;
+                let mut y = [0.0];
+                plant.measure(&mut y)?;
+                state.publish(convert::ph_state_message(&x, y[0], stamp))?;
+            }
+        }
+        Ok(())
+    }
+
+    fn publish_reference(&self, value: &[f64], stamp: Time) -> Result<()> {
+        match self {
+            Self::Quadrotor { reference, .. } => reference.publish(convert::pose_reference(
+                [value[0], value[1], value[2]],
+                value[3],
+                stamp,
+            ))?,
+            Self::Ph { reference, .. } => reference.publish(Float64 { data: value[0] })?,
+        }
+        Ok(())
+    }
+
+    /// The next command (stamp, input) within `timeout`.
+    fn next_command(&self, timeout: Duration) -> Result<Option<(Time, Vec<f64>)>> {
+        Ok(match self {
+            Self::Quadrotor { cmd, .. } => cmd
+                .recv_timeout(timeout)?
+                .map(|(m, _)| (m.header.stamp, convert::input_from_wrench(&m).to_vec())),
+            Self::Ph { cmd, .. } => cmd
+                .recv_timeout(timeout)?
+                .map(|(m, _)| (m.header.stamp, vec![m.base_flow])),
+        })
+    }
+}
+
+fn build_plant(config: &SimConfig) -> Result<Box<dyn Plant>> {
+    let d = config.disturbances.clone();
+    let mut plant: Box<dyn Plant> = match config.plant {
+        PlantKind::Quadrotor => {
+            let mut p = QuadrotorPlant::new(QuadrotorParams::default());
+            // The input "applied before t = 0" is the initial input: one zero-length hold.
+            p.set_state(&config.initial_state)?;
+            Box::new(Disturbed::new(p, d)?)
+        }
+        PlantKind::Ph => {
+            let params = PhParams {
+                sample_time_s: config.sample_time,
+                ..PhParams::default()
+            };
+            let mut p = PhPlant::at_steady_state(params, config.initial_input[0]);
+            p.set_state(&config.initial_state)?;
+            Box::new(Disturbed::new(p, d)?)
+        }
+    };
+    plant.set_state(&config.initial_state)?;
+    Ok(plant)
+}
+
+/// Runs the simulator on `node` until the configured duration or `stop`.
+///
+/// # Errors
+/// DDS failures, an integrator failure, or no controller within `startup_timeout`.
+pub fn run(node: &mut RosNode, config: &SimConfig, stop: &AtomicBool) -> Result<SimSummary> {
+    let io = Io::new(node, config.plant)?;
+    let clock = node.clock_publisher()?;
+    let mut plant = build_plant(config)?;
+    let ts_ns = (config.sample_time * 1e9).round() as i64;
+    let last_step = config
+        .duration
+        .map(|d| (d / config.sample_time + 1e-9).floor() as u64);
+    let stopped = || stop.load(Ordering::SeqCst);
+
+    // Wait until the controller (and a recorder) can hear us, so that no step is lost.
+    let begin = Instant::now();
+    let need_refs = if config.references.is_empty() {
+        0
+    } else {
+        config.wait_for_subscribers
+    };
+    let need_cmd = usize::from(config.mode == Mode::Lockstep);
+    loop {
+        let (s, r, c) = io.matched(node);
+        if s >= config.wait_for_subscribers && r >= need_refs && c >= need_cmd {
+            break;
+        }
+        if stopped() {
+            return Ok(SimSummary::default());
+        }
+        if begin.elapsed().as_secs_f64() > config.startup_timeout {
+            bail!(
+                "no controller after {} s: {s} state subscriber(s) of {} wanted, {r} reference \
+                 subscriber(s), {c} command publisher(s)",
+                config.startup_timeout,
+                config.wait_for_subscribers
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Discovery is not symmetric in time: give the peers a moment to match us back.
+    std::thread::sleep(Duration::from_millis(200));
+    node.log(
+        LogLevel::Info,
+        Time::default(),
+        &format!(
+            "simulating {} ({:?}, Ts = {} s{})",
+            config.plant.name(),
+            config.mode,
+            config.sample_time,
+            config
+                .duration
+                .map_or(String::new(), |d| format!(", {d} s"))
+        ),
+    );
+
+    let mut u = config.initial_input.clone();
+    let mut next_reference = 0;
+    let mut summary = SimSummary::default();
+    let mut latencies = Vec::new();
+    let loop_start = Instant::now();
+    let mut k: u64 = 0;
+    loop {
+        let stamp = Time::from_nanos(k as i64 * ts_ns);
+        let t = k as f64 * config.sample_time;
+        while next_reference < config.references.len()
+            && config.references[next_reference].time_s <= t + 1e-9
+        {
+            io.publish_reference(&config.references[next_reference].value, stamp)?;
+            next_reference += 1;
+        }
+        let publish = |plant: &mut dyn Plant| -> Result<Instant> {
+            clock.publish(Clock { clock: stamp })?;
+            io.publish_state(plant, config, stamp)?;
+            Ok(Instant::now())
+        };
+        let mut sent = publish(plant.as_mut())?;
+        summary.steps += 1;
+        summary.final_time_s = t;
+
+        // Wait for the command of this step (lockstep) or for the next sample time (paced).
+        let deadline = match config.mode {
+            Mode::Lockstep => None,
+            Mode::Paced { real_time_factor } => Some(
+                loop_start
+                    + Duration::from_secs_f64(
+                        (k + 1) as f64 * config.sample_time / real_time_factor,
+                    ),
+            ),
+        };
+        let patience = if k == 0 {
+            config.startup_timeout
+        } else {
+            config.lockstep_timeout
+        };
+        let step_start = Instant::now();
+        let mut got = false;
+        loop {
+            if stopped() {
+                break;
+            }
+            let now = Instant::now();
+            let remaining = match deadline {
+                Some(d) if now >= d => break,
+                Some(d) => d - now,
+                None => {
+                    let waited = now - step_start;
+                    if waited.as_secs_f64() >= patience {
+                        break;
+                    }
+                    // Before the first command, repeat step 0 now and then: the first state
+                    // can be lost while the peers finish matching (the controller answers a
+                    // repeated stamp with the same command).
+                    if k == 0 && !got && now - sent > Duration::from_millis(250) {
+                        sent = publish(plant.as_mut())?;
+                    }
+                    Duration::from_secs_f64(patience) - waited
+                }
+            };
+            match io.next_command(remaining.min(Duration::from_millis(50)))? {
+                Some((s, input)) if s == stamp => {
+                    if !got {
+                        latencies.push(sent.elapsed().as_secs_f64() * 1e6);
+                    }
+                    got = true;
+                    u = input;
+                    if deadline.is_none() {
+                        break;
+                    }
+                }
+                // A late command of an earlier step (paced mode) is still the latest command.
+                Some((s, input)) if s < stamp && deadline.is_some() => u = input,
+                _ => {}
+            }
+        }
+        if stopped() {
+            break;
+        }
+        if !got {
+            summary.missed_deadlines += 1;
+            node.log(
+                LogLevel::Warn,
+                stamp,
+                &format!("no command for t = {t} s in time: holding the last one"),
+            );
+        }
+        if last_step.is_some_and(|n| k >= n) {
+            break;
+        }
+        plant
+            .step(&u, config.sample_time)
+            .map_err(|e| anyhow!("plant step at t = {t} s: {e}"))?;
+        k += 1;
+    }
+    summary.wall_s = loop_start.elapsed().as_secs_f64();
+    summary.steps_per_s = summary.steps as f64 / summary.wall_s.max(1e-9);
+    summary.latency = LatencyStats::of(&latencies);
+    node.log(
+        LogLevel::Info,
+        Time::from_nanos(k as i64 * ts_ns),
+        &format!(
+            "done: {} steps, {} missed deadlines, {:.0} steps/s",
+            summary.steps, summary.missed_deadlines, summary.steps_per_s
+        ),
+    );
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_use_nearest_rank() {
+        let samples: Vec<f64> = (1..=200).map(f64::from).collect();
+        let s = LatencyStats::of(&samples);
+        assert_eq!(
+            (s.count, s.median_us, s.p99_us, s.max_us),
+            (200, 100.0, 198.0, 200.0)
+        );
+        assert_eq!(LatencyStats::of(&[]), LatencyStats::default());
+    }
+
+    #[test]
+    fn plants_start_where_configured() {
+        let mut config = SimConfig::from_parameters(&Default::default()).unwrap();
+        let plant = build_plant(&config).unwrap();
+        assert_eq!(plant.state(), &config.initial_state[..]);
+        config.plant = PlantKind::Ph;
+        config.initial_state = PhParams::default().steady_state(0.3).unwrap().to_vec();
+        config.initial_input = vec![0.3];
+        let plant = build_plant(&config).unwrap();
+        assert_eq!(plant.applied_input(), &[0.3]);
+    }
+}
