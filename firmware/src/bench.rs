@@ -133,13 +133,27 @@ pub const PAPER_REFERENCE: [f32; 6] = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
 
 /// One quadrotor control step (measurement → input, the whole `ControlLaw::step`: y = C x,
 /// linear term, cold start, plain FGM with Jacobi scaling) at the paper's k = 0 scenario, for
-/// each of [`QUADROTOR_ITERATIONS`]. Each timed call starts from the same cold state; the reset
+/// each of [`QUADROTOR_ITERATIONS`] (the paper's method), then once with the generated settings
+/// (FGM + exact active-set finish). Each timed call starts from the same cold state; the reset
 /// is timed separately and subtracted.
 pub fn quadrotor_benches<K: Counter>(counter: &K, out: &mut impl Write) -> core::fmt::Result {
+    use mpc_core::controller::Settings;
+    let mut name = heapless_name::<40>();
     for iterations in QUADROTOR_ITERATIONS {
-        quadrotor_bench(counter, out, iterations)?;
+        name.len = 0;
+        let _ = write!(name, "quadrotor_step_it{iterations}");
+        quadrotor_bench(counter, out, name.as_str(), Settings::plain(iterations))?;
     }
-    Ok(())
+    // The generated settings (warm start has nothing to start from at k = 0, so this is the
+    // FGM plus the exact active-set finish).
+    let settings = crate::control::quadrotor_settings();
+    name.len = 0;
+    let _ = write!(
+        name,
+        "quadrotor_step_it{}_finish{}",
+        settings.fgm.max_iterations, settings.polish_rounds
+    );
+    quadrotor_bench(counter, out, name.as_str(), settings)
 }
 
 /// One iteration count; kept out of line so that the loop above does not give each unrolled
@@ -148,14 +162,14 @@ pub fn quadrotor_benches<K: Counter>(counter: &K, out: &mut impl Write) -> core:
 fn quadrotor_bench<K: Counter>(
     counter: &K,
     out: &mut impl Write,
-    iterations: u32,
+    name: &str,
+    settings: mpc_core::controller::Settings<f32>,
 ) -> core::fmt::Result {
     use crate::app::ControlLaw;
     use crate::control::QuadrotorMpc;
-    use mpc_core::controller::Settings;
 
     const REPS: u32 = 10;
-    let Ok(mut mpc) = QuadrotorMpc::new(Settings::plain(iterations)) else {
+    let Ok(mut mpc) = QuadrotorMpc::new(settings) else {
         return writeln!(out, "bench quadrotor: controller data rejected");
     };
     let mut input = [0f32; 4];
@@ -176,9 +190,7 @@ fn quadrotor_bench<K: Counter>(
         reps: REPS,
         total: with_step.total.saturating_sub(reset_only.total),
     };
-    let mut name = heapless_name::<24>();
-    let _ = write!(name, "quadrotor_step_it{iterations}");
-    report::<K>(out, name.as_str(), m)?;
+    report::<K>(out, name, m)?;
     if let Some(s) = summary {
         writeln!(
             out,

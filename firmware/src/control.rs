@@ -15,8 +15,8 @@ const _: () = assert!(q::N == q::NC * q::NU);
 /// The quadrotor MPC (SPEC 3.1) with its generated f32 data.
 ///
 /// # Memory
-/// Constants in flash (see `generated::quadrotor`); in RAM `STATE_LEN + WORK_LEN` = 250 f32
-/// (1000 bytes) plus the controller's slice headers.
+/// Constants in flash (see `generated::quadrotor`); in RAM `STATE_LEN + WORK_LEN` f32
+/// (28 + 246 for the quadrotor: 1096 bytes) plus the controller's slice headers.
 pub struct QuadrotorMpc {
     controller: Controller<'static, f32>,
     state: ControllerState<f32, [f32; STATE_LEN]>,
@@ -47,6 +47,13 @@ pub fn quadrotor_data() -> Result<ControllerData<'static, f32>, SetupError> {
         upper: &q::UPPER,
         reference_min: &q::REFERENCE_MIN,
         reference_max: &q::REFERENCE_MAX,
+    })
+    .and_then(|d| {
+        if q::HESSIAN_INVERSE.is_empty() {
+            Ok(d)
+        } else {
+            d.with_hessian_inverse(&q::HESSIAN_INVERSE)
+        }
     })
 }
 

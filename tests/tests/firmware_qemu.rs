@@ -300,8 +300,8 @@ fn bad_frames_over_the_uart_are_counted_and_ignored() {
     assert_eq!(link.decoder.counters().dropped(), 0);
 }
 
-/// Renders the quadrotor controller's constant data (SPEC 3.1 design, default solver settings:
-/// Jacobi scaling, 30 iterations, warm start) as f32 Rust statics for the firmware.
+/// Renders the quadrotor controller's constant data (SPEC 3.1 design, the settings of
+/// `SolverConfig::default()`) as f32 Rust statics for the firmware.
 fn render_quadrotor_constants() -> String {
     use mpc_core::design::{ControllerConfig, SolverConfig};
     use mpc_core::plant::quadrotor::QuadrotorParams;
@@ -320,11 +320,16 @@ fn render_quadrotor_constants() -> String {
         .map(|&u| u as f32)
         .collect();
     let settings = config.settings::<f32>();
-    let arrays: [(&str, &str, &[f32]); 13] = [
+    let arrays: [(&str, &str, &[f32]); 14] = [
         (
             "HESSIAN",
             "Scaled Hessian `D H_U D`, n × n, row-major.",
             &b.hessian,
+        ),
+        (
+            "HESSIAN_INVERSE",
+            "Its inverse, n × n (face solves of the active-set finish; empty if unused).",
+            &b.hessian_inverse,
         ),
         ("STATE_GAIN", "`F_Δx`, n × NX.", &b.state_gain),
         (

@@ -170,6 +170,7 @@ fn calibrate(
 }
 
 /// Serves the link on UART0 forever.
+#[inline(never)]
 fn serve<L: ControlLaw>(law: L, counter: SysTickInstructions) -> bool {
     // SAFETY: the only UART0 handle.
     let uart = unsafe { Uart::uart0() };
