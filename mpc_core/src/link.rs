@@ -295,7 +295,9 @@ pub struct Command {
     pub count_kind: CountKind,
     /// Cost of the control step in cycles or instructions, see `count_kind`.
     pub count: u32,
-    /// Cost J of the returned solution (SPEC 2.3).
+    /// Cost of the returned solution as the sender computes it. The firmware sends the QP
+    /// objective `½ zᵀ H z + fᵀ z` in its scaled variables, without the measurement-dependent
+    /// constant of SPEC 2.3's full J (the host adds that constant if it wants J).
     pub cost: f32,
     /// The input u(k) to apply.
     pub input: Vector<MAX_INPUT>,
