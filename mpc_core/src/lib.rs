@@ -8,6 +8,7 @@ pub mod controller;
 #[cfg(feature = "design")]
 pub mod design;
 pub mod fgm;
+pub mod fuzzy;
 pub mod kalman;
 #[cfg(feature = "design")]
 pub mod kalman_design;

@@ -5,6 +5,7 @@
 pub mod bounds;
 pub mod condense;
 pub mod config;
+pub mod fuzzy;
 pub mod host;
 pub mod model;
 pub mod predict;

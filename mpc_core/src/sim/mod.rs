@@ -14,6 +14,7 @@
 //!   for the quadrotor, SPEC 3.1; `0 ≤ qB ≤ 0.5` L/min for the pump, SPEC 3.2) and this is
 //!   reported in [`StepInfo::saturated`].
 
+pub mod closed_loop;
 pub mod disturbance;
 pub mod integrator;
 

@@ -1,0 +1,696 @@
+//! Takagi–Sugeno multi-model ("fuzzy") MPC, runtime part (paper Section VI, eqs 38–40 and 46–47;
+//! SPEC 3.3). no_std, no allocation, f32 or f64.
+//!
+//! `m` local linear models `(Aʲ, Bʲ, Cʲ)` each get their own condensed QP in absolute moves
+//! (SPEC 2.4) and their own FGM solve per sample. A scheduling variable `φ = (1 − α)·y + α·yʳ` of one output (for
+//! the pH reactor the pH, α = ½) gives the validities `ωʲ(φ)` from triangular
+//! membership functions normalised so that `Σ ωʲ = 1` (eq 39); the applied move is the blend
+//! (eq 38)
+//!
+//! ```text
+//! Δu(k) = Σⱼ ωʲ Δuʲ(k),   u(k) = u(k−1) + Δu(k) = Σⱼ ωʲ Uʲ₀
+//! ```
+//!
+//! Each `Uʲ₀` lies in the input box and the validities are a convex combination, so `u(k)`
+//! lies in the box too (for the pH reactor `0 ≤ qB ≤ 0.5` always holds).
+//!
+//! **Validity-weighted move penalty (eq 46).** Model j penalises its moves with
+//! `λʲ = ωʲ · wʲ`, `wʲ = ρ · gainⱼ²` (eq 47: `gainⱼ = Cⱼ(I − Aⱼ)⁻¹Bⱼ`, ρ a design scale), so
+//! its scaled Hessian changes every sample: `Hʲ(λ) = H₀ʲ + λ Mʲ`, with `H₀ʲ` the output-tracking
+//! part and `Mʲ` the move-penalty part for a unit weight (both precomputed, scaled by the fixed
+//! diagonal `Dʲ`). The FGM constants use Weyl's bounds, valid for every `λ ≥ 0`:
+//!
+//! ```text
+//! Lh(λ) = λmax(H₀) + λ·λmax(M) ≥ λmax(H(λ)),   μ(λ) = λmin(H₀) + λ·λmin(M) ≤ λmin(H(λ))
+//! ```
+//!
+//! A constant-step FGM with `L ≥ λmax` and `0 < μ ≤ λmin` converges at the rate of `L/μ`, so the
+//! solve is sound whatever the validity; `H(λ)` is formed in the workspace (`n²` additions per
+//! active model and sample). The linear term's `u(k−1)` gain depends on `λ` the same way
+//! (`P(λ) = P₀ + λ P_M`). A model with `ωʲ = 0` is not solved at all.
+//!
+//! Measurements are checked before anything else: a NaN or ±∞ in `x`, `y` or the reference
+//! holds `u(k−1)` and never reaches the memberships or the solver ([`Status::NonFiniteInput`]).
+
+// Index loops mirror the matrix algebra (rows of row-major slices) and keep bounds checks
+// hoistable; iterator chains over several slices read worse here.
+#![allow(clippy::needless_range_loop)]
+
+use crate::controller::{Settings, Status};
+use crate::fgm::{self, BoxQp, FgmWork, SetupError};
+use crate::real::{all_finite, Real};
+use core::marker::PhantomData;
+
+/// Largest number of local models (warm-start validity is kept in a 64-bit mask).
+pub const MAX_MODELS: usize = 64;
+
+/// The slices a [`FuzzyData`] is built from. All matrices are row-major; per-model blocks are
+/// concatenated model after model (`m` models, `n = NC · NU` decision variables each).
+///
+/// # Memory
+/// `m·(2n² + n·(NX + NY + 2NU) + 3n + 8) + 2NU + 2NY` scalars.
+#[derive(Clone, Copy, Debug)]
+pub struct FuzzyParts<'a, R> {
+    /// Plant states NX.
+    pub nx: usize,
+    /// Inputs NU.
+    pub nu: usize,
+    /// Outputs NY.
+    pub ny: usize,
+    /// Control horizon NC.
+    pub nc: usize,
+    /// Number of local models m.
+    pub models: usize,
+    /// Index of the output that schedules.
+    pub schedule_output: usize,
+    /// α in `φ = (1 − α)·y + α·yʳ` of that output: 0 schedules on the measurement, 1 on the
+    /// reference, ½ on the midpoint of the move about to be made.
+    pub schedule_reference_weight: R,
+    /// Left foot of each triangular membership (m); equal to the peak for a left shoulder.
+    pub membership_left: &'a [R],
+    /// Peak of each membership (m), strictly increasing.
+    pub membership_peak: &'a [R],
+    /// Right foot of each membership (m); equal to the peak for a right shoulder.
+    pub membership_right: &'a [R],
+    /// Scaled output-tracking Hessians `D H₀ D` (m · n²).
+    pub hessian_base: &'a [R],
+    /// Scaled unit move-penalty Hessians `D M D` (m · n²).
+    pub hessian_rate: &'a [R],
+    /// `λmax(D H₀ D)` (m).
+    pub lipschitz_base: &'a [R],
+    /// `λmax(D M D)` (m).
+    pub lipschitz_rate: &'a [R],
+    /// A lower bound of `λmin(D H₀ D)` (m), ≥ 0.
+    pub convexity_base: &'a [R],
+    /// A lower bound of `λmin(D M D)` (m), ≥ 0; `convexity_base + convexity_rate > 0`.
+    pub convexity_rate: &'a [R],
+    /// Move weight per unit validity `wʲ = ρ gainⱼ²` (m), so `λʲ = ωʲ wʲ` (eq 46).
+    pub rate_weight: &'a [R],
+    /// `F_Δx` per model (m · n · NX).
+    pub state_gain: &'a [R],
+    /// `G` per model (m · n · NY), applied to `yʳ − y`.
+    pub error_gain: &'a [R],
+    /// `P₀` per model (m · n · NU), applied to `u(k−1)`.
+    pub input_gain_base: &'a [R],
+    /// `P_M` per model (m · n · NU): `P(λ) = P₀ + λ P_M`.
+    pub input_gain_rate: &'a [R],
+    /// Diagonal scalings `D` (m · n), `U = D z`.
+    pub scaling: &'a [R],
+    /// Scaled lower bounds `u_min / D` (m · n).
+    pub lower: &'a [R],
+    /// Scaled upper bounds `u_max / D` (m · n).
+    pub upper: &'a [R],
+    /// Input lower bounds (NU).
+    pub u_min: &'a [R],
+    /// Input upper bounds (NU).
+    pub u_max: &'a [R],
+    /// Lowest admissible reference (NY).
+    pub reference_min: &'a [R],
+    /// Highest admissible reference (NY).
+    pub reference_max: &'a [R],
+}
+
+/// Checked constant data of a fuzzy controller (can live in flash).
+#[derive(Clone, Copy, Debug)]
+pub struct FuzzyData<'a, R> {
+    p: FuzzyParts<'a, R>,
+}
+
+fn check_len<R>(s: &[R], len: usize, what: &'static str) -> Result<(), SetupError> {
+    if s.len() == len {
+        Ok(())
+    } else {
+        Err(SetupError::Dimension(what))
+    }
+}
+
+fn check_finite<R: Real>(s: &[R], what: &'static str) -> Result<(), SetupError> {
+    if all_finite(s) {
+        Ok(())
+    } else {
+        Err(SetupError::Value(what))
+    }
+}
+
+/// Checks triangular memberships (left, peak, right per model) for a partition that covers
+/// `[peak₀, peak_{m−1}]` with a positive sum everywhere: feet around their peak, peaks strictly
+/// increasing, inner sides not degenerate, and neighbours overlapping.
+///
+/// # Errors
+/// [`SetupError::Value`] saying which rule is broken.
+pub fn check_memberships<R: Real>(left: &[R], peak: &[R], right: &[R]) -> Result<(), SetupError> {
+    let m = peak.len();
+    if m == 0 || left.len() != m || right.len() != m {
+        return Err(SetupError::Dimension(
+            "memberships need m ≥ 1 left, peak and right values",
+        ));
+    }
+    check_finite(left, "membership_left has a non-finite entry")?;
+    check_finite(peak, "membership_peak has a non-finite entry")?;
+    check_finite(right, "membership_right has a non-finite entry")?;
+    for j in 0..m {
+        if !(left[j] <= peak[j] && peak[j] <= right[j]) {
+            return Err(SetupError::Value(
+                "membership: each triangle needs left ≤ peak ≤ right",
+            ));
+        }
+    }
+    for j in 1..m {
+        if peak[j] <= peak[j - 1] {
+            return Err(SetupError::Value(
+                "membership: peaks must increase strictly (memberships not monotone)",
+            ));
+        }
+        if right[j - 1] <= peak[j - 1] || left[j] >= peak[j] {
+            return Err(SetupError::Value(
+                "membership: inner sides of neighbouring triangles must have positive width",
+            ));
+        }
+        if left[j] >= right[j - 1] || left[j] < left[j - 1] || right[j] < right[j - 1] {
+            return Err(SetupError::Value(
+                "membership: neighbouring triangles must overlap, feet in increasing order",
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Membership grade of one triangle at `phi` (a foot equal to the peak is a shoulder).
+#[inline]
+fn triangle<R: Real>(phi: R, left: R, peak: R, right: R) -> R {
+    if phi < left || phi > right {
+        R::ZERO
+    } else if phi <= peak {
+        if peak > left {
+            (phi - left) / (peak - left)
+        } else {
+            R::ONE
+        }
+    } else if right > peak {
+        (right - phi) / (right - peak)
+    } else {
+        R::ONE
+    }
+}
+
+/// Normalised validities `ωʲ(φ)` (eq 39) of triangular memberships checked by
+/// [`check_memberships`]; `φ` is first clamped to `[peak₀, peak_{m−1}]` (the outer models
+/// extend as shoulders). `phi` must be finite; `out` has m entries.
+pub fn validities<R: Real>(phi: R, left: &[R], peak: &[R], right: &[R], out: &mut [R]) {
+    let m = peak.len();
+    let phi = phi.clamp_to(peak[0], peak[m - 1]);
+    let mut sum = R::ZERO;
+    for j in 0..m {
+        let w = triangle(phi, left[j], peak[j], right[j]);
+        out[j] = w;
+        sum += w;
+    }
+    // sum > 0 by the partition checks; the guard keeps a hand-made table from dividing by 0.
+    if sum > R::ZERO {
+        for w in out[..m].iter_mut() {
+            *w = *w / sum;
+        }
+    }
+}
+
+impl<'a, R: Real> FuzzyData<'a, R> {
+    /// Checks and wraps the parts.
+    ///
+    /// # Errors
+    /// [`SetupError::Dimension`] naming the first slice whose length does not fit,
+    /// [`SetupError::Value`] for non-finite entries, bad memberships (see
+    /// [`check_memberships`]), non-positive scalings or curvature bounds, or `min > max`.
+    pub fn new(p: FuzzyParts<'a, R>) -> Result<Self, SetupError> {
+        if p.nx == 0 || p.nu == 0 || p.ny == 0 || p.nc == 0 {
+            return Err(SetupError::Dimension("NX, NU, NY and NC must all be ≥ 1"));
+        }
+        if p.models == 0 || p.models > MAX_MODELS {
+            return Err(SetupError::Dimension("models must lie in 1..=64"));
+        }
+        if p.nc * p.nu > fgm::POLISH_MAX_VARIABLES {
+            return Err(SetupError::Dimension("n = NC·NU must not exceed 64"));
+        }
+        if p.schedule_output >= p.ny {
+            return Err(SetupError::Dimension("schedule_output must be < NY"));
+        }
+        if !(p.schedule_reference_weight >= R::ZERO && p.schedule_reference_weight <= R::ONE) {
+            return Err(SetupError::Value(
+                "schedule_reference_weight must lie in [0, 1]",
+            ));
+        }
+        let (m, n) = (p.models, p.nc * p.nu);
+        check_len(p.membership_left, m, "membership_left must have m entries")?;
+        check_len(p.membership_peak, m, "membership_peak must have m entries")?;
+        check_len(
+            p.membership_right,
+            m,
+            "membership_right must have m entries",
+        )?;
+        check_len(p.hessian_base, m * n * n, "hessian_base must be m · n²")?;
+        check_len(p.hessian_rate, m * n * n, "hessian_rate must be m · n²")?;
+        for (s, what) in [
+            (p.lipschitz_base, "lipschitz_base must have m entries"),
+            (p.lipschitz_rate, "lipschitz_rate must have m entries"),
+            (p.convexity_base, "convexity_base must have m entries"),
+            (p.convexity_rate, "convexity_rate must have m entries"),
+            (p.rate_weight, "rate_weight must have m entries"),
+        ] {
+            check_len(s, m, what)?;
+        }
+        check_len(p.state_gain, m * n * p.nx, "state_gain must be m · n · NX")?;
+        check_len(p.error_gain, m * n * p.ny, "error_gain must be m · n · NY")?;
+        check_len(
+            p.input_gain_base,
+            m * n * p.nu,
+            "input_gain_base must be m · n · NU",
+        )?;
+        check_len(
+            p.input_gain_rate,
+            m * n * p.nu,
+            "input_gain_rate must be m · n · NU",
+        )?;
+        check_len(p.scaling, m * n, "scaling must be m · n")?;
+        check_len(p.lower, m * n, "lower must be m · n")?;
+        check_len(p.upper, m * n, "upper must be m · n")?;
+        check_len(p.u_min, p.nu, "u_min must have NU entries")?;
+        check_len(p.u_max, p.nu, "u_max must have NU entries")?;
+        check_len(p.reference_min, p.ny, "reference_min must have NY entries")?;
+        check_len(p.reference_max, p.ny, "reference_max must have NY entries")?;
+        check_memberships(p.membership_left, p.membership_peak, p.membership_right)?;
+        for (s, what) in [
+            (p.hessian_base, "hessian_base has a non-finite entry"),
+            (p.hessian_rate, "hessian_rate has a non-finite entry"),
+            (p.state_gain, "state_gain has a non-finite entry"),
+            (p.error_gain, "error_gain has a non-finite entry"),
+            (p.input_gain_base, "input_gain_base has a non-finite entry"),
+            (p.input_gain_rate, "input_gain_rate has a non-finite entry"),
+            (p.lower, "lower has a non-finite entry"),
+            (p.upper, "upper has a non-finite entry"),
+            (p.u_min, "u_min has a non-finite entry"),
+            (p.u_max, "u_max has a non-finite entry"),
+        ] {
+            check_finite(s, what)?;
+        }
+        let nonneg = |s: &[R]| s.iter().all(|v| v.is_finite() && *v >= R::ZERO);
+        if !(nonneg(p.lipschitz_base)
+            && nonneg(p.lipschitz_rate)
+            && nonneg(p.convexity_base)
+            && nonneg(p.convexity_rate)
+            && nonneg(p.rate_weight))
+        {
+            return Err(SetupError::Value(
+                "curvature bounds and rate weights must be finite and ≥ 0",
+            ));
+        }
+        for j in 0..m {
+            let (lb, lr) = (p.lipschitz_base[j], p.lipschitz_rate[j]);
+            let (cb, cr) = (p.convexity_base[j], p.convexity_rate[j]);
+            // μ(λ) > 0 for every λ ≥ 0 needs μ₀ > 0 (λ can be tiny), and μ ≤ L at both ends.
+            if cb <= R::ZERO || cb > lb || cr > lr {
+                return Err(SetupError::Value(
+                    "each model needs 0 < convexity_base ≤ lipschitz_base and convexity_rate ≤ lipschitz_rate",
+                ));
+            }
+        }
+        if !p.scaling.iter().all(|d| d.is_finite() && *d > R::ZERO) {
+            return Err(SetupError::Value("scaling entries must be finite and > 0"));
+        }
+        if p.u_min.iter().zip(p.u_max).any(|(lo, hi)| lo > hi)
+            || p.lower.iter().zip(p.upper).any(|(lo, hi)| lo > hi)
+        {
+            return Err(SetupError::Value("input bounds must satisfy min ≤ max"));
+        }
+        if p.reference_min
+            .iter()
+            .zip(p.reference_max)
+            .any(|(lo, hi)| lo.partial_cmp(hi).is_none_or(|o| o.is_gt()))
+        {
+            return Err(SetupError::Value(
+                "reference_min must not exceed reference_max",
+            ));
+        }
+        Ok(Self { p })
+    }
+
+    /// The parts (checked).
+    pub fn parts(&self) -> &FuzzyParts<'a, R> {
+        &self.p
+    }
+    /// Number of local models m.
+    pub fn models(&self) -> usize {
+        self.p.models
+    }
+    /// Decision variables per model n = NC · NU.
+    pub fn n(&self) -> usize {
+        self.p.nc * self.p.nu
+    }
+
+    /// Validities `ωʲ(φ)` for a finite scheduling value `phi` into `out` (m entries).
+    pub fn validities(&self, phi: R, out: &mut [R]) {
+        validities(
+            phi,
+            self.p.membership_left,
+            self.p.membership_peak,
+            self.p.membership_right,
+            out,
+        );
+    }
+}
+
+/// Scalars a [`FuzzyState`] needs: `NU + NX + m + m·n`.
+pub const fn fuzzy_state_len(nx: usize, nu: usize, models: usize, n: usize) -> usize {
+    nu + nx + models + models * n
+}
+
+/// Scalars a [`FuzzyWorkspace`] needs: `n² + 3n + n·NU + NX + NY` (one model is solved at a
+/// time, so the workspace does not grow with m).
+pub const fn fuzzy_workspace_len(nx: usize, nu: usize, ny: usize, n: usize) -> usize {
+    3 * n + n * n + n * nu + ny + nx
+}
+
+/// Mutable state: previous input, previous plant state, last validities, and every model's last
+/// solution (warm start), generic over its storage.
+///
+/// # Memory
+/// [`fuzzy_state_len`] scalars plus a flag and a 64-bit mask.
+pub struct FuzzyState<R, B> {
+    buffer: B,
+    scalar: PhantomData<R>,
+    nx: usize,
+    nu: usize,
+    m: usize,
+    n: usize,
+    started: bool,
+    solution_valid: u64,
+}
+
+impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> FuzzyState<R, B> {
+    /// Takes `buffer` (at least [`fuzzy_state_len`] scalars); the previous input is `u_initial`
+    /// clamped into the bounds.
+    ///
+    /// # Errors
+    /// [`SetupError::Dimension`] for a short buffer or wrong `u_initial` length,
+    /// [`SetupError::Value`] for a non-finite `u_initial`.
+    pub fn new(
+        data: &FuzzyData<'_, R>,
+        mut buffer: B,
+        u_initial: &[R],
+    ) -> Result<Self, SetupError> {
+        let p = &data.p;
+        let (m, n) = (p.models, data.n());
+        if buffer.as_ref().len() < fuzzy_state_len(p.nx, p.nu, m, n) {
+            return Err(SetupError::Dimension("fuzzy state buffer too short"));
+        }
+        check_len(u_initial, p.nu, "u_initial must have NU entries")?;
+        check_finite(u_initial, "u_initial has a non-finite entry")?;
+        let b = buffer.as_mut();
+        for i in 0..p.nu {
+            b[i] = u_initial[i].clamp_to(p.u_min[i], p.u_max[i]);
+        }
+        for w in &mut b[p.nu + p.nx..p.nu + p.nx + m] {
+            *w = R::ZERO;
+        }
+        Ok(Self {
+            buffer,
+            scalar: PhantomData,
+            nx: p.nx,
+            nu: p.nu,
+            m,
+            n,
+            started: false,
+            solution_valid: 0,
+        })
+    }
+
+    /// The input applied last.
+    pub fn input(&self) -> &[R] {
+        &self.buffer.as_ref()[..self.nu]
+    }
+
+    /// The validities `ωʲ` of the last solved step (zeros before the first).
+    pub fn validities(&self) -> &[R] {
+        &self.buffer.as_ref()[self.nu + self.nx..self.nu + self.nx + self.m]
+    }
+
+    /// Model j's last solution in its scaled absolute moves.
+    pub fn solution(&self, j: usize) -> &[R] {
+        let start = self.nu + self.nx + self.m + j * self.n;
+        &self.buffer.as_ref()[start..start + self.n]
+    }
+
+    /// Forgets the previous state and warm starts (the next step uses Δx = 0).
+    pub fn restart(&mut self) {
+        self.started = false;
+        self.solution_valid = 0;
+    }
+}
+
+/// Scratch vectors of one step (see [`fuzzy_workspace_len`]).
+pub struct FuzzyWorkspace<R, B> {
+    buffer: B,
+    scalar: PhantomData<R>,
+}
+
+impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> FuzzyWorkspace<R, B> {
+    /// Takes `buffer` (at least [`fuzzy_workspace_len`] scalars).
+    ///
+    /// # Errors
+    /// [`SetupError::Dimension`] for a short buffer.
+    pub fn new(data: &FuzzyData<'_, R>, buffer: B) -> Result<Self, SetupError> {
+        let p = &data.p;
+        if buffer.as_ref().len() < fuzzy_workspace_len(p.nx, p.nu, p.ny, data.n()) {
+            return Err(SetupError::Dimension("fuzzy workspace buffer too short"));
+        }
+        Ok(Self {
+            buffer,
+            scalar: PhantomData,
+        })
+    }
+}
+
+/// What one [`FuzzyController::step`] did. The applied input is always inside the box.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FuzzyReport {
+    /// `Converged` if every solved model met the early-exit tolerance, `MaxIterations`
+    /// otherwise; the hold statuses as for the linear controller.
+    pub status: Status,
+    /// FGM iterations summed over the solved models.
+    pub iterations: u32,
+    /// Local models solved (those with `ωʲ > 0`).
+    pub models_solved: u32,
+}
+
+/// A fuzzy controller: constant data plus solver settings (shared by all local models).
+///
+/// `settings.polish_rounds` is ignored: the exact active-set finish needs the Hessian's inverse
+/// computed offline, and `λʲ(ωʲ)` makes every local Hessian depend on the measurement.
+#[derive(Clone, Copy, Debug)]
+pub struct FuzzyController<'a, R> {
+    /// Constant data.
+    pub data: FuzzyData<'a, R>,
+    /// FGM budget, warm start, active-set finish.
+    pub settings: Settings<R>,
+}
+
+impl<'a, R: Real> FuzzyController<'a, R> {
+    /// Pairs data with settings.
+    pub fn new(data: FuzzyData<'a, R>, settings: Settings<R>) -> Self {
+        Self { data, settings }
+    }
+
+    /// One control step from the measured state `x(k)`, output `y(k)` and reference `yʳ`; on
+    /// return `state.input()` is `u(k)` and `state.validities()` the `ωʲ` used.
+    ///
+    /// Never fails: wrong lengths, non-finite data or an out-of-envelope reference hold `u(k−1)`
+    /// and say so in the status (non-finite data is rejected before the memberships and the
+    /// solver see it).
+    pub fn step<S, W>(
+        &self,
+        state: &mut FuzzyState<R, S>,
+        work: &mut FuzzyWorkspace<R, W>,
+        x: &[R],
+        y: &[R],
+        reference: &[R],
+    ) -> FuzzyReport
+    where
+        S: AsRef<[R]> + AsMut<[R]>,
+        W: AsRef<[R]> + AsMut<[R]>,
+    {
+        let p = &self.data.p;
+        let held = |status| FuzzyReport {
+            status,
+            iterations: 0,
+            models_solved: 0,
+        };
+        if x.len() != p.nx || y.len() != p.ny || reference.len() != p.ny {
+            state.restart();
+            return held(Status::InvalidDimension);
+        }
+        if !(all_finite(x) && all_finite(y) && all_finite(reference)) {
+            state.restart();
+            return held(Status::NonFiniteInput);
+        }
+        let in_envelope = reference
+            .iter()
+            .zip(p.reference_min.iter().zip(p.reference_max))
+            .all(|(r, (lo, hi))| r >= lo && r <= hi);
+        if !in_envelope {
+            return held(Status::ReferenceOutOfRange);
+        }
+        let (m, n, nx, nu, ny) = (p.models, self.data.n(), p.nx, p.nu, p.ny);
+        let started = state.started;
+        let mut valid = state.solution_valid;
+        let (u_prev, rest) = state.buffer.as_mut().split_at_mut(nu);
+        let (x_prev, rest) = rest.split_at_mut(nx);
+        let (weights, solutions) = rest.split_at_mut(m);
+        let (f, rest) = work.buffer.as_mut().split_at_mut(n);
+        let (w, rest) = rest.split_at_mut(n);
+        let (gradient, rest) = rest.split_at_mut(n);
+        let (hessian, rest) = rest.split_at_mut(n * n);
+        let (input_gain, rest) = rest.split_at_mut(n * nu);
+        let (error, rest) = rest.split_at_mut(ny);
+        let dx = &mut rest[..nx];
+        if !started {
+            x_prev.copy_from_slice(x);
+        }
+        for i in 0..nx {
+            dx[i] = x[i] - x_prev[i];
+        }
+        for i in 0..ny {
+            error[i] = reference[i] - y[i];
+        }
+        let (o, alpha) = (p.schedule_output, p.schedule_reference_weight);
+        self.data
+            .validities((R::ONE - alpha) * y[o] + alpha * reference[o], weights);
+        // The blended move Δu (eq 38); NU ≤ n ≤ 64 is checked at construction.
+        let mut blended = [R::ZERO; fgm::POLISH_MAX_VARIABLES];
+        let mut report = FuzzyReport {
+            status: Status::Converged,
+            iterations: 0,
+            models_solved: 0,
+        };
+        for j in 0..m {
+            let omega = weights[j];
+            if omega <= R::ZERO {
+                valid &= !(1u64 << j);
+                continue;
+            }
+            let lambda = omega * p.rate_weight[j];
+            let block = |s: &'a [R], size: usize| &s[j * size..(j + 1) * size];
+            let (h0, hm) = (block(p.hessian_base, n * n), block(p.hessian_rate, n * n));
+            for i in 0..n * n {
+                hessian[i] = h0[i] + lambda * hm[i];
+            }
+            let lipschitz = p.lipschitz_base[j] + lambda * p.lipschitz_rate[j];
+            let convexity = p.convexity_base[j] + lambda * p.convexity_rate[j];
+            // Rounding 1/Lh must not lengthen the step past 1/Lh.
+            let inv_lipschitz = R::ONE / lipschitz * (R::ONE - R::from_f64(4.0) * R::EPSILON);
+            let (sl, sc) = (lipschitz.sqrt(), convexity.sqrt());
+            let momentum = (sl - sc) / (sl + sc);
+            let Ok(qp) = BoxQp::new(n, hessian, inv_lipschitz, momentum) else {
+                // Unreachable with checked data; the model then proposes "hold" (Δuʲ = 0).
+                valid &= !(1u64 << j);
+                report.status = Status::MaxIterations;
+                continue;
+            };
+            let (pb, pr) = (
+                block(p.input_gain_base, n * nu),
+                block(p.input_gain_rate, n * nu),
+            );
+            for i in 0..n * nu {
+                input_gain[i] = pb[i] + lambda * pr[i];
+            }
+            let (fx, fe) = (block(p.state_gain, n * nx), block(p.error_gain, n * ny));
+            for i in 0..n {
+                let mut acc = R::ZERO;
+                for k in 0..nx {
+                    acc += fx[i * nx + k] * dx[k];
+                }
+                for k in 0..ny {
+                    acc += fe[i * ny + k] * error[k];
+                }
+                for k in 0..nu {
+                    acc += input_gain[i * nu + k] * u_prev[k];
+                }
+                f[i] = acc;
+            }
+            let d = block(p.scaling, n);
+            let z = &mut solutions[j * n..(j + 1) * n];
+            if self.settings.warm_start && valid & (1u64 << j) != 0 {
+                for i in 0..n.saturating_sub(nu) {
+                    z[i] = z[i + nu] * d[i + nu] / d[i];
+                }
+            } else {
+                for i in 0..n {
+                    z[i] = u_prev[i % nu] / d[i];
+                }
+            }
+            let (lower, upper) = (block(p.lower, n), block(p.upper, n));
+            let stats = fgm::solve(
+                &qp,
+                f,
+                lower,
+                upper,
+                z,
+                &mut FgmWork {
+                    w: &mut *w,
+                    gradient: &mut *gradient,
+                },
+                &self.settings.fgm,
+            );
+            let converged = stats.converged;
+            if !converged {
+                report.status = Status::MaxIterations;
+            }
+            report.iterations += stats.iterations;
+            report.models_solved += 1;
+            valid |= 1u64 << j;
+            for i in 0..nu {
+                // Δuʲ of eq 38: the model's first move minus u(k−1).
+                blended[i] += omega * (d[i] * z[i] - u_prev[i]);
+            }
+        }
+        for i in 0..nu {
+            // Σ ωʲ Uʲ₀ is a convex combination of points in the box; the clamp only guards
+            // against rounding.
+            u_prev[i] = (u_prev[i] + blended[i]).clamp_to(p.u_min[i], p.u_max[i]);
+        }
+        x_prev.copy_from_slice(x);
+        state.started = true;
+        state.solution_valid = valid;
+        report
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn partition_of_unity_with_shoulders() {
+        let left = [1.0, 1.0, 2.0];
+        let peak = [1.0, 2.0, 4.0];
+        let right = [2.0, 4.0, 4.0];
+        check_memberships(&left, &peak, &right).unwrap();
+        let mut w = [0.0; 3];
+        for &(phi, expect) in &[
+            (0.0, [1.0, 0.0, 0.0]),
+            (1.5, [0.5, 0.5, 0.0]),
+            (3.0, [0.0, 0.5, 0.5]),
+            (9.0, [0.0, 0.0, 1.0]),
+        ] {
+            validities(phi, &left, &peak, &right, &mut w);
+            assert_eq!(w, expect, "phi = {phi}");
+        }
+    }
+
+    #[test]
+    fn bad_memberships_are_refused() {
+        // Peaks out of order.
+        assert!(check_memberships(&[1.0, 0.5], &[1.0, 0.8], &[2.0, 2.0]).is_err());
+        // A gap between neighbours: at 2.5 no model would be valid.
+        assert!(check_memberships(&[1.0, 2.5], &[1.0, 3.0], &[2.0, 3.0]).is_err());
+        // A foot on the wrong side of its peak.
+        assert!(check_memberships(&[1.0, 3.5], &[1.0, 3.0], &[2.0, 3.0]).is_err());
+    }
+}
