@@ -38,6 +38,11 @@ fn qemu_image() -> &'static Path {
             .args(["build", "--release", "--locked"])
             .current_dir(&dir)
             .env("CARGO_TARGET_DIR", dir.join("target"))
+            // Flags from the environment would replace the config's (-Tlink.x, target-cpu).
+            .env_remove("RUSTFLAGS")
+            .env_remove("CARGO_ENCODED_RUSTFLAGS")
+            .env_remove("CARGO_BUILD_RUSTFLAGS")
+            .env_remove("CARGO_BUILD_TARGET")
             .status()
             .expect("run cargo in firmware/");
         assert!(status.success(), "firmware build failed");
