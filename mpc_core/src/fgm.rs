@@ -242,7 +242,7 @@ fn iterate<R: Real, const N: usize>(
     g: &mut [R],
     settings: &FgmSettings<R>,
 ) -> FgmStats<R> {
-    iterate_dyn(qp, f, lb, ub, z, w, g, settings, N)
+    iterate_with(qp, f, lb, ub, z, w, g, settings, N, gradient_fixed::<R, N>)
 }
 
 #[allow(clippy::too_many_arguments)] // see `iterate`
@@ -258,6 +258,25 @@ fn iterate_dyn<R: Real>(
     settings: &FgmSettings<R>,
     n: usize,
 ) -> FgmStats<R> {
+    iterate_with(qp, f, lb, ub, z, w, g, settings, n, |h, f, v, g| {
+        gradient_dyn(h, f, v, g, n)
+    })
+}
+
+#[allow(clippy::too_many_arguments)] // see `iterate`
+#[inline(always)]
+fn iterate_with<R: Real>(
+    qp: &BoxQp<'_, R>,
+    f: &[R],
+    lb: &[R],
+    ub: &[R],
+    z: &mut [R],
+    w: &mut [R],
+    g: &mut [R],
+    settings: &FgmSettings<R>,
+    n: usize,
+    gradient: impl Fn(&[R], &[R], &[R], &mut [R]),
+) -> FgmStats<R> {
     let (h, f, lb, ub) = (&qp.hessian[..n * n], &f[..n], &lb[..n], &ub[..n]);
     let (z, w, g) = (&mut z[..n], &mut w[..n], &mut g[..n]);
     let step = qp.inv_lipschitz;
@@ -267,8 +286,24 @@ fn iterate_dyn<R: Real>(
     let mut iterations = 0;
     let mut last_move = R::ZERO;
     let mut converged = false;
+    // With a fixed count (tolerance ≤ 0) only the last iteration needs the gradient-map norm;
+    // the others skip its abs/compare per element.
+    let untracked = if settings.tolerance > R::ZERO {
+        0
+    } else {
+        settings.max_iterations.saturating_sub(1)
+    };
+    while iterations < untracked {
+        gradient(h, f, w, g);
+        for i in 0..n {
+            let t = (w[i] - step * g[i]).clamp_to(lb[i], ub[i]);
+            w[i] = t + momentum * (t - z[i]);
+            z[i] = t;
+        }
+        iterations += 1;
+    }
     while iterations < settings.max_iterations {
-        gradient_dyn(h, f, w, g, n);
+        gradient(h, f, w, g);
         let mut largest = R::ZERO;
         for i in 0..n {
             let t = (w[i] - step * g[i]).clamp_to(lb[i], ub[i]);
@@ -293,16 +328,53 @@ fn iterate_dyn<R: Real>(
     }
 }
 
-/// `g = H v + f` in column (axpy) order: H is symmetric, so row j is column j.
+/// [`gradient_dyn`] for a size known at compile time. On the Cortex-M4, `v` is first copied into
+/// a local array so that, fully unrolled, it stays in FPU registers across all rows; the
+/// arithmetic (and its order) is unchanged.
+#[inline(always)]
+fn gradient_fixed<R: Real, const N: usize>(h: &[R], f: &[R], v: &[R], g: &mut [R]) {
+    if cfg!(target_arch = "arm") {
+        let (h, f, g) = (&h[..N * N], &f[..N], &mut g[..N]);
+        let v: [R; N] = core::array::from_fn(|j| v[j]);
+        for i in 0..N {
+            let row = &h[i * N..(i + 1) * N];
+            let mut acc = f[i];
+            for j in 0..N {
+                acc += row[j] * v[j];
+            }
+            g[i] = acc;
+        }
+    } else {
+        gradient_dyn(h, f, v, g, N);
+    }
+}
+
+/// `g = H v + f`.
+///
+/// H is symmetric, so row i is column i and both loop orders perform the same additions in the
+/// same order (g_i = f_i + h_i0 v_0 + h_i1 v_1 + …): results are bit-identical across targets.
+/// On hosts the column (axpy) order vectorises; on the Cortex-M4 (scalar FPU) the row order
+/// keeps the accumulator in a register instead of storing g after every column.
 #[inline(always)]
 fn gradient_dyn<R: Real>(h: &[R], f: &[R], v: &[R], g: &mut [R], n: usize) {
     let (h, f, v, g) = (&h[..n * n], &f[..n], &v[..n], &mut g[..n]);
-    g.copy_from_slice(f);
-    for j in 0..n {
-        let vj = v[j];
-        let column = &h[j * n..(j + 1) * n];
+    if cfg!(target_arch = "arm") {
         for i in 0..n {
-            g[i] += column[i] * vj;
+            let row = &h[i * n..(i + 1) * n];
+            let mut acc = f[i];
+            for j in 0..n {
+                acc += row[j] * v[j];
+            }
+            g[i] = acc;
+        }
+    } else {
+        g.copy_from_slice(f);
+        for j in 0..n {
+            let vj = v[j];
+            let column = &h[j * n..(j + 1) * n];
+            for i in 0..n {
+                g[i] += column[i] * vj;
+            }
         }
     }
 }
