@@ -1,0 +1,388 @@
+//! The controller node over DDS: state, reference and `/clock` in; command (stamped with the
+//! state's stamp) and `SolverStats` out; decisions by [`crate::safety::Supervisor`].
+//!
+//! Parameters (`-p name:=value` / `--params-file`):
+//!
+//! | parameter | default | meaning |
+//! |---|---|---|
+//! | `plant` | `quadrotor` | `quadrotor` or `ph` (topics and default controller) |
+//! | `config` | built in | controller YAML: a `ControllerConfig`, or a fuzzy pH file (see [`crate::backend::PhFuzzyConfig`]) |
+//! | `use_sim_time` | false | node time from `/clock` (rosgraph_msgs/Clock) instead of the wall clock |
+//! | `initial_input` | hover / flow of pH 7 | u(−1) |
+//! | `safe_input` | hover / flow of pH 7 | commanded when no usable state is known |
+//! | `reference` | `[0, 0, 1, 0]` / `[7.0]` | `x, y, z, yaw` or pH until a reference message arrives |
+//! | `stale_periods` | 3 | samples without a usable state before the safe hold |
+//! | `report_solve_time` | true | false: `solve_time_us` = 0 (bit-identical bags in lockstep) |
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{bail, Context, Result};
+use mpc_core::plant::{quadrotor, PhParams, QuadrotorParams};
+use mpc_ros::args::Parameters;
+use mpc_ros::msg::{
+    Clock, Float64, FlowCommand, Odometry, PhState, PoseStamped, SolverStats, Time, WrenchStamped,
+};
+use mpc_ros::node::{Publisher, RosNode, Subscription};
+use mpc_ros::qos;
+use mpc_ros::ros2_client::log::LogLevel;
+use serde::{Deserialize, Serialize};
+use sim_node::convert::{self, PlantKind};
+use sim_node::run::LatencyStats;
+
+use crate::backend::NodeController;
+use crate::safety::{Decision, StateFault, Supervisor};
+
+/// The node's options, from its parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NodeOptions {
+    /// Plant (topics).
+    pub plant: PlantKind,
+    /// The controller.
+    pub controller: NodeController,
+    /// Node time from `/clock`.
+    pub use_sim_time: bool,
+    /// u(−1).
+    pub initial_input: Vec<f64>,
+    /// The safe hold.
+    pub safe_input: Vec<f64>,
+    /// Output reference until one is received (NY values).
+    pub reference: Vec<f64>,
+    /// Samples without a usable state before the safe hold.
+    pub stale_periods: u32,
+    /// Report measured solve times (else 0).
+    pub report_solve_time: bool,
+}
+
+fn array(p: &Parameters, name: &str, len: usize) -> Result<Option<Vec<f64>>> {
+    match p.f64_array(name)? {
+        Some(v) if v.len() != len => {
+            bail!("parameter {name}: expected {len} numbers, got {}", v.len())
+        }
+        other => Ok(other),
+    }
+}
+
+impl NodeOptions {
+    /// The defaults of `plant`.
+    pub fn defaults(plant: PlantKind) -> Self {
+        let (u, reference) = match plant {
+            PlantKind::Quadrotor => (
+                QuadrotorParams::default().hover_input().to_vec(),
+                vec![0.0, 0.0, quadrotor::HOVER_ALTITUDE, 0.0, 0.0, 0.0],
+            ),
+            PlantKind::Ph => (
+                vec![PhParams::default().base_flow_for_ph(7.0).unwrap_or(0.369)],
+                vec![7.0],
+            ),
+        };
+        Self {
+            plant,
+            controller: NodeController::default_for(plant),
+            use_sim_time: false,
+            initial_input: u.clone(),
+            safe_input: u,
+            reference,
+            stale_periods: 3,
+            report_solve_time: true,
+        }
+    }
+
+    /// Reads the parameters (and the `config` file).
+    ///
+    /// # Errors
+    /// A parameter of the wrong type or length, an unreadable or invalid config file.
+    pub fn from_parameters(p: &Parameters) -> Result<Self> {
+        let plant = PlantKind::parse(&p.string("plant")?.unwrap_or_else(|| "quadrotor".into()))
+            .map_err(anyhow::Error::msg)
+            .context("parameter plant")?;
+        let mut o = Self::defaults(plant);
+        if let Some(path) = p.string("config")? {
+            let text = std::fs::read_to_string(Path::new(&path))
+                .with_context(|| format!("parameter config: reading {path}"))?;
+            o.controller = NodeController::from_yaml(&text, &path)?;
+        }
+        let nu = o.initial_input.len();
+        if let Some(u) = array(p, "initial_input", nu)? {
+            o.initial_input = u;
+        }
+        if let Some(u) = array(p, "safe_input", nu)? {
+            o.safe_input = u;
+        }
+        match plant {
+            PlantKind::Quadrotor => {
+                if let Some(r) = array(p, "reference", 4)? {
+                    o.reference = vec![r[0], r[1], r[2], 0.0, 0.0, r[3]];
+                }
+            }
+            PlantKind::Ph => {
+                if let Some(r) = array(p, "reference", 1)? {
+                    o.reference = r;
+                }
+            }
+        }
+        o.use_sim_time = p.bool("use_sim_time")?.unwrap_or(false);
+        o.report_solve_time = p.bool("report_solve_time")?.unwrap_or(true);
+        let stale = p.i64("stale_periods")?.unwrap_or(3);
+        if !(1..=1_000_000).contains(&stale) {
+            bail!("parameter stale_periods: must be ≥ 1, got {stale}");
+        }
+        o.stale_periods = stale as u32;
+        Ok(o)
+    }
+
+    /// The supervisor around this node's in-process backend.
+    ///
+    /// # Errors
+    /// Design or setup failures, or inputs/references of the wrong size for the controller.
+    pub fn supervisor(&self) -> Result<Supervisor<Box<dyn crate::backend::Backend>>> {
+        let backend = self.controller.backend(&self.initial_input)?;
+        let (nx, ny) = (backend.state_dim(), backend.output_dim());
+        let (want_nx, want_ny) = match self.plant {
+            PlantKind::Quadrotor => (quadrotor::NX, quadrotor::NY),
+            PlantKind::Ph => (3, 1),
+        };
+        if (nx, ny) != (want_nx, want_ny) {
+            bail!(
+                "the controller has {nx} states and {ny} outputs; the {} plant has {want_nx} and {want_ny}",
+                self.plant.name()
+            );
+        }
+        Ok(Supervisor::new(
+            backend,
+            self.controller.sample_time(),
+            self.stale_periods,
+            &self.safe_input,
+            &self.initial_input,
+            &self.reference,
+        )?)
+    }
+}
+
+/// What a node run did; printed by the binary as one `MPC_SUMMARY {json}` line.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct NodeSummary {
+    /// Commands published, by SolverStats status (repeats not counted).
+    pub commands_by_status: BTreeMap<u8, u64>,
+    /// Repeated states answered again.
+    pub repeats: u64,
+    /// Time in the supervisor and backend per solved state, µs.
+    pub solve_time: LatencyStats,
+}
+
+enum Io {
+    Quadrotor {
+        state: Subscription<Odometry>,
+        reference: Subscription<PoseStamped>,
+        cmd: Publisher<WrenchStamped>,
+    },
+    Ph {
+        state: Subscription<PhState>,
+        reference: Subscription<Float64>,
+        cmd: Publisher<FlowCommand>,
+    },
+}
+
+type Measurement = (Time, Result<(Vec<f64>, Vec<f64>), StateFault>);
+
+impl Io {
+    fn new(node: &mut RosNode, plant: PlantKind) -> Result<Self> {
+        Ok(match plant {
+            PlantKind::Quadrotor => Self::Quadrotor {
+                state: node.subscription("state", qos::state())?,
+                reference: node.subscription("reference", qos::reference())?,
+                cmd: node.publisher("cmd", qos::command())?,
+            },
+            PlantKind::Ph => Self::Ph {
+                state: node.subscription("state", qos::state())?,
+                reference: node.subscription("reference", qos::reference())?,
+                cmd: node.publisher("cmd", qos::command())?,
+            },
+        })
+    }
+
+    fn next_state(&self, timeout: Duration) -> Result<Option<Measurement>> {
+        Ok(match self {
+            Self::Quadrotor { state, .. } => state.recv_timeout(timeout)?.map(|(m, _)| {
+                let decoded = convert::state_from_odometry(&m)
+                    .map(|x| (x.to_vec(), QuadrotorParams::output(&x).to_vec()))
+                    .map_err(|e| StateFault::from(&e));
+                (m.header.stamp, decoded)
+            }),
+            Self::Ph { state, .. } => state.recv_timeout(timeout)?.map(|(m, _)| {
+                let decoded = convert::ph_state_from_message(&m)
+                    .map(|(x, ph)| (x.to_vec(), vec![ph]))
+                    .map_err(|e| StateFault::from(&e));
+                (m.header.stamp, decoded)
+            }),
+        })
+    }
+
+    fn take_reference(&self) -> Result<Option<Result<Vec<f64>, String>>> {
+        Ok(match self {
+            Self::Quadrotor { reference, .. } => reference.take()?.map(|(m, _)| {
+                convert::reference_from_pose(&m)
+                    .map(|r| r.to_vec())
+                    .map_err(|e| e.to_string())
+            }),
+            Self::Ph { reference, .. } => reference.take()?.map(|(m, _)| {
+                convert::reference_from_float(&m)
+                    .map(|r| r.to_vec())
+                    .map_err(|e| e.to_string())
+            }),
+        })
+    }
+
+    fn publish(&self, d: &Decision) -> Result<()> {
+        match self {
+            Self::Quadrotor { cmd, .. } => {
+                let u: [f64; quadrotor::NU] = core::array::from_fn(|i| d.input[i]);
+                cmd.publish(convert::wrench_from_input(&u, d.stamp))?;
+            }
+            Self::Ph { cmd, .. } => cmd.publish(convert::flow_command(d.input[0], d.stamp))?,
+        }
+        Ok(())
+    }
+}
+
+fn wall_ns() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as i64)
+}
+
+/// Runs the controller node until `stop`.
+///
+/// # Errors
+/// DDS failures or a controller that does not fit the plant.
+pub fn run(node: &mut RosNode, options: &NodeOptions, stop: &AtomicBool) -> Result<NodeSummary> {
+    let mut supervisor = options.supervisor()?;
+    let io = Io::new(node, options.plant)?;
+    let stats: Publisher<SolverStats> = node.publisher("mpc/stats", qos::stats())?;
+    let clock: Subscription<Clock> = node.clock_subscription()?;
+    let ts = options.controller.sample_time();
+    // Wake often enough to notice staleness within a fraction of a sample.
+    let slice = Duration::from_secs_f64((ts / 5.0).min(0.01));
+    node.log(
+        LogLevel::Info,
+        Time::default(),
+        &format!(
+            "controlling {} (Ts = {ts} s, use_sim_time = {})",
+            options.plant.name(),
+            options.use_sim_time
+        ),
+    );
+    let mut summary = NodeSummary::default();
+    let mut solve_times = Vec::new();
+    let mut sim_now: Option<i64> = None;
+    let mut last_logged: Option<u8> = None;
+    let mut last_solve_us = 0.0;
+    let publish = |d: &Decision, solve_us: f64| -> Result<()> {
+        if !d.repeat || d.status != SolverStats::STATUS_TIME_JUMP {
+            io.publish(d)?;
+        }
+        stats.publish(d.stats(solve_us))?;
+        Ok(())
+    };
+    while !stop.load(Ordering::SeqCst) {
+        let state = io.next_state(slice)?;
+        while let Some((c, _)) = clock.take()? {
+            let t = c.clock.to_nanos();
+            sim_now = Some(t);
+            if options.use_sim_time {
+                if let Some(d) = supervisor.on_time(t) {
+                    if let Some(why) = &d.reason {
+                        node.log(LogLevel::Warn, d.stamp, why);
+                    }
+                    stats.publish(d.stats(0.0))?;
+                }
+            }
+        }
+        while let Some(r) = io.take_reference()? {
+            if let Some(line) = supervisor.on_reference(r) {
+                node.log(
+                    LogLevel::Warn,
+                    Time::from_nanos(sim_now.unwrap_or_default()),
+                    &line,
+                );
+            }
+        }
+        let now = if options.use_sim_time {
+            sim_now.or(state.as_ref().map(|(s, _)| s.to_nanos()))
+        } else {
+            Some(wall_ns())
+        };
+        let decision = match (state, now) {
+            (Some((stamp, m)), now) => {
+                let start = Instant::now();
+                let d = supervisor.on_state(stamp, now.unwrap_or(stamp.to_nanos()), m);
+                if !d.repeat {
+                    let us = start.elapsed().as_secs_f64() * 1e6;
+                    solve_times.push(us);
+                    last_solve_us = if options.report_solve_time { us } else { 0.0 };
+                }
+                Some((d, last_solve_us))
+            }
+            (None, Some(now)) => supervisor.on_tick(now).map(|d| (d, 0.0)),
+            (None, None) => None,
+        };
+        let Some((d, solve_us)) = decision else {
+            continue;
+        };
+        publish(&d, solve_us)?;
+        if d.repeat {
+            summary.repeats += 1;
+            continue;
+        }
+        *summary.commands_by_status.entry(d.status).or_default() += 1;
+        match &d.reason {
+            Some(why) if last_logged != Some(d.status) => {
+                node.log(LogLevel::Warn, d.stamp, why);
+                last_logged = Some(d.status);
+            }
+            None if last_logged.is_some() => {
+                node.log(LogLevel::Info, d.stamp, "control resumed");
+                last_logged = None;
+            }
+            _ => {}
+        }
+    }
+    summary.solve_time = LatencyStats::of(&solve_times);
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mpc_ros::args::RosArgs;
+
+    fn params(args: &[&str]) -> Parameters {
+        let mut all = vec!["--ros-args"];
+        all.extend_from_slice(args);
+        let (_, ros) = RosArgs::parse(all).unwrap();
+        ros.parameters("/quadrotor/mpc_node").unwrap()
+    }
+
+    #[test]
+    fn parameters_select_controller_and_references() {
+        let o = NodeOptions::from_parameters(&params(&["-p", "reference:=[1.0, 2.0, 3.0, 0.5]"]))
+            .unwrap();
+        assert_eq!(o.reference, vec![1.0, 2.0, 3.0, 0.0, 0.0, 0.5]);
+        assert!(o.supervisor().is_ok());
+        let o =
+            NodeOptions::from_parameters(&params(&["-p", "plant:=ph", "-p", "use_sim_time:=true"]))
+                .unwrap();
+        assert!(matches!(o.controller, NodeController::PhFuzzy(_)));
+        assert!(o.use_sim_time);
+        assert!(o.supervisor().is_ok());
+        let e = NodeOptions::from_parameters(&params(&["-p", "config:=/nonexistent.yaml"]))
+            .unwrap_err();
+        assert!(format!("{e:#}").contains("/nonexistent.yaml"), "{e:#}");
+        // A reference outside the envelope as the initial one is refused at start.
+        let o = NodeOptions::from_parameters(&params(&["-p", "reference:=[0.0, 0.0, -5.0, 0.0]"]))
+            .unwrap();
+        assert!(o.supervisor().is_err());
+    }
+}
