@@ -5,4 +5,5 @@ pub mod backend;
 pub mod node;
 pub mod oracle;
 pub mod report;
+pub mod run;
 pub mod safety;

@@ -33,6 +33,29 @@ enum VariantName {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The closed loop over ROS 2: sim_node and mpc_node as separate processes in a loopback-only
+    /// network namespace, the plant's scenario (quadrotor: SPEC 3.1, pH: Fig. 9 set-points),
+    /// optionally recorded as a rosbag2 MCAP bag; prints the control summary and DDS figures.
+    Run {
+        /// Which plant.
+        #[arg(value_parser = ["quadrotor", "ph"])]
+        plant: String,
+        /// Simulated seconds (default: the scenario's length, 10 s / 180 min).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Write every topic of the loop to this bag.
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Lockstep time (the default): deterministic, as fast as the loop allows.
+        #[arg(long, conflicts_with = "realtime")]
+        lockstep: bool,
+        /// Paced time with this real-time factor instead of lockstep.
+        #[arg(long)]
+        realtime: Option<f64>,
+        /// Controller configuration file (default: the plant's default controller).
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
     /// The paper's Table I beside ours (J(0), gap to J*, host time per step, f32 and f64).
     Table1 {
         /// Skip the host timing columns (faster).
@@ -63,6 +86,16 @@ enum Command {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
+        Command::Run {
+            plant,
+            duration,
+            record,
+            lockstep: _,
+            realtime,
+            config,
+        } => std::process::exit(mpc_node::run::command(
+            &plant, duration, record, realtime, config,
+        )?),
         Command::Table1 { no_timing } => {
             print!("{}", report::table1(!no_timing).map_err(|e| anyhow!(e))?);
         }

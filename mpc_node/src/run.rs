@@ -1,0 +1,888 @@
+//! `fgmpc run`: the closed loop over ROS 2. Starts `sim_node` and `mpc_node` as separate
+//! processes (the binaries next to `fgmpc`) inside a loopback-only network namespace, runs the
+//! plant's scenario, records every topic of the loop into a rosbag2 MCAP file, stops both nodes
+//! with SIGINT, and prints the control summary and the DDS figures.
+//!
+//! Recording: this process is a third DDS participant. Every message is stored with simulated
+//! time as both log and publish time (its header stamp; the latest `/clock` for the unstamped
+//! pH reference), ordered by (time, topic), so a deterministic lockstep run writes identical
+//! bytes (in lockstep the node reports `solve_time_us = 0` for that reason). Repeats of one
+//! stamp on one topic (the simulator repeats step 0 until the controller answers) are stored
+//! once. The bag carries the controller configuration in a metadata record `fgmpc`
+//! (`controller`: the YAML of [`NodeController`], `plant`, `mode`), so `fgmpc replay` can
+//! rebuild the controller.
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use mpc_bag::{BagWriter, ChannelId, TopicSpec, WriterOptions, ROSBAG2_METADATA_VERSION};
+use mpc_core::plant::{quadrotor, PhParams, QuadrotorParams};
+use mpc_core::sim::closed_loop::PH_PROGRAMME;
+use mpc_ros::msg::{
+    to_cdr, Clock, Float64, FlowCommand, Odometry, PhState, PoseStamped, RosMessage, SolverStats,
+    WrenchStamped,
+};
+use mpc_ros::node::{NodeConfig, RosNode, Subscription};
+use mpc_ros::qos;
+use mpc_ros::ros2_client::qos::{History, QosProfile};
+use sim_node::convert::{self, PlantKind};
+use sim_node::run::{LatencyStats, SimSummary};
+
+use crate::backend::NodeController;
+use crate::node::NodeSummary;
+
+/// How simulated time runs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TimeMode {
+    /// As fast as the loop allows, deterministic.
+    Lockstep,
+    /// Simulated seconds per wall second.
+    Realtime(f64),
+}
+
+/// What `fgmpc run` was asked for.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunOptions {
+    /// Which plant.
+    pub plant: PlantKind,
+    /// Simulated seconds (default: the scenario's length).
+    pub duration: Option<f64>,
+    /// Bag to write.
+    pub record: Option<PathBuf>,
+    /// Time mode.
+    pub mode: TimeMode,
+    /// Controller configuration file (default: the plant's default controller).
+    pub config: Option<PathBuf>,
+}
+
+/// Set in the environment of `fgmpc` re-run inside the network namespace.
+const INSIDE_VAR: &str = "FGMPC_RUN_IN_NETNS";
+
+/// The interfaces of this process's network namespace.
+fn interfaces() -> Vec<String> {
+    std::fs::read_to_string("/proc/self/net/dev")
+        .unwrap_or_default()
+        .lines()
+        .skip(2)
+        .filter_map(|l| l.split(':').next())
+        .map(|s| s.trim().to_string())
+        .collect()
+}
+
+/// How this process may start DDS participants (SPEC 5: never off loopback).
+#[derive(Debug, PartialEq)]
+pub enum Isolation {
+    /// Already in a namespace that has only `lo`.
+    LoopbackNamespace,
+    /// Re-run `fgmpc` under `unshare -n` (root, unshare available).
+    Reexec,
+    /// No namespace possible, but `ROS_LOCALHOST_ONLY=1` / `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`
+    /// restricts DDS to 127.0.0.1.
+    LocalhostOnly,
+}
+
+/// Decides how to isolate DDS traffic, or says why it cannot.
+///
+/// # Errors
+/// Not root or no `unshare`, and no explicit localhost-only environment.
+pub fn isolation() -> Result<Isolation> {
+    if interfaces() == ["lo"] {
+        return Ok(Isolation::LoopbackNamespace);
+    }
+    // SAFETY: geteuid has no preconditions.
+    let root = unsafe { libc::geteuid() } == 0;
+    let unshare = std::env::var_os("PATH")
+        .is_some_and(|p| std::env::split_paths(&p).any(|d| d.join("unshare").is_file()));
+    if root && unshare && std::env::var_os(INSIDE_VAR).is_none() {
+        return Ok(Isolation::Reexec);
+    }
+    let var = |k: &str| std::env::var(k).ok();
+    if var("ROS_LOCALHOST_ONLY").as_deref() == Some("1")
+        || var("ROS_AUTOMATIC_DISCOVERY_RANGE").as_deref() == Some("LOCALHOST")
+    {
+        return Ok(Isolation::LocalhostOnly);
+    }
+    bail!(
+        "fgmpc run starts DDS participants and must keep them on loopback: it needs root and \
+         `unshare` for a loopback-only network namespace (root: {root}, unshare found: {unshare}), \
+         or set ROS_LOCALHOST_ONLY=1 to restrict DDS to 127.0.0.1 without one"
+    )
+}
+
+/// Re-runs this `fgmpc` command in a new network namespace with only `lo` up; returns its exit
+/// code.
+///
+/// # Errors
+/// `unshare` could not be started.
+pub fn reexec_in_namespace() -> Result<i32> {
+    let exe = std::env::current_exe().context("path of fgmpc")?;
+    let status = Command::new("unshare")
+        .args([
+            "--net",
+            "sh",
+            "-c",
+            "ip link set lo up && exec \"$@\"",
+            "sh",
+        ])
+        .arg(exe)
+        .args(std::env::args_os().skip(1))
+        .env(INSIDE_VAR, "1")
+        .status()
+        .context("starting unshare")?;
+    Ok(status.code().unwrap_or(1))
+}
+
+/// A sibling binary of the running executable (`target/…/sim_node` next to `fgmpc`).
+///
+/// # Errors
+/// It does not exist.
+pub fn sibling_binary(name: &str) -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("path of the running executable")?;
+    let mut dirs = vec![];
+    if let Some(d) = exe.parent() {
+        dirs.push(d.to_path_buf());
+        // Test and bench executables live one level down, in deps/.
+        if let Some(up) = d.parent() {
+            dirs.push(up.to_path_buf());
+        }
+    }
+    dirs.iter()
+        .map(|d| d.join(name))
+        .find(|p| p.is_file())
+        .ok_or_else(|| {
+            anyhow!(
+                "{name} not found next to {} (build it: cargo build --release -p {})",
+                exe.display(),
+                if name == "sim_node" {
+                    "sim_node"
+                } else {
+                    "mpc_node"
+                }
+            )
+        })
+}
+
+/// The scenario: (duration s, reference times, reference values, extra sim parameters).
+fn scenario(plant: PlantKind) -> (f64, Vec<f64>, Vec<f64>) {
+    match plant {
+        // SPEC 3.1: from the paper's initial state to hover at (0, 0, 1), about 10 s.
+        PlantKind::Quadrotor => (
+            10.0,
+            vec![0.0],
+            vec![0.0, 0.0, quadrotor::HOVER_ALTITUDE, 0.0],
+        ),
+        // The set-point programme of Fig. 9: 7 → 4.5 → 6.5 → 7.3 → 5.5.
+        PlantKind::Ph => {
+            let (mut t, mut times, mut values) = (0.0, vec![], vec![]);
+            for (ph, minutes) in PH_PROGRAMME {
+                times.push(t);
+                values.push(ph);
+                t += minutes * 60.0;
+            }
+            (t, times, values)
+        }
+    }
+}
+
+fn list(v: &[f64]) -> String {
+    format!(
+        "[{}]",
+        v.iter()
+            .map(|x| format!("{x:?}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    )
+}
+
+/// One recorded message.
+struct Recorded {
+    cdr: Vec<u8>,
+}
+
+/// The recorder: subscriptions with deep reader histories (history depth is not part of QoS
+/// matching), and the messages not yet written, by (time, topic).
+struct Recorder {
+    clock: Subscription<Clock>,
+    plant: PlantKind,
+    quad: Option<(
+        Subscription<Odometry>,
+        Subscription<WrenchStamped>,
+        Subscription<PoseStamped>,
+    )>,
+    ph: Option<(
+        Subscription<PhState>,
+        Subscription<FlowCommand>,
+        Subscription<Float64>,
+    )>,
+    stats: Subscription<SolverStats>,
+    pending: BTreeMap<(i64, usize), Recorded>,
+    latest_clock: i64,
+    /// Analysis copies: state by stamp, command by stamp, stats, references (time, value).
+    states: BTreeMap<i64, Vec<f64>>,
+    commands: BTreeMap<i64, Vec<f64>>,
+    statuses: BTreeMap<u8, u64>,
+    references: Vec<(i64, Vec<f64>)>,
+}
+
+const TOPIC_CLOCK: usize = 0;
+const TOPIC_STATE: usize = 1;
+const TOPIC_CMD: usize = 2;
+const TOPIC_REFERENCE: usize = 3;
+const TOPIC_STATS: usize = 4;
+
+fn deep(q: QosProfile) -> QosProfile {
+    q.history(History::KeepLast { depth: 100_000 })
+}
+
+impl Recorder {
+    fn new(node: &mut RosNode, plant: PlantKind) -> Result<Self> {
+        let p = plant.name();
+        let clock = node.subscription("/clock", deep(qos::clock()))?;
+        let stats = node.subscription(&format!("/{p}/mpc/stats"), deep(qos::stats()))?;
+        let (mut quad, mut ph) = (None, None);
+        match plant {
+            PlantKind::Quadrotor => {
+                quad = Some((
+                    node.subscription(&format!("/{p}/state"), deep(qos::state()))?,
+                    node.subscription(&format!("/{p}/cmd"), deep(qos::command()))?,
+                    node.subscription(&format!("/{p}/reference"), deep(qos::reference()))?,
+                ))
+            }
+            PlantKind::Ph => {
+                ph = Some((
+                    node.subscription(&format!("/{p}/state"), deep(qos::state()))?,
+                    node.subscription(&format!("/{p}/cmd"), deep(qos::command()))?,
+                    node.subscription(&format!("/{p}/reference"), deep(qos::reference()))?,
+                ))
+            }
+        }
+        Ok(Self {
+            clock,
+            plant,
+            quad,
+            ph,
+            stats,
+            pending: BTreeMap::new(),
+            latest_clock: 0,
+            states: BTreeMap::new(),
+            commands: BTreeMap::new(),
+            statuses: BTreeMap::new(),
+            references: vec![],
+        })
+    }
+
+    /// The topics in channel order, for the bag.
+    fn topic_specs(&self) -> Vec<TopicSpec> {
+        let p = self.plant.name();
+        fn spec<M: RosMessage>(topic: String, q: QosProfile) -> TopicSpec {
+            TopicSpec {
+                topic,
+                type_name: M::info().ros_name(),
+                schema_text: M::info().schema(),
+                offered_qos_profiles: qos::offered_qos_profiles(&[q], ROSBAG2_METADATA_VERSION),
+            }
+        }
+        let mut v = vec![spec::<Clock>("/clock".into(), qos::clock())];
+        match self.plant {
+            PlantKind::Quadrotor => {
+                v.push(spec::<Odometry>(format!("/{p}/state"), qos::state()));
+                v.push(spec::<WrenchStamped>(format!("/{p}/cmd"), qos::command()));
+                v.push(spec::<PoseStamped>(
+                    format!("/{p}/reference"),
+                    qos::reference(),
+                ));
+            }
+            PlantKind::Ph => {
+                v.push(spec::<PhState>(format!("/{p}/state"), qos::state()));
+                v.push(spec::<FlowCommand>(format!("/{p}/cmd"), qos::command()));
+                v.push(spec::<Float64>(format!("/{p}/reference"), qos::reference()));
+            }
+        }
+        v.push(spec::<SolverStats>(format!("/{p}/mpc/stats"), qos::stats()));
+        v
+    }
+
+    /// (command publishers, stats publishers) seen.
+    fn controller_matched(&self, node: &mut RosNode) -> (usize, usize) {
+        let n = node.ros2();
+        let cmd = match (&self.quad, &self.ph) {
+            (Some(q), _) => q.1.inner().get_publisher_count(n),
+            (_, Some(p)) => p.1.inner().get_publisher_count(n),
+            _ => 0,
+        };
+        (cmd, self.stats.inner().get_publisher_count(n))
+    }
+
+    fn keep(&mut self, time: i64, topic: usize, cdr: Vec<u8>) {
+        self.pending
+            .entry((time, topic))
+            .or_insert(Recorded { cdr });
+    }
+
+    /// Takes everything waiting; returns how many messages.
+    fn drain(&mut self) -> Result<usize> {
+        let mut n = 0;
+        while let Some((c, _)) = self.clock.take()? {
+            self.latest_clock = self.latest_clock.max(c.clock.to_nanos());
+            self.keep(c.clock.to_nanos(), TOPIC_CLOCK, to_cdr(&c));
+            n += 1;
+        }
+        if let Some((state, cmd, reference)) = &self.quad {
+            let (mut s, mut c, mut r) = (vec![], vec![], vec![]);
+            while let Some((m, _)) = state.take()? {
+                s.push(m);
+            }
+            while let Some((m, _)) = cmd.take()? {
+                c.push(m);
+            }
+            while let Some((m, _)) = reference.take()? {
+                r.push(m);
+            }
+            n += s.len() + c.len() + r.len();
+            for m in s {
+                let t = m.header.stamp.to_nanos();
+                if let Ok(x) = convert::state_from_odometry(&m) {
+                    self.states.entry(t).or_insert(x.to_vec());
+                }
+                self.keep(t, TOPIC_STATE, to_cdr(&m));
+            }
+            for m in c {
+                let t = m.header.stamp.to_nanos();
+                self.commands
+                    .entry(t)
+                    .or_insert(convert::input_from_wrench(&m).to_vec());
+                self.keep(t, TOPIC_CMD, to_cdr(&m));
+            }
+            for m in r {
+                let t = m.header.stamp.to_nanos();
+                if let Ok(v) = convert::reference_from_pose(&m) {
+                    self.references.push((t, v.to_vec()));
+                }
+                self.keep(t, TOPIC_REFERENCE, to_cdr(&m));
+            }
+        }
+        if let Some((state, cmd, reference)) = &self.ph {
+            let (mut s, mut c, mut r) = (vec![], vec![], vec![]);
+            while let Some((m, _)) = state.take()? {
+                s.push(m);
+            }
+            while let Some((m, _)) = cmd.take()? {
+                c.push(m);
+            }
+            while let Some((m, _)) = reference.take()? {
+                r.push(m);
+            }
+            n += s.len() + c.len() + r.len();
+            for m in s {
+                let t = m.header.stamp.to_nanos();
+                self.states
+                    .entry(t)
+                    .or_insert(vec![m.acid, m.base, m.buffer, m.ph]);
+                self.keep(t, TOPIC_STATE, to_cdr(&m));
+            }
+            for m in c {
+                let t = m.header.stamp.to_nanos();
+                self.commands.entry(t).or_insert(vec![m.base_flow]);
+                self.keep(t, TOPIC_CMD, to_cdr(&m));
+            }
+            for m in r {
+                let t = self.latest_clock;
+                self.references.push((t, vec![m.data]));
+                self.keep(t, TOPIC_REFERENCE, to_cdr(&m));
+            }
+        }
+        while let Some((m, _)) = self.stats.take()? {
+            let t = m.header.stamp.to_nanos();
+            if !self.pending.contains_key(&(t, TOPIC_STATS)) {
+                *self.statuses.entry(m.status).or_default() += 1;
+            }
+            self.keep(t, TOPIC_STATS, to_cdr(&m));
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// Writes the pending messages older than `before` ns (all with `None`).
+    fn write(
+        &mut self,
+        bag: &mut Option<(BagWriter<std::io::BufWriter<std::fs::File>>, Vec<ChannelId>)>,
+        before: Option<i64>,
+    ) -> Result<()> {
+        let keys: Vec<(i64, usize)> = self
+            .pending
+            .keys()
+            .take_while(|(t, _)| before.is_none_or(|b| *t < b))
+            .copied()
+            .collect();
+        for key in keys {
+            let Some(m) = self.pending.remove(&key) else {
+                continue;
+            };
+            if let Some((writer, channels)) = bag.as_mut() {
+                let time = key.0.max(0) as u64;
+                writer.write(channels[key.1], time, time, &m.cdr)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The outcome of a run, printed by `fgmpc run`.
+#[derive(Debug, Default)]
+pub struct RunReport {
+    /// The text summary.
+    pub text: String,
+    /// The simulator's figures.
+    pub sim: SimSummary,
+    /// The controller node's figures.
+    pub node: NodeSummary,
+    /// Largest bound violation of any recorded command (0 when all are inside).
+    pub bound_violation: f64,
+    /// Messages written to the bag.
+    pub recorded: u64,
+}
+
+fn summary_line<T: serde::de::DeserializeOwned>(
+    rx: &mpsc::Receiver<String>,
+    tag: &str,
+) -> Option<T> {
+    rx.try_iter()
+        .filter_map(|l| l.strip_prefix(tag).map(|s| s.trim().to_string()))
+        .last()
+        .and_then(|s| serde_json::from_str(&s).ok())
+}
+
+fn spawn(binary: &Path, args: &[String], log: &Path) -> Result<(Child, mpsc::Receiver<String>)> {
+    let log_file =
+        std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
+    let mut child = Command::new(binary)
+        .args(args)
+        .env("ROS_LOCALHOST_ONLY", "1")
+        .stdout(Stdio::piped())
+        .stderr(log_file)
+        .spawn()
+        .with_context(|| format!("starting {}", binary.display()))?;
+    let stdout = child.stdout.take().context("piped stdout")?;
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    Ok((child, rx))
+}
+
+fn interrupt(child: &Child) {
+    // SAFETY: kill(2) on the pid of a child we started and have not reaped.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, libc::SIGINT);
+    }
+}
+
+fn wait_with_timeout(child: &mut Child, timeout: Duration) -> Result<std::process::ExitStatus> {
+    let start = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait()? {
+            return Ok(s);
+        }
+        if start.elapsed() > timeout {
+            child.kill()?;
+            return Ok(child.wait()?);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Runs the closed loop (call inside the loopback namespace, see [`isolation`]).
+///
+/// # Errors
+/// Missing binaries, a node that fails, DDS or bag errors.
+pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
+    let sim_bin = sibling_binary("sim_node")?;
+    let mpc_bin = sibling_binary("mpc_node")?;
+    let plant = options.plant;
+    let controller = match &options.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            NodeController::from_yaml(&text, &path.display().to_string())?
+        }
+        None => NodeController::default_for(plant),
+    };
+    let dir = std::env::temp_dir().join(format!("fgmpc-run-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let config_path = dir.join("controller.yaml");
+    let yaml = controller.to_yaml();
+    std::fs::write(&config_path, &yaml)?;
+    let (scenario_s, ref_times, ref_values) = scenario(plant);
+    let duration = options.duration.unwrap_or(scenario_s);
+    let lockstep = options.mode == TimeMode::Lockstep;
+
+    let mut node = RosNode::new(NodeConfig::new("fgmpc_recorder", "/")?)?;
+    let mut recorder = Recorder::new(&mut node, plant)?;
+    let mut bag = match &options.record {
+        Some(path) => {
+            let mut w = BagWriter::create(path, WriterOptions::default())
+                .with_context(|| format!("creating {}", path.display()))?;
+            let mut channels = vec![];
+            for spec in recorder.topic_specs() {
+                channels.push(w.add_topic(&spec)?);
+            }
+            let mode = match options.mode {
+                TimeMode::Lockstep => "lockstep".to_string(),
+                TimeMode::Realtime(f) => format!("realtime {f}"),
+            };
+            w.add_metadata(
+                "fgmpc",
+                BTreeMap::from([
+                    ("controller".to_string(), yaml.clone()),
+                    ("plant".to_string(), plant.name().to_string()),
+                    ("mode".to_string(), mode),
+                    ("duration_s".to_string(), format!("{duration:?}")),
+                ]),
+            )?;
+            Some((w, channels))
+        }
+        None => None,
+    };
+
+    let p = plant.name();
+    let mut mpc_args = vec![
+        "--ros-args".to_string(),
+        "-p".into(),
+        format!("plant:={p}"),
+        "-p".into(),
+        format!("config:={}", config_path.display()),
+        "-p".into(),
+        "use_sim_time:=true".into(),
+    ];
+    if lockstep {
+        mpc_args.extend(["-p".into(), "report_solve_time:=false".into()]);
+    }
+    let (mut mpc, mpc_out) = spawn(&mpc_bin, &mpc_args, &dir.join("mpc_node.log"))?;
+    // The recorder must hear the controller's first command: wait for its writers.
+    let start = Instant::now();
+    while recorder.controller_matched(&mut node) != (1, 1) {
+        if let Some(s) = mpc.try_wait()? {
+            bail!(
+                "mpc_node exited ({s}); its log: {}",
+                std::fs::read_to_string(dir.join("mpc_node.log")).unwrap_or_default()
+            );
+        }
+        if start.elapsed() > Duration::from_secs(30) || stop.load(Ordering::SeqCst) {
+            interrupt(&mpc);
+            bail!("mpc_node was not discovered within 30 s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let mut sim_args = vec![
+        "--ros-args".to_string(),
+        "-p".into(),
+        format!("plant:={p}"),
+        "-p".into(),
+        format!("duration:={duration:?}"),
+        "-p".into(),
+        "wait_for_subscribers:=2".into(),
+        "-p".into(),
+        format!("reference_times:={}", list(&ref_times)),
+        "-p".into(),
+        format!("reference_values:={}", list(&ref_values)),
+    ];
+    match options.mode {
+        TimeMode::Lockstep => sim_args.extend(["-p".into(), "mode:=lockstep".into()]),
+        TimeMode::Realtime(f) => sim_args.extend([
+            "-p".into(),
+            "mode:=paced".into(),
+            "-p".into(),
+            format!("real_time_factor:={f:?}"),
+        ]),
+    }
+    let (mut sim, sim_out) = spawn(&sim_bin, &sim_args, &dir.join("sim_node.log"))?;
+    let ts = controller.sample_time();
+    let margin = (5.0 * ts * 1e9) as i64;
+    let sim_status = loop {
+        let n = recorder.drain()?;
+        recorder.write(&mut bag, Some(recorder.latest_clock - margin))?;
+        if let Some(s) = sim.try_wait()? {
+            break s;
+        }
+        if stop.load(Ordering::SeqCst) {
+            interrupt(&sim);
+        }
+        if n == 0 {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    };
+    // The last command and stats may still be on their way.
+    let settle = Instant::now();
+    while settle.elapsed() < Duration::from_millis(300) {
+        if recorder.drain()? == 0 {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+    interrupt(&mpc);
+    let mpc_status = wait_with_timeout(&mut mpc, Duration::from_secs(10))?;
+    recorder.drain()?;
+    recorder.write(&mut bag, None)?;
+    let mut recorded = 0;
+    if let Some((w, _)) = bag.take() {
+        recorded = w.message_count();
+        w.finish()?;
+    }
+    let sim_summary: Option<SimSummary> = summary_line(&sim_out, "SIM_SUMMARY");
+    let node_summary: Option<NodeSummary> = summary_line(&mpc_out, "MPC_SUMMARY");
+    if !sim_status.success() || sim_summary.is_none() {
+        bail!(
+            "sim_node failed ({sim_status}); its log:\n{}",
+            std::fs::read_to_string(dir.join("sim_node.log")).unwrap_or_default()
+        );
+    }
+    if !mpc_status.success() || node_summary.is_none() {
+        bail!(
+            "mpc_node failed ({mpc_status}); its log:\n{}",
+            std::fs::read_to_string(dir.join("mpc_node.log")).unwrap_or_default()
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut report = RunReport {
+        sim: sim_summary.unwrap_or_default(),
+        node: node_summary.unwrap_or_default(),
+        recorded,
+        ..Default::default()
+    };
+    report.text = summarise(plant, &recorder, &mut report, ts, options);
+    Ok(report)
+}
+
+fn summarise(
+    plant: PlantKind,
+    rec: &Recorder,
+    report: &mut RunReport,
+    ts: f64,
+    options: &RunOptions,
+) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    let (lo, hi) = match plant {
+        PlantKind::Quadrotor => {
+            let q = QuadrotorParams::default();
+            (q.input_lower().to_vec(), q.input_upper().to_vec())
+        }
+        PlantKind::Ph => {
+            let p = PhParams::default();
+            (vec![p.base_flow_min], vec![p.base_flow_max])
+        }
+    };
+    let violation = rec
+        .commands
+        .values()
+        .flat_map(|u| {
+            u.iter()
+                .zip(lo.iter().zip(&hi))
+                .map(|(v, (l, h))| (l - v).max(v - h).max(0.0))
+        })
+        .fold(0.0, f64::max);
+    report.bound_violation = violation;
+    let _ = writeln!(
+        out,
+        "fgmpc run {} over ROS 2 ({}), {} states, {} commands recorded",
+        plant.name(),
+        match options.mode {
+            TimeMode::Lockstep => "lockstep".to_string(),
+            TimeMode::Realtime(f) => format!("real-time factor {f}"),
+        },
+        rec.states.len(),
+        rec.commands.len()
+    );
+    let reference_at = |t: i64| -> Vec<f64> {
+        rec.references
+            .iter()
+            .rev()
+            .find(|(rt, _)| *rt <= t)
+            .or(rec.references.first())
+            .map(|(_, v)| v.clone())
+            .unwrap_or_default()
+    };
+    match plant {
+        PlantKind::Quadrotor => {
+            // Position error and yaw error against the reference in force.
+            let errors: Vec<(i64, f64, f64)> = rec
+                .states
+                .iter()
+                .map(|(t, x)| {
+                    let r = reference_at(*t);
+                    let r = if r.len() == 6 {
+                        r
+                    } else {
+                        vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
+                    };
+                    let e = ((x[quadrotor::X] - r[0]).powi(2)
+                        + (x[quadrotor::Y] - r[1]).powi(2)
+                        + (x[quadrotor::Z] - r[2]).powi(2))
+                    .sqrt();
+                    (*t, e, (x[quadrotor::PSI] - r[5]).abs())
+                })
+                .collect();
+            let band = 0.02;
+            let settle = errors
+                .iter()
+                .rposition(|(_, e, yaw)| *e > band || *yaw > band)
+                .map(|i| errors.get(i + 1).map(|s| s.0));
+            let _ = match settle {
+                None => writeln!(
+                    out,
+                    "  settling time (|Δp| ≤ {band} m, |Δψ| ≤ {band} rad): 0 s"
+                ),
+                Some(Some(t)) => writeln!(
+                    out,
+                    "  settling time (|Δp| ≤ {band} m, |Δψ| ≤ {band} rad): {:.2} s",
+                    t as f64 * 1e-9
+                ),
+                Some(None) => writeln!(out, "  settling time: not settled within the run"),
+            };
+            if let Some((_, e, yaw)) = errors.last() {
+                let _ = writeln!(
+                    out,
+                    "  final position error {e:.2e} m, yaw error {yaw:.2e} rad"
+                );
+            }
+        }
+        PlantKind::Ph => {
+            let mut segments: Vec<(i64, f64)> =
+                rec.references.iter().map(|(t, v)| (*t, v[0])).collect();
+            segments.dedup_by(|a, b| a.1 == b.1);
+            for (i, (start, ph_ref)) in segments.iter().enumerate() {
+                let end = segments.get(i + 1).map_or(i64::MAX, |s| s.0);
+                let inside: Vec<(i64, f64)> = rec
+                    .states
+                    .range(*start..end)
+                    .map(|(t, s)| (*t, s[3]))
+                    .collect();
+                let Some(last) = inside.last() else { continue };
+                let settled = inside
+                    .iter()
+                    .rposition(|(_, ph)| (ph - ph_ref).abs() > 0.1)
+                    .map_or(Some(*start), |i| inside.get(i + 1).map(|s| s.0));
+                let _ = writeln!(
+                    out,
+                    "  pH {ph_ref:.1} from {:.0} min: settled (±0.1) after {}, final error {:.1e}",
+                    *start as f64 / 60e9,
+                    settled.map_or("not settled".into(), |t| format!(
+                        "{:.1} min",
+                        (t - start) as f64 / 60e9
+                    )),
+                    last.1 - ph_ref
+                );
+            }
+        }
+    }
+    let _ = writeln!(
+        out,
+        "  constraint check: largest bound violation of {} commands: {violation:.1e}",
+        rec.commands.len()
+    );
+    let names = [
+        "converged",
+        "max_iterations",
+        "non_finite_input",
+        "invalid_state",
+        "stale_state",
+        "invalid_reference",
+        "time_jump",
+        "no_state",
+        "hold",
+    ];
+    let statuses: Vec<String> = rec
+        .statuses
+        .iter()
+        .map(|(s, n)| format!("{} {n}", names.get(*s as usize).unwrap_or(&"?")))
+        .collect();
+    let _ = writeln!(out, "  solver status: {}", statuses.join(", "));
+    let s = &report.sim;
+    let l: &LatencyStats = &s.latency;
+    let _ = writeln!(
+        out,
+        "  DDS state → command latency over {} steps: median {:.0} µs, p99 {:.0} µs, max {:.0} µs",
+        l.count, l.median_us, l.p99_us, l.max_us
+    );
+    let _ = writeln!(
+        out,
+        "  missed deadlines: {} of {} steps ({}); {:.0} steps/s ({:.1} s wall for {:.1} s simulated, Ts = {ts} s)",
+        s.missed_deadlines,
+        s.steps,
+        match options.mode {
+            TimeMode::Lockstep => "lockstep timeout".to_string(),
+            TimeMode::Realtime(f) => format!("no command within Ts/{f}"),
+        },
+        s.steps_per_s,
+        s.wall_s,
+        s.final_time_s
+    );
+    let st = &report.node.solve_time;
+    let _ = writeln!(
+        out,
+        "  controller step in mpc_node: median {:.0} µs, p99 {:.0} µs, max {:.0} µs",
+        st.median_us, st.p99_us, st.max_us
+    );
+    if let Some(path) = &options.record {
+        let _ = writeln!(
+            out,
+            "  bag: {} ({} messages)",
+            path.display(),
+            report.recorded
+        );
+    }
+    out
+}
+
+/// `fgmpc run PLANT [--duration S] [--record FILE] [--lockstep|--realtime F] [--config FILE]`:
+/// isolates DDS (re-running itself in a loopback-only namespace when needed), runs, prints the
+/// report. Returns the process exit code.
+///
+/// # Errors
+/// Bad arguments, no way to isolate DDS, or a failed run.
+pub fn command(
+    plant: &str,
+    duration: Option<f64>,
+    record: Option<PathBuf>,
+    realtime: Option<f64>,
+    config: Option<PathBuf>,
+) -> Result<i32> {
+    let plant = PlantKind::parse(plant).map_err(anyhow::Error::msg)?;
+    if let Some(d) = duration {
+        if !(d.is_finite() && d > 0.0) {
+            bail!("--duration: must be a positive number of seconds, got {d}");
+        }
+    }
+    let mode = match realtime {
+        None => TimeMode::Lockstep,
+        Some(f) if f.is_finite() && f > 0.0 => TimeMode::Realtime(f),
+        Some(f) => bail!("--realtime: must be a positive factor, got {f}"),
+    };
+    match isolation()? {
+        Isolation::Reexec => return reexec_in_namespace(),
+        Isolation::LocalhostOnly => eprintln!(
+            "fgmpc run: no network namespace (not root or no unshare); DDS restricted to 127.0.0.1 by the environment"
+        ),
+        Isolation::LoopbackNamespace => {}
+    }
+    let stop = sim_node::signals::install().map_err(anyhow::Error::msg)?;
+    let options = RunOptions {
+        plant,
+        duration,
+        record,
+        mode,
+        config,
+    };
+    let report = run(&options, stop)?;
+    print!("{}", report.text);
+    Ok(if report.bound_violation > 0.0 { 1 } else { 0 })
+}
