@@ -4,6 +4,8 @@
 pub mod backend;
 pub mod node;
 pub mod oracle;
+pub mod plot;
 pub mod report;
 pub mod run;
 pub mod safety;
+pub mod simulate;

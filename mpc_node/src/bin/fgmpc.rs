@@ -2,7 +2,7 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use mpc_node::report;
+use mpc_node::{report, simulate};
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -19,6 +19,14 @@ struct Cli {
 #[derive(Clone, Copy, ValueEnum)]
 enum PlantName {
     Quadrotor,
+    /// The pH reactor's fuzzy controller (`info` only).
+    Ph,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SimPlant {
+    Quadrotor,
+    Ph,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -81,6 +89,24 @@ enum Command {
         #[arg(short, long)]
         output: Option<PathBuf>,
     },
+    /// Offline closed loop (no ROS) of the paper's Fig. 3 (quadrotor) or Fig. 9 (fuzzy pH):
+    /// summary table, CSV and PNG.
+    Simulate {
+        /// Which plant.
+        plant: SimPlant,
+        /// FGM iterations per solve (per local model for pH).
+        #[arg(long, default_value_t = 30)]
+        iterations: u32,
+        /// Directory for the CSV and PNG.
+        #[arg(long, default_value = "fgmpc-out")]
+        out: PathBuf,
+        /// Quadrotor: add a run with noisy measurements and the steady-state Kalman filter.
+        #[arg(long)]
+        kalman: bool,
+    },
+    /// Execution time per fuzzy pH control step against i_max for several Np = Nc (paper
+    /// Fig. 8), on this host.
+    Fig8,
 }
 
 fn main() -> Result<()> {
@@ -102,6 +128,39 @@ fn main() -> Result<()> {
         Command::Info {
             plant: PlantName::Quadrotor,
         } => print!("{}", report::info_quadrotor()),
+        Command::Info {
+            plant: PlantName::Ph,
+        } => print!("{}", simulate::info_ph()?),
+        Command::ExportQp {
+            plant: PlantName::Ph,
+            ..
+        } => bail!("export-qp: only the quadrotor's QP can be exported"),
+        Command::Simulate {
+            plant,
+            iterations,
+            out,
+            kalman,
+        } => {
+            if iterations == 0 {
+                bail!("--iterations: must be ≥ 1, got 0");
+            }
+            let options = simulate::SimulateOptions {
+                iterations,
+                out_dir: out,
+                kalman,
+            };
+            print!(
+                "{}",
+                match plant {
+                    SimPlant::Quadrotor => simulate::quadrotor(&options)?,
+                    SimPlant::Ph => simulate::ph(&options)?,
+                }
+            );
+        }
+        Command::Fig8 => print!(
+            "{}",
+            simulate::fig8(&[5, 10, 20, 30], &[10, 25, 50, 100, 200])?
+        ),
         Command::ExportQp {
             plant: PlantName::Quadrotor,
             iterations,
