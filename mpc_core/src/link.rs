@@ -31,6 +31,10 @@
 //!   then `commands u32`, `faults u32`.
 //! - **Fault** (`0x05`, 9 bytes): `code u8` ([`FaultCode`]), `seq u32`, `detail u32`.
 //! - **StatsRequest** (`0x06`, 0 bytes): asks the other side for a Stats message.
+//! - **Restart** (`0x07`, 1 + 4·n_input bytes): `n_input u8`, `input [f32; n_input]`. Host →
+//!   board: forget the Δx history and the warm start (the next Measurement uses the k = 0 rest
+//!   convention) and take `input` as u(k−1). Not answered; a wrong `n_input` gets a
+//!   `DimensionMismatch` Fault with `seq` 0.
 //!
 //! The largest raw frame is [`MAX_FRAME`] bytes, the largest encoded one [`MAX_ENCODED`].
 //!
@@ -84,6 +88,8 @@ pub enum MessageType {
     Fault = 0x05,
     /// [`Message::StatsRequest`].
     StatsRequest = 0x06,
+    /// [`Message::Restart`].
+    Restart = 0x07,
 }
 
 impl MessageType {
@@ -96,6 +102,7 @@ impl MessageType {
             0x04 => Some(Self::Stats),
             0x05 => Some(Self::Fault),
             0x06 => Some(Self::StatsRequest),
+            0x07 => Some(Self::Restart),
             _ => None,
         }
     }
@@ -391,6 +398,8 @@ pub enum Message {
     Fault(Fault),
     /// Ask for a Stats message.
     StatsRequest,
+    /// Host → board: restart the controller with this previous input u(k−1).
+    Restart(Vector<MAX_INPUT>),
 }
 
 impl Message {
@@ -403,6 +412,7 @@ impl Message {
             Self::Stats(_) => MessageType::Stats,
             Self::Fault(_) => MessageType::Fault,
             Self::StatsRequest => MessageType::StatsRequest,
+            Self::Restart(_) => MessageType::Restart,
         }
     }
 }
@@ -609,6 +619,10 @@ pub fn serialize(msg: &Message, raw: &mut [u8; MAX_FRAME]) -> usize {
             w.u32(f.detail);
         }
         Message::StatsRequest => {}
+        Message::Restart(input) => {
+            w.u8(input.len);
+            w.f32s(input.as_slice());
+        }
     }
     let crc = crc32(&w.buf[..w.len]);
     w.u32(crc);
@@ -797,6 +811,24 @@ pub fn parse(raw: &[u8]) -> Result<Message, FrameError> {
             expect(0)?;
             Ok(Message::StatsRequest)
         }
+        MessageType::Restart => {
+            if body.is_empty() {
+                return Err(FrameError::WrongLength);
+            }
+            let n_input = usize::from(r.u8());
+            expect(1 + 4 * n_input)?;
+            if n_input > MAX_INPUT {
+                return Err(FrameError::InvalidField);
+            }
+            let input = r.vector(n_input);
+            if !input.all_finite() {
+                return Err(FrameError::NonFinite {
+                    message_type,
+                    seq: 0,
+                });
+            }
+            Ok(Message::Restart(input))
+        }
     }
 }
 
@@ -955,7 +987,7 @@ mod tests {
         })
     }
 
-    fn samples() -> [Message; 7] {
+    fn samples() -> [Message; 8] {
         let full = Message::Measurement(Measurement {
             seq: u32::MAX,
             stamp_ns: None,
@@ -988,6 +1020,7 @@ mod tests {
                 detail: 0,
             }),
             Message::StatsRequest,
+            Message::Restart(Vector::from_slice(&[0.25, -1.5]).unwrap()),
         ]
     }
 
@@ -1063,7 +1096,7 @@ mod tests {
             assert!(!buf[..n - 1].contains(&0));
             assert_eq!(feed(&mut dec, &buf[..n]), std::vec![Ok(msg)]);
         }
-        assert_eq!(dec.counters().frames_ok, 7);
+        assert_eq!(dec.counters().frames_ok, 8);
         assert_eq!(dec.counters().dropped(), 0);
     }
 
@@ -1373,6 +1406,7 @@ mod tests {
                 }
             )),
             Just(Message::StatsRequest),
+            arb_vec::<MAX_INPUT>().prop_map(Message::Restart),
         ]
     }
 
