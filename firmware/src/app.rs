@@ -55,6 +55,17 @@ pub trait ControlLaw {
     fn cost(&self) -> Option<f32> {
         None
     }
+
+    /// Forgets the Δx history and warm start (the next step is a k = 0 step) and takes `input`
+    /// (length `n_input`, clamped into the bounds) as u(k−1). Returns `false` if it could not
+    /// (wrong length, or a law without state).
+    fn restart(&mut self, _input: &[f32]) -> bool {
+        false
+    }
+
+    /// The host's Hello names the controller it wants (its dimensions and data hash): a law
+    /// that holds several switches to the matching one. The default ignores it.
+    fn select(&mut self, _wanted: &Hello) {}
 }
 
 /// The law of a firmware built without controller data: every Measurement is answered with a
@@ -182,7 +193,26 @@ impl<L: ControlLaw, K: Counter> App<L, K> {
 
     fn handle(&mut self, msg: Message) -> Option<Message> {
         match msg {
-            Message::Hello(_) => Some(self.hello()),
+            Message::Hello(h) => {
+                self.law.select(&h);
+                Some(self.hello())
+            }
+            Message::Restart(input) => {
+                let n_input = usize::from(self.law.info().n_input);
+                if input.len() == n_input && self.law.restart(input.as_slice()) {
+                    None
+                } else {
+                    Some(Message::Fault(Fault {
+                        code: if n_input == 0 {
+                            FaultCode::NotConfigured
+                        } else {
+                            FaultCode::DimensionMismatch
+                        },
+                        seq: 0,
+                        detail: input.len() as u32,
+                    }))
+                }
+            }
             Message::StatsRequest => Some(Message::Stats(Stats {
                 counters: *self.decoder.counters(),
                 commands: self.commands,

@@ -237,3 +237,111 @@ impl<const N: usize> Write for NameBuf<N> {
         Ok(())
     }
 }
+
+/// pH scenarios of the benchmark: `(name, measured state ‖ pH, reference pH)`. The states are
+/// the steady states at pH 7.0 and 4.5 (SPEC 3.2; the Fig. 9 programme starts at 7 and steps to
+/// 4.5; qB = 0.369 23 and 0.258 28 L/min), so the scheduling variable `φ = ½ (pH + pHʳ)` lands between two membership peaks and
+/// two local models are valid.
+pub const PH_SCENARIOS: [(&str, [f32; 4], f32); 2] = [
+    (
+        "ph7_to_4.5",
+        [8.764_045e-4, 5.393_258e-4, 6.741_573e-4, 7.0],
+        4.5,
+    ),
+    (
+        "ph4.5_to_6.5",
+        [9.536_852e-4, 4.105_246e-4, 5.131_558e-4, 4.5],
+        6.5,
+    ),
+];
+
+/// One whole fuzzy pH control step (measurement → input: Δx, memberships, for every valid local
+/// model H(λ), 1/Lh, c, the linear term, cold start and the FGM with the generated iteration
+/// count, then the blend), for each of [`PH_SCENARIOS`] with the generated memberships, and once
+/// with memberships under which all six local models are valid and solved (the paper's cost).
+/// Each timed call starts from the same cold state; the reset is timed separately and
+/// subtracted.
+pub fn ph_benches<K: Counter>(counter: &K, out: &mut impl Write) -> core::fmt::Result {
+    use crate::ph::{ph_data, ph_data_all_models_valid, ph_settings};
+    let mut name = heapless_name::<48>();
+    for (label, state, reference) in PH_SCENARIOS {
+        name.len = 0;
+        let _ = write!(
+            name,
+            "ph_step_{label}_it{}",
+            ph_settings().fgm.max_iterations
+        );
+        ph_bench(counter, out, name.as_str(), ph_data(), &state, reference)?;
+    }
+    let (_, state, reference) = PH_SCENARIOS[0];
+    name.len = 0;
+    let _ = write!(
+        name,
+        "ph_step_all6_models_it{}",
+        ph_settings().fgm.max_iterations
+    );
+    ph_bench(
+        counter,
+        out,
+        name.as_str(),
+        ph_data_all_models_valid(),
+        &state,
+        reference,
+    )
+}
+
+#[inline(never)]
+fn ph_bench<K: Counter>(
+    counter: &K,
+    out: &mut impl Write,
+    name: &str,
+    data: Result<mpc_core::fuzzy::FuzzyData<'static, f32>, mpc_core::fgm::SetupError>,
+    state: &[f32; 4],
+    reference: f32,
+) -> core::fmt::Result {
+    use crate::app::ControlLaw;
+    use crate::generated::ph::U_INITIAL;
+    use crate::ph::{ph_settings, PhFuzzyMpc};
+
+    const REPS: u32 = 4;
+    let Ok(mut mpc) = data.and_then(|d| PhFuzzyMpc::with_data(d, ph_settings())) else {
+        return writeln!(out, "bench ph: controller data rejected");
+    };
+    let reference = [reference];
+    let mut input = [0f32; 1];
+    let mut summary = None;
+    let mut w = [0f32; crate::generated::ph::MODELS];
+    let mut solved = 0;
+    let with_step = measure(counter, REPS, || {
+        mpc.reset_to(&U_INITIAL);
+        summary = mpc.step(black_box(state), black_box(&reference), &mut input);
+        w.copy_from_slice(mpc.validities());
+        solved = mpc.models_solved();
+    });
+    let reset_only = measure(counter, REPS, || {
+        mpc.reset_to(&U_INITIAL);
+        black_box(&mpc);
+    });
+    let m = Measured {
+        reps: REPS,
+        total: with_step.total.saturating_sub(reset_only.total),
+    };
+    report::<K>(out, name, m)?;
+    if let Some(s) = summary {
+        writeln!(
+            out,
+            "  status={} models_solved={} iterations={} u=[{:.6}] w=[{:.3}, {:.3}, {:.3}, {:.3}, {:.3}, {:.3}]",
+            s.status,
+            solved,
+            s.iterations,
+            input[0],
+            w[0],
+            w[1],
+            w[2],
+            w[3],
+            w[4],
+            w[5]
+        )?;
+    }
+    Ok(())
+}

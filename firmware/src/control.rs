@@ -140,4 +140,13 @@ impl ControlLaw for QuadrotorMpc {
     fn cost(&self) -> Option<f32> {
         Some(self.objective())
     }
+
+    fn restart(&mut self, input: &[f32]) -> bool {
+        if input.len() != q::NU || !input.iter().all(|u| u.is_finite()) {
+            return false;
+        }
+        self.state.restart();
+        self.state.set_input(&self.controller.data, input);
+        true
+    }
 }

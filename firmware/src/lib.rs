@@ -11,4 +11,6 @@ pub mod bench;
 pub mod control;
 pub mod counter;
 pub mod generated;
+pub mod laws;
+pub mod ph;
 pub mod selftest;

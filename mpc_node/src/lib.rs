@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 pub mod backend;
+pub mod codegen;
 pub mod node;
 pub mod oracle;
 pub mod plot;

@@ -2,7 +2,7 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use mpc_node::{report, simulate};
+use mpc_node::{codegen, report, simulate};
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -107,6 +107,21 @@ enum Command {
     /// Execution time per fuzzy pH control step against i_max for several Np = Nc (paper
     /// Fig. 8), on this host.
     Fig8,
+    /// Write the controller data (f32) as Rust constants for the firmware
+    /// (`quadrotor.rs` / `ph.rs` in `firmware/src/generated`), deterministically.
+    Codegen {
+        /// Which controller.
+        plant: PlantName,
+        /// Controller configuration file (default: the plant's default controller).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output directory.
+        #[arg(short = 'o', long = "out", default_value = codegen::FIRMWARE_GENERATED_DIR)]
+        out: PathBuf,
+        /// Write nothing; say what differs and exit 1 if the file is not current.
+        #[arg(long)]
+        check: bool,
+    },
 }
 
 fn main() -> Result<()> {
@@ -122,6 +137,35 @@ fn main() -> Result<()> {
         } => std::process::exit(mpc_node::run::command(
             &plant, duration, record, realtime, config,
         )?),
+        Command::Codegen {
+            plant,
+            config,
+            out,
+            check,
+        } => {
+            let target = match plant {
+                PlantName::Quadrotor => codegen::Target::Quadrotor,
+                PlantName::Ph => codegen::Target::Ph,
+            };
+            if check {
+                let fresh =
+                    codegen::render(target, &codegen::load_config(target, config.as_deref())?)?;
+                let path = out.join(target.file_name());
+                let committed = std::fs::read_to_string(&path).unwrap_or_default();
+                if let Some(d) = codegen::describe_difference(&committed, &fresh) {
+                    eprint!("{} is not current:\n{d}", path.display());
+                    std::process::exit(1);
+                }
+                println!("{}: current", path.display());
+            } else {
+                let (path, changed) = codegen::write(target, config.as_deref(), &out)?;
+                println!(
+                    "{}: {}",
+                    path.display(),
+                    if changed { "written" } else { "unchanged" }
+                );
+            }
+        }
         Command::Table1 { no_timing } => {
             print!("{}", report::table1(!no_timing).map_err(|e| anyhow!(e))?);
         }

@@ -9,8 +9,8 @@ mod board;
 use board::Board;
 use cortex_m_rt::entry;
 use fgmpc_firmware::app::{App, ControlLaw, NotConfigured};
-use fgmpc_firmware::control::{quadrotor_settings, QuadrotorMpc};
 use fgmpc_firmware::counter::Counter;
+use fgmpc_firmware::laws::{Active, BoardLaws};
 use mpc_core::link::{Endpoint, Fault, FaultCode, Message};
 
 /// Heartbeat: the LED toggles every half second while the main loop runs.
@@ -31,12 +31,16 @@ fn main() -> ! {
             b.watchdog.feed();
             let _ = fgmpc_firmware::bench::quadrotor_benches(&board::DwtCycles, &mut out);
             b.watchdog.feed();
+            let _ = fgmpc_firmware::bench::ph_benches(&board::DwtCycles, &mut out);
+            b.watchdog.feed();
             b.led.toggle();
         }
     }
 
-    match QuadrotorMpc::new(quadrotor_settings()) {
-        Ok(mpc) => serve(b, mpc),
+    // Both controllers are linked; the quadrotor MPC answers until a host Hello selects the pH
+    // law (see `laws`).
+    match BoardLaws::new(Active::Quadrotor) {
+        Ok(laws) => serve(b, laws),
         // Unreachable with consistent generated data; the board still answers on the link.
         Err(_) => serve(b, NotConfigured),
     }

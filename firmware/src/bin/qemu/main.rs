@@ -2,7 +2,8 @@
 //!
 //! The mode is the semihosting command line (`-semihosting-config enable=on,target=native,
 //! arg=MODE`): `selftest` (link decoder checks), `calibrate` (SysTick against a counted loop),
-//! `bench`, `link` (serve the link on UART0 with the generated quadrotor MPC), `link-probe` (serve
+//! `bench`, `link` / `link-ph` (serve the link on UART0 with both generated controllers, the
+//! quadrotor MPC or the fuzzy pH MPC active first; a host Hello selects), `link-probe` (serve
 //! it with the test double of `selftest`), `panic` (exit status 1 through the panic handler). Without one (`cargo run`), it runs calibrate,
 //! selftest and bench. The exit status is the result: 0 on success, 1 on failure or panic.
 #![no_std]
@@ -14,10 +15,10 @@ use board::{Console, SysTickInstructions, Uart};
 use core::fmt::Write;
 use cortex_m_rt::entry;
 use fgmpc_firmware::app::{App, ControlLaw};
-use fgmpc_firmware::control::{quadrotor_settings, QuadrotorMpc};
+use fgmpc_firmware::laws::{Active, BoardLaws};
 use fgmpc_firmware::selftest::ProbeLaw;
 use fgmpc_firmware::{bench, selftest};
-use mpc_core::link::{encode, Endpoint, Measurement, Message, Vector, MAX_ENCODED};
+use mpc_core::link::{encode, Endpoint, Hello, Measurement, Message, Vector, MAX_ENCODED};
 
 // The vector table's device interrupts come from the TM4C123x PAC (same image as the board);
 // QEMU's interrupts are never enabled here.
@@ -40,14 +41,18 @@ fn main() -> ! {
         .find(|w| {
             matches!(
                 *w,
-                "selftest" | "calibrate" | "bench" | "link" | "link-probe" | "panic"
+                "selftest" | "calibrate" | "bench" | "link" | "link-ph" | "link-probe" | "panic"
             )
         })
         .unwrap_or("all");
 
     let ok = match mode {
-        "link" => match QuadrotorMpc::new(quadrotor_settings()) {
-            Ok(mpc) => serve(mpc, counter),
+        "link" | "link-ph" => match BoardLaws::new(if mode == "link" {
+            Active::Quadrotor
+        } else {
+            Active::Ph
+        }) {
+            Ok(laws) => serve(laws, counter),
             Err(e) => {
                 writeln!(out, "controller data rejected: {e}").ok();
                 false
@@ -85,20 +90,29 @@ fn run_benches(counter: &SysTickInstructions, out: &mut Console) -> bool {
     .ok();
     bench::link_benches(counter, out).is_ok()
         && bench::quadrotor_benches(counter, out).is_ok()
+        && bench::ph_benches(counter, out).is_ok()
         && link_stack(out)
 }
 
-/// Stack depth of the link application with the quadrotor MPC (what the board runs): repaints
-/// the free stack, serves ten Measurement frames of the paper scenario from memory, and reports
-/// the high-water mark below this function's caller.
+/// Stack depth of the link application with both controllers (what the board runs): repaints
+/// the free stack, serves ten Measurement frames of the paper's quadrotor scenario from memory,
+/// switches to the pH law with a Hello and serves ten pH Measurements, and reports the
+/// high-water mark below this function's caller.
 #[inline(never)]
 fn link_stack(out: &mut Console) -> bool {
-    let Ok(mpc) = QuadrotorMpc::new(quadrotor_settings()) else {
+    let Ok(laws) = BoardLaws::new(Active::Quadrotor) else {
         return false;
     };
     board::paint_stack();
-    let mut app = App::new(Endpoint::Qemu, mpc, SysTickInstructions);
-    let mut commands = 0u32;
+    let mut app = App::new(Endpoint::Qemu, laws, SysTickInstructions);
+    let mut replies = 0u32;
+    let mut feed = |app: &mut App<BoardLaws, SysTickInstructions>, msg: &Message| {
+        let mut frame = [0u8; MAX_ENCODED];
+        let n = encode(msg, &mut frame).unwrap_or(0);
+        for &b in &frame[..n] {
+            app.on_byte(b, &mut |_: &[u8]| replies += 1);
+        }
+    };
     for seq in 0..10 {
         let msg = Message::Measurement(Measurement {
             seq,
@@ -106,19 +120,39 @@ fn link_stack(out: &mut Console) -> bool {
             state: Vector::from_slice(&bench::PAPER_STATE).unwrap_or_default(),
             reference: Vector::from_slice(&bench::PAPER_REFERENCE).unwrap_or_default(),
         });
-        let mut frame = [0u8; MAX_ENCODED];
-        let n = encode(&msg, &mut frame).unwrap_or(0);
-        for &b in &frame[..n] {
-            app.on_byte(b, &mut |_: &[u8]| commands += 1);
-        }
+        feed(&mut app, &msg);
     }
+    let ph_hello = Message::Hello(Hello {
+        endpoint: Endpoint::Host,
+        n_state: 4,
+        n_reference: 1,
+        n_input: 1,
+        n_models: 6,
+        max_iterations: 0,
+        sample_period_us: 0,
+        controller_hash: 0,
+    });
+    feed(&mut app, &ph_hello);
+    let switched = app.law().active() == Active::Ph;
+    for seq in 10..20 {
+        let (_, state, reference) = bench::PH_SCENARIOS[seq as usize % 2];
+        let msg = Message::Measurement(Measurement {
+            seq,
+            stamp_ns: None,
+            state: Vector::from_slice(&state).unwrap_or_default(),
+            reference: Vector::from_slice(&[reference]).unwrap_or_default(),
+        });
+        feed(&mut app, &msg);
+    }
+    let (commands, faults) = app.sent();
     writeln!(
         out,
-        "stack high-water of the link app with the quadrotor MPC: {} bytes ({commands} commands)",
+        "stack high-water of the link app with both controllers: {} bytes ({commands} commands, \
+         {faults} faults, {replies} replies)",
         board::stack_high_water()
     )
     .ok();
-    commands == 10
+    switched && commands == 20 && faults == 0
 }
 
 #[inline(never)]

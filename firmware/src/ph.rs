@@ -1,0 +1,200 @@
+//! The six-model fuzzy pH MPC of `mpc_core::fuzzy` (SPEC 3.3) over the generated constants, for
+//! the link.
+//!
+//! The pH is not a state: it is the root of the charge balance (SPEC 3.2), which the plant's
+//! sensor measures. So this law's Measurement carries the measured state and output together,
+//! `state = [x1, x2, x3, pH]` (`n_state = NX + NY = 4`), and the reference is the target pH.
+
+use crate::app::{ControlLaw, LawInfo, StepSummary};
+use crate::generated::ph as g;
+use mpc_core::controller::Settings;
+use mpc_core::fgm::{FgmSettings, SetupError};
+use mpc_core::fuzzy::{
+    fuzzy_state_len, fuzzy_workspace_len, FuzzyController, FuzzyData, FuzzyParts, FuzzyState,
+    FuzzyWorkspace,
+};
+
+const STATE_LEN: usize = fuzzy_state_len(g::NX, g::NU, g::MODELS, g::N);
+const WORK_LEN: usize = fuzzy_workspace_len(g::NX, g::NU, g::NY, g::N);
+const _: () = assert!(g::N == g::NC * g::NU);
+
+/// Measurement length of this law: the plant state followed by the measured output.
+pub const MEASURED: usize = g::NX + g::NY;
+
+/// The generated parts with the given memberships (the generated ones, or a bench's).
+fn parts(
+    left: &'static [f32],
+    peak: &'static [f32],
+    right: &'static [f32],
+) -> FuzzyParts<'static, f32> {
+    FuzzyParts {
+        nx: g::NX,
+        nu: g::NU,
+        ny: g::NY,
+        nc: g::NC,
+        models: g::MODELS,
+        schedule_output: g::SCHEDULE_OUTPUT,
+        schedule_reference_weight: g::SCHEDULE_REFERENCE_WEIGHT,
+        membership_left: left,
+        membership_peak: peak,
+        membership_right: right,
+        hessian_base: &g::HESSIAN_BASE,
+        hessian_rate: &g::HESSIAN_RATE,
+        lipschitz_base: &g::LIPSCHITZ_BASE,
+        lipschitz_rate: &g::LIPSCHITZ_RATE,
+        convexity_base: &g::CONVEXITY_BASE,
+        convexity_rate: &g::CONVEXITY_RATE,
+        rate_weight: &g::RATE_WEIGHT,
+        state_gain: &g::STATE_GAIN,
+        error_gain: &g::ERROR_GAIN,
+        input_gain_base: &g::INPUT_GAIN_BASE,
+        input_gain_rate: &g::INPUT_GAIN_RATE,
+        scaling: &g::SCALING,
+        lower: &g::LOWER,
+        upper: &g::UPPER,
+        u_min: &g::U_MIN,
+        u_max: &g::U_MAX,
+        reference_min: &g::REFERENCE_MIN,
+        reference_max: &g::REFERENCE_MAX,
+    }
+}
+
+/// The generated fuzzy pH data as checked runtime data.
+///
+/// # Errors
+/// [`SetupError`] if the generated slices do not fit each other (a generator bug).
+pub fn ph_data() -> Result<FuzzyData<'static, f32>, SetupError> {
+    FuzzyData::new(parts(
+        &g::MEMBERSHIP_LEFT,
+        &g::MEMBERSHIP_PEAK,
+        &g::MEMBERSHIP_RIGHT,
+    ))
+}
+
+/// The same local models with memberships that overlap everywhere (left feet at the first peak,
+/// right feet at the last), so that inside the range every model has ωʲ > 0 and all six are
+/// solved: the paper's cost of a fuzzy step, for the benchmark. Not a controller design.
+///
+/// # Errors
+/// As [`ph_data`].
+pub fn ph_data_all_models_valid() -> Result<FuzzyData<'static, f32>, SetupError> {
+    static LEFT: [f32; g::MODELS] = [g::MEMBERSHIP_PEAK[0]; g::MODELS];
+    static RIGHT: [f32; g::MODELS] = [g::MEMBERSHIP_PEAK[g::MODELS - 1]; g::MODELS];
+    FuzzyData::new(parts(&LEFT, &g::MEMBERSHIP_PEAK, &RIGHT))
+}
+
+/// The generated solver settings (FGM iterations per local model, tolerance, warm start; the
+/// fuzzy runtime has no active-set finish).
+pub fn ph_settings() -> Settings<f32> {
+    Settings {
+        fgm: FgmSettings {
+            max_iterations: g::ITERATIONS,
+            tolerance: g::TOLERANCE,
+        },
+        warm_start: g::WARM_START,
+        polish_rounds: 0,
+    }
+}
+
+/// The fuzzy pH MPC with its generated f32 data.
+///
+/// # Memory
+/// Constants in flash (`generated::ph`: 6 models × 298 + 8 f32, 7.2 KB); in RAM
+/// `STATE_LEN + WORK_LEN` f32 (70 + 144 for Nc = 10: 856 bytes) plus slice headers.
+pub struct PhFuzzyMpc {
+    controller: FuzzyController<'static, f32>,
+    state: FuzzyState<f32, [f32; STATE_LEN]>,
+    work: FuzzyWorkspace<f32, [f32; WORK_LEN]>,
+    models_solved: u32,
+}
+
+impl PhFuzzyMpc {
+    /// The controller over `data` with `settings`, starting from the generated initial input.
+    ///
+    /// # Errors
+    /// [`SetupError`] from the data checks.
+    pub fn with_data(
+        data: FuzzyData<'static, f32>,
+        settings: Settings<f32>,
+    ) -> Result<Self, SetupError> {
+        let state = FuzzyState::new(&data, [0.0; STATE_LEN], &g::U_INITIAL)?;
+        let work = FuzzyWorkspace::new(&data, [0.0; WORK_LEN])?;
+        Ok(Self {
+            controller: FuzzyController::new(data, settings),
+            state,
+            work,
+            models_solved: 0,
+        })
+    }
+
+    /// The generated controller with `settings`.
+    ///
+    /// # Errors
+    /// [`SetupError`] from the data checks.
+    pub fn new(settings: Settings<f32>) -> Result<Self, SetupError> {
+        Self::with_data(ph_data()?, settings)
+    }
+
+    /// Forgets Δx history and warm starts; the previous input becomes `input` (clamped), or the
+    /// generated initial input if `input` does not fit.
+    pub fn reset_to(&mut self, input: &[f32]) -> bool {
+        let data = self.controller.data;
+        match FuzzyState::new(&data, [0.0; STATE_LEN], input) {
+            Ok(s) => {
+                self.state = s;
+                true
+            }
+            Err(_) => {
+                if let Ok(s) = FuzzyState::new(&data, [0.0; STATE_LEN], &g::U_INITIAL) {
+                    self.state = s;
+                }
+                false
+            }
+        }
+    }
+
+    /// Local models solved in the last step.
+    pub fn models_solved(&self) -> u32 {
+        self.models_solved
+    }
+
+    /// Validities ωʲ of the last step.
+    pub fn validities(&self) -> &[f32] {
+        self.state.validities()
+    }
+}
+
+impl ControlLaw for PhFuzzyMpc {
+    fn info(&self) -> LawInfo {
+        LawInfo {
+            n_state: MEASURED as u8,
+            n_reference: g::NY as u8,
+            n_input: g::NU as u8,
+            n_models: g::MODELS as u8,
+            max_iterations: self.controller.settings.fgm.max_iterations.min(65_535) as u16,
+            sample_period_us: g::SAMPLE_PERIOD_US,
+            controller_hash: g::CONTROLLER_HASH,
+        }
+    }
+
+    fn step(&mut self, state: &[f32], reference: &[f32], input: &mut [f32]) -> Option<StepSummary> {
+        let (x, y) = state.split_at(g::NX.min(state.len()));
+        let report = self
+            .controller
+            .step(&mut self.state, &mut self.work, x, y, reference);
+        self.models_solved = report.models_solved;
+        for (u, v) in input.iter_mut().zip(self.state.input()) {
+            *u = *v;
+        }
+        Some(StepSummary {
+            status: report.status as u8,
+            iterations: report.iterations.min(65_535) as u16,
+            // The blended move solves no single QP, so there is no objective to report.
+            cost: 0.0,
+        })
+    }
+
+    fn restart(&mut self, input: &[f32]) -> bool {
+        self.reset_to(input)
+    }
+}
