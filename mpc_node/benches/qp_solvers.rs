@@ -34,8 +34,16 @@ fn median_us(rounds: usize, batch: usize, mut f: impl FnMut()) -> f64 {
 }
 
 /// Smallest FGM iteration count (of a variant, precision R) whose k = 0 plan reaches `gap`.
-fn iterations_for<R: Real>(design: &Design, scenario: &mpc_core::design::quadrotor::Scenario, v: Variant, j_star: f64, gap: f64) -> Option<u32> {
-    let reaches = |i: u32| (report::solve_k0::<R>(design, scenario, v.settings(i)).cost - j_star) / j_star <= gap;
+fn iterations_for<R: Real>(
+    design: &Design,
+    scenario: &mpc_core::design::quadrotor::Scenario,
+    v: Variant,
+    j_star: f64,
+    gap: f64,
+) -> Option<u32> {
+    let reaches = |i: u32| {
+        (report::solve_k0::<R>(design, scenario, v.settings(i)).cost - j_star) / j_star <= gap
+    };
     let mut hi = 1;
     while !reaches(hi) {
         hi *= 2;
@@ -48,12 +56,20 @@ fn iterations_for<R: Real>(design: &Design, scenario: &mpc_core::design::quadrot
     // last doubling interval that reaches the goal.
     while lo + 1 < hi {
         let mid = (lo + hi) / 2;
-        if reaches(mid) { hi = mid } else { lo = mid }
+        if reaches(mid) {
+            hi = mid
+        } else {
+            lo = mid
+        }
     }
     Some(hi)
 }
 
-fn time_fgm<R: Real>(design: &Design, scenario: &mpc_core::design::quadrotor::Scenario, settings: Settings<R>) -> f64 {
+fn time_fgm<R: Real>(
+    design: &Design,
+    scenario: &mpc_core::design::quadrotor::Scenario,
+    settings: Settings<R>,
+) -> f64 {
     let buffers = design.buffers::<R>();
     let cast = |v: &[f64]| v.iter().map(|x| R::from_f64(*x)).collect::<Vec<R>>();
     let (x, y, r, u) = (
@@ -72,9 +88,13 @@ fn time_fgm<R: Real>(design: &Design, scenario: &mpc_core::design::quadrotor::Sc
 
 fn osqp_problem(qp: &QpInstance, eps: f64) -> osqp::Problem {
     let n = qp.hessian.nrows();
-    let rows: Vec<Vec<f64>> = (0..n).map(|i| qp.hessian.row(i).iter().copied().collect()).collect();
+    let rows: Vec<Vec<f64>> = (0..n)
+        .map(|i| qp.hessian.row(i).iter().copied().collect())
+        .collect();
     let p = osqp::CscMatrix::from(&rows).into_upper_tri();
-    let eye: Vec<Vec<f64>> = (0..n).map(|i| (0..n).map(|j| if i == j { 1.0 } else { 0.0 }).collect()).collect();
+    let eye: Vec<Vec<f64>> = (0..n)
+        .map(|i| (0..n).map(|j| if i == j { 1.0 } else { 0.0 }).collect())
+        .collect();
     let a = osqp::CscMatrix::from(&eye);
     let settings = osqp::Settings::default()
         .eps_abs(eps)
@@ -84,13 +104,22 @@ fn osqp_problem(qp: &QpInstance, eps: f64) -> osqp::Problem {
         .polish(true)
         .check_termination(Some(1))
         .max_iter(100_000);
-    osqp::Problem::new(p, qp.linear.as_slice(), a, qp.lower.as_slice(), qp.upper.as_slice(), &settings)
-        .expect("osqp setup")
+    osqp::Problem::new(
+        p,
+        qp.linear.as_slice(),
+        a,
+        qp.lower.as_slice(),
+        qp.upper.as_slice(),
+        &settings,
+    )
+    .expect("osqp setup")
 }
 
 fn osqp_solve(prob: &mut osqp::Problem) -> DVector<f64> {
     match prob.solve() {
-        osqp::Status::Solved(s) | osqp::Status::SolvedInaccurate(s) => DVector::from_row_slice(s.x()),
+        osqp::Status::Solved(s) | osqp::Status::SolvedInaccurate(s) => {
+            DVector::from_row_slice(s.x())
+        }
         _ => panic!("osqp did not solve the quadrotor QP"),
     }
 }
@@ -109,7 +138,11 @@ fn main() {
     let mut rows: Vec<(String, f64)> = vec![];
     let mut fgm_best = (String::new(), f64::INFINITY);
     for v in VARIANTS {
-        let design = if v.preconditioner == Preconditioner::None { &plain } else { &jacobi };
+        let design = if v.preconditioner == Preconditioner::None {
+            &plain
+        } else {
+            &jacobi
+        };
         for precision in ["f64", "f32"] {
             let iters = if precision == "f64" {
                 iterations_for::<f64>(design, &scenario, v, j_star, goal)
@@ -117,16 +150,34 @@ fn main() {
                 iterations_for::<f32>(design, &scenario, v, j_star, goal)
             };
             let Some(i) = iters else {
-                println!("{:<52} {:>7} {:>11} {:>10}", format!("{} ({precision})", v.name), "-", "not reached", "-");
+                println!(
+                    "{:<52} {:>7} {:>11} {:>10}",
+                    format!("{} ({precision})", v.name),
+                    "-",
+                    "not reached",
+                    "-"
+                );
                 continue;
             };
             let (g, t) = if precision == "f64" {
-                (report::solve_k0::<f64>(design, &scenario, v.settings(i)).cost, time_fgm::<f64>(design, &scenario, v.settings(i)))
+                (
+                    report::solve_k0::<f64>(design, &scenario, v.settings(i)).cost,
+                    time_fgm::<f64>(design, &scenario, v.settings(i)),
+                )
             } else {
-                (report::solve_k0::<f32>(design, &scenario, v.settings(i)).cost, time_fgm::<f32>(design, &scenario, v.settings(i)))
+                (
+                    report::solve_k0::<f32>(design, &scenario, v.settings(i)).cost,
+                    time_fgm::<f32>(design, &scenario, v.settings(i)),
+                )
             };
             let name = format!("{} ({precision})", v.name);
-            println!("{:<52} {:>7} {:>11.2e} {:>10.3}", name, i, (g - j_star) / j_star, t);
+            println!(
+                "{:<52} {:>7} {:>11.2e} {:>10.3}",
+                name,
+                i,
+                (g - j_star) / j_star,
+                t
+            );
             if t < fgm_best.1 {
                 fgm_best = (name, t);
             }
@@ -134,18 +185,30 @@ fn main() {
     }
     // With the finish, fewer FGM iterations mean more active-set rounds: scan for the fastest.
     println!("\nFGM + Jacobi + active-set finish by FGM iteration count (whole control step):");
-    println!("{:<52} {:>7} {:>7} {:>11} {:>10}", "", "iter", "rounds", "gap", "µs");
+    println!(
+        "{:<52} {:>7} {:>7} {:>11} {:>10}",
+        "", "iter", "rounds", "gap", "µs"
+    );
     let polished = VARIANTS[2];
     for precision in ["f64", "f32"] {
         for i in [0u32, 1, 2, 3, 4, 5, 6, 8, 10, 15, 20, 30, 60] {
             let (solve, t) = if precision == "f64" {
-                (report::solve_k0::<f64>(&jacobi, &scenario, polished.settings(i)), time_fgm::<f64>(&jacobi, &scenario, polished.settings(i)))
+                (
+                    report::solve_k0::<f64>(&jacobi, &scenario, polished.settings(i)),
+                    time_fgm::<f64>(&jacobi, &scenario, polished.settings(i)),
+                )
             } else {
-                (report::solve_k0::<f32>(&jacobi, &scenario, polished.settings(i)), time_fgm::<f32>(&jacobi, &scenario, polished.settings(i)))
+                (
+                    report::solve_k0::<f32>(&jacobi, &scenario, polished.settings(i)),
+                    time_fgm::<f32>(&jacobi, &scenario, polished.settings(i)),
+                )
             };
             let g = (solve.cost - j_star) / j_star;
             let name = format!("{} ({precision})", polished.name);
-            println!("{:<52} {:>7} {:>7} {:>11.2e} {:>10.3}", name, i, solve.polish_rounds, g, t);
+            println!(
+                "{:<52} {:>7} {:>7} {:>11.2e} {:>10.3}",
+                name, i, solve.polish_rounds, g, t
+            );
             if g <= goal && t < fgm_best.1 {
                 fgm_best = (format!("{name}, {i} iterations"), t);
             }
@@ -165,22 +228,41 @@ fn main() {
     let t_osqp = median_us(41, 200, || {
         z = osqp_solve(&mut prob);
     });
-    println!("\n{:<52} {:>7} {:>11.2e} {:>10.3}", format!("OSQP 0.6 (eps {eps:e}, polish, check every iter)"), "-", gap(&z), t_osqp);
+    println!(
+        "\n{:<52} {:>7} {:>11.2e} {:>10.3}",
+        format!("OSQP 0.6 (eps {eps:e}, polish, check every iter)"),
+        "-",
+        gap(&z),
+        t_osqp
+    );
     let t_osqp_setup = median_us(21, 50, || {
         let mut p = osqp_problem(&qp, eps);
         black_box(osqp_solve(&mut p));
     });
-    println!("{:<52} {:>7} {:>11} {:>10.3}", "OSQP 0.6 setup + solve", "-", "", t_osqp_setup);
+    println!(
+        "{:<52} {:>7} {:>11} {:>10.3}",
+        "OSQP 0.6 setup + solve", "-", "", t_osqp_setup
+    );
     rows.push(("OSQP".into(), t_osqp));
 
     let mut zc = DVector::zeros(12);
     let t_clarabel = median_us(21, 50, || {
-        zc = mpc_node::oracle::box_qp(&qp.hessian, &qp.linear, &qp.lower, &qp.upper).expect("clarabel");
+        zc = mpc_node::oracle::box_qp(&qp.hessian, &qp.linear, &qp.lower, &qp.upper)
+            .expect("clarabel");
     });
-    println!("{:<52} {:>7} {:>11.2e} {:>10.3}", "Clarabel 0.11 (setup + solve, tol 1e-12)", "-", gap(&zc), t_clarabel);
+    println!(
+        "{:<52} {:>7} {:>11.2e} {:>10.3}",
+        "Clarabel 0.11 (setup + solve, tol 1e-12)",
+        "-",
+        gap(&zc),
+        t_clarabel
+    );
     rows.push(("Clarabel".into(), t_clarabel));
 
-    println!("\nfastest FGM reaching {goal:e}: {} at {:.3} µs", fgm_best.0, fgm_best.1);
+    println!(
+        "\nfastest FGM reaching {goal:e}: {} at {:.3} µs",
+        fgm_best.0, fgm_best.1
+    );
     for (name, t) in rows {
         println!("  speed-up over {name}: {:.1}×", t / fgm_best.1);
     }
