@@ -23,10 +23,11 @@
 //!   but with twice the IAE on the large steps (measured with [`crate::sim::closed_loop`]).
 //! - *Memberships*: triangles peaking at each centre's steady-state pH, feet at the neighbouring
 //!   peaks, shoulders beyond the outer ones: a partition of unity (eq 39), normalised anyway.
-//! - *Move weight (eqs 46–47)*: `λʲ = ωʲ · ρ · gainⱼ²`, `gainⱼ = Cⱼ(I − Aⱼ)⁻¹Bⱼ`, with the
-//!   output weight 1 and ρ a design scale ([`FuzzyConfig::rate_weight_scale`]). The paper gives
-//!   no output weight, so only the ratio matters; ρ = 0.1 is our tuning (at ρ = 1 both the fuzzy
-//!   and a single linear MPC are so cautious that the plant's nonlinearity hardly shows).
+//! - *Move weight (eqs 46–47)*: `λʲ = ωʲ · gainⱼ²` exactly as SPEC 3.3, `gainⱼ = Cⱼ(I − Aⱼ)⁻¹Bⱼ`.
+//!   The paper gives no output weight; only its ratio to λ matters, and we use Q_y = 10 (with
+//!   Q_y = 1 both the fuzzy and a single linear MPC are so cautious that the plant's
+//!   nonlinearity hardly shows). [`FuzzyConfig::rate_weight_scale`] ρ (λ = ωʲ ρ gainⱼ², default
+//!   1) stays available for tuning; Q_y = 10, ρ = 1 has the same minimiser as Q_y = 1, ρ = 0.1.
 
 use super::bounds::{iteration_bound, spectrum};
 use super::condense::{Design, DesignError, Preconditioner, Problem};
@@ -340,15 +341,15 @@ pub struct FuzzyConfig {
 }
 
 impl Default for FuzzyConfig {
-    /// Six models, Np = Nc = 10 (5 min ahead at Ts = 30 s), Q = 1, ρ = 0.1, Jacobi scaling,
+    /// Six models, Np = Nc = 10 (5 min ahead at Ts = 30 s), Q = 10, ρ = 1, Jacobi scaling,
     /// centres from fuzzy c-means, scheduling on the midpoint α = ½ (see the module docs).
     fn default() -> Self {
         Self {
             models: 6,
             prediction_horizon: 10,
             control_horizon: 10,
-            output_weights: vec![1.0],
-            rate_weight_scale: 0.1,
+            output_weights: vec![10.0],
+            rate_weight_scale: 1.0,
             preconditioner: Preconditioner::Jacobi,
             centres: None,
             schedule_reference_weight: 0.5,
