@@ -90,6 +90,19 @@ pub fn render(target: Target, controller: &NodeController) -> Result<String> {
     }
 }
 
+/// The `CONTROLLER_HASH` the generated file of `controller` carries (what a board built from it
+/// announces in its Hello).
+///
+/// # Errors
+/// As [`render`].
+pub fn controller_hash(target: Target, controller: &NodeController) -> Result<u32> {
+    let text = render(target, controller)?;
+    text.lines()
+        .find_map(|l| l.strip_prefix("pub const CONTROLLER_HASH: u32 = 0x"))
+        .and_then(|h| u32::from_str_radix(h.trim_end_matches(';'), 16).ok())
+        .ok_or_else(|| anyhow!("codegen: no CONTROLLER_HASH in the rendering"))
+}
+
 /// Renders `target` from `config` (default if `None`) and writes it into `out_dir`.
 /// Returns the path and whether its content changed.
 ///

@@ -3,6 +3,7 @@
 
 pub mod backend;
 pub mod codegen;
+pub mod link_backend;
 pub mod node;
 pub mod oracle;
 pub mod plot;

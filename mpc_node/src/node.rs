@@ -13,6 +13,7 @@
 //! | `reference` | `[0, 0, 1, 0]` / `[7.0]` | `x, y, z, yaw` or pH until a reference message arrives |
 //! | `stale_periods` | 3 | samples without a usable state before the safe hold |
 //! | `report_solve_time` | true | false: `solve_time_us` = 0 (bit-identical bags in lockstep) |
+//! | `backend` | `inprocess` | where the controller runs: `inprocess`, `serial:DEV[@BAUD]`, `tcp:127.0.0.1:PORT` or `qemu[:IMAGE]` (the board over the link, [`crate::link_backend`]) |
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -54,6 +55,8 @@ pub struct NodeOptions {
     pub stale_periods: u32,
     /// Report measured solve times (else 0).
     pub report_solve_time: bool,
+    /// Where the controller runs (see [`crate::link_backend::parse_spec`]).
+    pub backend: String,
 }
 
 fn array(p: &Parameters, name: &str, len: usize) -> Result<Option<Vec<f64>>> {
@@ -87,6 +90,7 @@ impl NodeOptions {
             reference,
             stale_periods: 3,
             report_solve_time: true,
+            backend: "inprocess".into(),
         }
     }
 
@@ -130,6 +134,10 @@ impl NodeOptions {
             bail!("parameter stale_periods: must be ≥ 1, got {stale}");
         }
         o.stale_periods = stale as u32;
+        if let Some(b) = p.string("backend")? {
+            crate::link_backend::parse_spec(&b).context("parameter backend")?;
+            o.backend = b;
+        }
         Ok(o)
     }
 
@@ -138,7 +146,8 @@ impl NodeOptions {
     /// # Errors
     /// Design or setup failures, or inputs/references of the wrong size for the controller.
     pub fn supervisor(&self) -> Result<Supervisor<Box<dyn crate::backend::Backend>>> {
-        let backend = self.controller.backend(&self.initial_input)?;
+        let backend =
+            crate::link_backend::backend(&self.backend, &self.controller, &self.initial_input)?;
         let (nx, ny) = (backend.state_dim(), backend.output_dim());
         let (want_nx, want_ny) = match self.plant {
             PlantKind::Quadrotor => (quadrotor::NX, quadrotor::NY),

@@ -59,6 +59,8 @@ pub struct RunOptions {
     pub mode: TimeMode,
     /// Controller configuration file (default: the plant's default controller).
     pub config: Option<PathBuf>,
+    /// mpc_node's `backend` parameter (`None`: in-process), see [`crate::link_backend`].
+    pub backend: Option<String>,
 }
 
 /// Set in the environment of `fgmpc` re-run inside the network namespace.
@@ -567,6 +569,9 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
     if lockstep {
         mpc_args.extend(["-p".into(), "report_solve_time:=false".into()]);
     }
+    if let Some(b) = &options.backend {
+        mpc_args.extend(["-p".into(), format!("backend:={b}")]);
+    }
     let (mut mpc, mpc_out) = spawn(&mpc_bin, &mpc_args, &dir.join("mpc_node.log"))?;
     // The recorder must hear the controller's first command: wait for its writers.
     let start = Instant::now();
@@ -855,6 +860,7 @@ pub fn command(
     record: Option<PathBuf>,
     realtime: Option<f64>,
     config: Option<PathBuf>,
+    backend: Option<String>,
 ) -> Result<i32> {
     let plant = PlantKind::parse(plant).map_err(anyhow::Error::msg)?;
     if let Some(d) = duration {
@@ -881,6 +887,7 @@ pub fn command(
         record,
         mode,
         config,
+        backend,
     };
     let report = run(&options, stop)?;
     print!("{}", report.text);

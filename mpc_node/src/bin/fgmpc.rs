@@ -63,6 +63,11 @@ enum Command {
         /// Controller configuration file (default: the plant's default controller).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Where the controller runs: `inprocess` (default), `serial:/dev/ttyACM0[@115200]`,
+        /// `tcp:127.0.0.1:PORT` (QEMU `-serial tcp:…,server`) or `qemu` (starts QEMU with the
+        /// firmware); the board must answer within one sample.
+        #[arg(long)]
+        backend: Option<String>,
     },
     /// The paper's Table I beside ours (J(0), gap to J*, host time per step, f32 and f64).
     Table1 {
@@ -134,8 +139,9 @@ fn main() -> Result<()> {
             lockstep: _,
             realtime,
             config,
+            backend,
         } => std::process::exit(mpc_node::run::command(
-            &plant, duration, record, realtime, config,
+            &plant, duration, record, realtime, config, backend,
         )?),
         Command::Codegen {
             plant,
