@@ -51,7 +51,9 @@ def plain(value):
         return {
             f.name: plain(getattr(value, f.name))
             for f in dataclasses.fields(value)
-            if f.name != "__msgtype__"
+            # rosbags keeps a type's constants (ROS names them in upper case; field names are
+            # lower case) as dataclass fields; mcap_ros2 does not: compare fields only.
+            if f.name != "__msgtype__" and not f.name.isupper()
         }
     if hasattr(value, "__slots__"):
         return {name: plain(getattr(value, name)) for name in value.__slots__}
