@@ -412,3 +412,133 @@ fn qemu_commands_match_the_host_f32_controller_bit_for_bit() {
     let z = plant.state()[4];
     assert!((z - 1.0).abs() < 0.2, "z = {z}");
 }
+
+/// The fuzzy pH law behind the UART: corrupted, truncated, oversized, wrong-version, NaN
+/// (state, pH and reference), mis-dimensioned and bad Restart frames are counted and ignored;
+/// the board keeps running and its commands equal the host f32 fuzzy controller fed only the
+/// good frames, bit for bit (so no bad frame reached the law).
+#[test]
+fn ph_law_ignores_bad_frames_over_the_uart() {
+    use mpc_core::design::fuzzy::{ph_fuzzy_design, HostFuzzy};
+    use mpc_core::design::ControllerConfig;
+    use mpc_core::plant::PhParams;
+    use mpc_node::backend::PhFuzzyConfig;
+
+    require_qemu!();
+    let config = PhFuzzyConfig::default();
+    let params = PhParams::default();
+    let design = ph_fuzzy_design(&params, config.fuzzy_config()).unwrap();
+    let buffers = design.buffers::<f32>();
+    let settings = ControllerConfig::quadrotor(config.solver.clone()).settings::<f32>();
+    let q0 = params.base_flow_for_ph(7.0).unwrap() as f32;
+    let mut host = HostFuzzy::new(&buffers, settings, &[q0]).unwrap();
+    let x7 = params.steady_state(f64::from(q0)).unwrap();
+    let good = |seq: u32, ph: f32| {
+        let mut state: Vec<f32> = x7.iter().map(|&v| v as f32).collect();
+        state.push(ph);
+        Message::Measurement(Measurement {
+            seq,
+            stamp_ns: Some(u64::from(seq) * 30_000_000_000),
+            state: Vector::from_slice(&state).unwrap(),
+            reference: Vector::from_slice(&[4.5]).unwrap(),
+        })
+    };
+    let mut link = Link::start("link-ph");
+    let hello = link.recv(Duration::from_secs(30));
+    assert!(
+        matches!(hello, Some(Ok(Message::Hello(h))) if (h.n_state, h.n_reference, h.n_input, h.n_models) == (4, 1, 1, 6)),
+        "{hello:?}"
+    );
+    let expect_command = |link: &mut Link, host: &mut HostFuzzy<'_, f32>, seq: u32, ph: f32| {
+        let Message::Measurement(m) = good(seq, ph) else {
+            unreachable!()
+        };
+        let s = m.state.as_slice();
+        host.step(&s[..3], &s[3..], m.reference.as_slice());
+        link.send_msg(&Message::Measurement(m));
+        let Some(Ok(Message::Command(c))) = link.recv(REPLY) else {
+            panic!("no command for good measurement {seq}")
+        };
+        assert_eq!(c.seq, seq);
+        assert_eq!(
+            c.input.as_slice()[0].to_bits(),
+            host.input()[0].to_bits(),
+            "seq {seq}: board {:?} host {:?}",
+            c.input.as_slice(),
+            host.input()
+        );
+    };
+    expect_command(&mut link, &mut host, 1, 7.0);
+
+    let mut frame = [0u8; MAX_ENCODED];
+    let n = encode(&good(2, 6.9), &mut frame).unwrap();
+    let mut corrupted = frame[..n].to_vec();
+    corrupted[n / 2] ^= if corrupted[n / 2] == 0x40 { 0x20 } else { 0x40 };
+    link.send(&corrupted);
+    link.send(&frame[..n / 3]);
+    link.send(&[0]);
+    link.send(&[0x5A; 3 * MAX_ENCODED]);
+    link.send(&[0]);
+    link.send(&edited(&good(3, 6.9), |raw| raw[0] = 7));
+    let nan_state = |seq: u32, index: usize| {
+        let Message::Measurement(mut m) = good(seq, 6.9) else {
+            unreachable!()
+        };
+        let mut s = m.state.as_slice().to_vec();
+        s[index] = f32::NAN;
+        m.state = Vector::from_slice(&s).unwrap();
+        Message::Measurement(m)
+    };
+    // NaN in a concentration, NaN in the measured pH, ∞ in the reference: a Fault each.
+    for (seq, msg) in [
+        (4, nan_state(4, 1)),
+        (5, nan_state(5, 3)),
+        (6, {
+            let Message::Measurement(mut m) = good(6, 6.9) else {
+                unreachable!()
+            };
+            m.reference = Vector::from_slice(&[f32::INFINITY]).unwrap();
+            Message::Measurement(m)
+        }),
+    ] {
+        link.send_msg(&msg);
+        let f = link.recv(REPLY);
+        assert!(
+            matches!(f, Some(Ok(Message::Fault(f))) if f.code == FaultCode::NonFiniteMeasurement && f.seq == seq),
+            "{f:?}"
+        );
+    }
+    // A quadrotor-sized Measurement: valid frame, wrong dimensions for this law.
+    link.send_msg(&measurement(7, 0.5));
+    let f = link.recv(REPLY);
+    assert!(
+        matches!(f, Some(Ok(Message::Fault(f))) if f.code == FaultCode::DimensionMismatch && f.seq == 7),
+        "{f:?}"
+    );
+    // Restart frames: NaN (dropped, counted), wrong length (a Fault, nothing restarted).
+    link.send_msg(&Message::Restart(Vector::from_slice(&[f32::NAN]).unwrap()));
+    link.send_msg(&Message::Restart(Vector::from_slice(&[0.1, 0.2]).unwrap()));
+    let f = link.recv(REPLY);
+    assert!(
+        matches!(f, Some(Ok(Message::Fault(f))) if f.code == FaultCode::DimensionMismatch && f.seq == 0),
+        "{f:?}"
+    );
+
+    link.send_msg(&Message::StatsRequest);
+    let Some(Ok(Message::Stats(s))) = link.recv(REPLY) else {
+        panic!("no stats")
+    };
+    let c = s.counters;
+    assert_eq!(c.non_finite, 4, "{c:?}");
+    assert_eq!(c.oversized, 1, "{c:?}");
+    assert_eq!(c.wrong_version, 1, "{c:?}");
+    assert_eq!(c.bad_crc + c.truncated, 2, "{c:?}");
+    // Good frames: measurements 1 and 7, the wrong-length Restart, the stats request.
+    assert_eq!(c.frames_ok, 4, "{c:?}");
+    assert_eq!((s.commands, s.faults), (1, 5));
+
+    // Still running, and the law's state saw only the good frames.
+    expect_command(&mut link, &mut host, 8, 6.8);
+    expect_command(&mut link, &mut host, 9, 6.5);
+    assert_eq!(link.decoder.counters().dropped(), 0);
+}
