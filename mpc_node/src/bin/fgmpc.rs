@@ -74,6 +74,10 @@ enum Command {
         /// Skip the host timing columns (faster).
         #[arg(long)]
         no_timing: bool,
+        /// `qemu`: also run the firmware's bench under QEMU and add its instruction counts and
+        /// estimated ms at 80 MHz beside the paper's milliseconds.
+        #[arg(long, value_parser = ["host", "qemu"])]
+        target: Option<String>,
     },
     /// Dimensions, spectra, iteration bounds and memory of a controller.
     Info {
@@ -172,8 +176,15 @@ fn main() -> Result<()> {
                 );
             }
         }
-        Command::Table1 { no_timing } => {
+        Command::Table1 { no_timing, target } => {
             print!("{}", report::table1(!no_timing).map_err(|e| anyhow!(e))?);
+            if target.as_deref() == Some("qemu") {
+                let image = mpc_node::link_backend::default_qemu_image();
+                print!(
+                    "\n{}",
+                    mpc_node::link_backend::table1_qemu(&image, &report::PAPER_TABLE1)?
+                );
+            }
         }
         Command::Info {
             plant: PlantName::Quadrotor,
