@@ -1,0 +1,193 @@
+//! mpc_node over DDS against bad input (issue 4): NaN fields, a non-unit quaternion, a reference
+//! outside the envelope, a stale state, and time jumping back. The node runs as its own RustDDS
+//! participant (a thread, through its library entry point) with `use_sim_time`; this test
+//! drives `/clock`, the state and the reference by hand. It must never panic, every command must
+//! be finite and inside the input bounds, and each fault must be named in SolverStats. Runs in a
+//! loopback-only network namespace.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use fgmpc_tests::netns;
+use mpc_core::plant::QuadrotorParams;
+use mpc_node::node::{self, NodeOptions};
+use mpc_ros::msg::{Clock, Odometry, PoseStamped, SolverStats, Time, WrenchStamped};
+use mpc_ros::node::{NodeConfig, RosNode, Subscription};
+use mpc_ros::qos;
+use mpc_ros::ros2_client::qos::History;
+use sim_node::convert::{self, PlantKind};
+
+const TS_NS: i64 = 50_000_000;
+
+fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
+    let start = Instant::now();
+    while start.elapsed() < timeout {
+        if let Some(v) = f() {
+            return Some(v);
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    None
+}
+
+#[test]
+fn mpc_node_over_dds_holds_safe_commands_and_says_why() {
+    netns::run_in_loopback_ns("mpc_node_over_dds_holds_safe_commands_and_says_why", || {
+        let mut options = NodeOptions::defaults(PlantKind::Quadrotor);
+        options.use_sim_time = true;
+        let stop = AtomicBool::new(false);
+        let p = QuadrotorParams::default();
+        let (lo, hi) = (p.input_lower(), p.input_upper());
+        std::thread::scope(|scope| {
+            let controller = scope.spawn(|| {
+                let mut n =
+                    RosNode::new(NodeConfig::new("mpc_node", "/quadrotor").unwrap()).unwrap();
+                node::run(&mut n, &options, &stop)
+            });
+            let mut t = RosNode::new(NodeConfig::new("tester", "/quadrotor").unwrap()).unwrap();
+            let deep = |q: mpc_ros::ros2_client::qos::QosProfile| {
+                q.history(History::KeepLast { depth: 10_000 })
+            };
+            let state = t.publisher::<Odometry>("state", qos::state()).unwrap();
+            let reference = t
+                .publisher::<PoseStamped>("reference", qos::reference())
+                .unwrap();
+            let clock = t.clock_publisher().unwrap();
+            let cmd: Subscription<WrenchStamped> =
+                t.subscription("cmd", deep(qos::command())).unwrap();
+            let stats: Subscription<SolverStats> =
+                t.subscription("mpc/stats", deep(qos::stats())).unwrap();
+            let matched = wait_for(Duration::from_secs(20), || {
+                let n = t.ros2();
+                (state.inner().get_subscription_count(n) == 1
+                    && stats.inner().get_publisher_count(n) == 1
+                    && cmd.inner().get_publisher_count(n) == 1)
+                    .then_some(())
+            });
+            assert!(matched.is_some(), "mpc_node not discovered");
+            std::thread::sleep(Duration::from_millis(300));
+
+            let mut commands = vec![];
+            let mut seen: Vec<(i64, u8)> = vec![];
+            let mut drain = |commands: &mut Vec<[f64; 4]>, seen: &mut Vec<(i64, u8)>| {
+                while let Some((m, _)) = cmd.take().unwrap() {
+                    commands.push(convert::input_from_wrench(&m));
+                }
+                while let Some((m, _)) = stats.take().unwrap() {
+                    seen.push((m.header.stamp.to_nanos(), m.status));
+                }
+            };
+            let x0 = mpc_core::design::quadrotor::paper_scenario(&p).x0;
+            let mut step = |k: i64,
+                            m: Odometry,
+                            commands: &mut Vec<[f64; 4]>,
+                            seen: &mut Vec<(i64, u8)>|
+             -> u8 {
+                clock
+                    .publish(Clock {
+                        clock: Time::from_nanos(k * TS_NS),
+                    })
+                    .unwrap();
+                state.publish(m).unwrap();
+                wait_for(Duration::from_secs(3), || {
+                    drain(commands, seen);
+                    seen.iter()
+                        .find(|(s, _)| *s == k * TS_NS)
+                        .map(|(_, st)| *st)
+                })
+                .unwrap_or_else(|| panic!("no stats for step {k}"))
+            };
+            let good = |k: i64| convert::odometry_from_state(&x0, Time::from_nanos(k * TS_NS));
+
+            assert!(
+                step(0, good(0), &mut commands, &mut seen) <= SolverStats::STATUS_MAX_ITERATIONS
+            );
+            let mut nan = good(1);
+            nan.twist.twist.linear.x = f64::NAN;
+            assert_eq!(
+                step(1, nan, &mut commands, &mut seen),
+                SolverStats::STATUS_NON_FINITE_INPUT
+            );
+            let mut skew = good(2);
+            skew.pose.pose.orientation.w = 1.5;
+            assert_eq!(
+                step(2, skew, &mut commands, &mut seen),
+                SolverStats::STATUS_INVALID_STATE
+            );
+            let mut inf = good(3);
+            inf.pose.pose.position.z = f64::INFINITY;
+            assert_eq!(
+                step(3, inf, &mut commands, &mut seen),
+                SolverStats::STATUS_NON_FINITE_INPUT
+            );
+            reference
+                .publish(convert::pose_reference(
+                    [0.0, 0.0, -5.0],
+                    0.0,
+                    Time::default(),
+                ))
+                .unwrap();
+            std::thread::sleep(Duration::from_millis(100));
+            assert_eq!(
+                step(4, good(4), &mut commands, &mut seen),
+                SolverStats::STATUS_INVALID_REFERENCE
+            );
+            // Stale: /clock runs on, no state.
+            for k in 5..12 {
+                clock
+                    .publish(Clock {
+                        clock: Time::from_nanos(k * TS_NS),
+                    })
+                    .unwrap();
+                std::thread::sleep(Duration::from_millis(30));
+            }
+            let stale = wait_for(Duration::from_secs(3), || {
+                drain(&mut commands, &mut seen);
+                seen.iter()
+                    .any(|(_, s)| *s == SolverStats::STATUS_STALE_STATE)
+                    .then_some(())
+            });
+            assert!(stale.is_some(), "no STALE_STATE report: {seen:?}");
+            // A simulator restart: time jumps back to 0.
+            clock
+                .publish(Clock {
+                    clock: Time::default(),
+                })
+                .unwrap();
+            let jump = wait_for(Duration::from_secs(3), || {
+                drain(&mut commands, &mut seen);
+                seen.iter()
+                    .any(|(_, s)| *s == SolverStats::STATUS_TIME_JUMP)
+                    .then_some(())
+            });
+            assert!(jump.is_some(), "no TIME_JUMP report: {seen:?}");
+            // A good reference again, and the restarted run is controlled.
+            reference
+                .publish(convert::pose_reference(
+                    [0.0, 0.0, 1.0],
+                    0.0,
+                    Time::default(),
+                ))
+                .unwrap();
+            std::thread::sleep(Duration::from_millis(100));
+            seen.retain(|(s, _)| *s != 0);
+            assert!(
+                step(0, good(0), &mut commands, &mut seen) <= SolverStats::STATUS_MAX_ITERATIONS
+            );
+
+            stop.store(true, Ordering::SeqCst);
+            let summary = controller.join().expect("mpc_node must not panic").unwrap();
+            eprintln!(
+                "statuses {:?}, {} commands",
+                summary.commands_by_status,
+                commands.len()
+            );
+            assert!(!commands.is_empty());
+            for u in &commands {
+                for i in 0..4 {
+                    assert!(u[i].is_finite() && u[i] >= lo[i] && u[i] <= hi[i], "{u:?}");
+                }
+            }
+        });
+    });
+}
