@@ -69,7 +69,7 @@ fn mpc_node_over_dds_holds_safe_commands_and_says_why() {
 
             let mut commands = vec![];
             let mut seen: Vec<(i64, u8)> = vec![];
-            let mut drain = |commands: &mut Vec<[f64; 4]>, seen: &mut Vec<(i64, u8)>| {
+            let drain = |commands: &mut Vec<[f64; 4]>, seen: &mut Vec<(i64, u8)>| {
                 while let Some((m, _)) = cmd.take().unwrap() {
                     commands.push(convert::input_from_wrench(&m));
                 }
@@ -78,7 +78,7 @@ fn mpc_node_over_dds_holds_safe_commands_and_says_why() {
                 }
             };
             let x0 = mpc_core::design::quadrotor::paper_scenario(&p).x0;
-            let mut step = |k: i64,
+            let step = |k: i64,
                             m: Odometry,
                             commands: &mut Vec<[f64; 4]>,
                             seen: &mut Vec<(i64, u8)>|
