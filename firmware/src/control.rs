@@ -115,10 +115,16 @@ impl ControlLaw for QuadrotorMpc {
     }
 
     fn step(&mut self, state: &[f32], reference: &[f32], input: &mut [f32]) -> Option<StepSummary> {
-        // y = C x (eq. 29: positions and angles).
+        // y = C x (eq. 29: positions and angles). Fixed sizes let the compiler unroll it; the
+        // sum is the same (`Iterator::sum` in index order) as the host's.
+        let Ok(x) = <&[f32; q::NX]>::try_from(state) else {
+            return None;
+        };
         for (i, y) in self.output.iter_mut().enumerate() {
-            let row = &q::OUTPUT_MATRIX[i * q::NX..(i + 1) * q::NX];
-            *y = row.iter().zip(state).map(|(c, x)| c * x).sum();
+            let row: &[f32; q::NX] = q::OUTPUT_MATRIX[i * q::NX..(i + 1) * q::NX]
+                .try_into()
+                .unwrap_or(&[0.0; q::NX]);
+            *y = row.iter().zip(x).map(|(c, x)| c * x).sum();
         }
         let report = self.controller.step(
             &mut self.state,

@@ -223,6 +223,11 @@ impl<'a, R: Real> ControllerData<'a, R> {
 
     /// Assembles the QP's linear term `f = F_Δx Δx + G (yʳ − y) + P u(k−1)` into `f`.
     pub fn linear_term(&self, dx: &[R], error: &[R], u_prev: &[R], f: &mut [R]) {
+        // The quadrotor's sizes get a constant-size kernel (unrolled on the Cortex-M4); the
+        // additions and their order are the same, so the result is bit-identical.
+        if (self.nx, self.ny, self.nu, self.n()) == (12, 6, 4, 12) {
+            return self.linear_term_fixed::<12, 6, 4, 12>(dx, error, u_prev, f);
+        }
         let n = self.n();
         for i in 0..n {
             let mut acc = R::ZERO;
@@ -237,6 +242,35 @@ impl<'a, R: Real> ControllerData<'a, R> {
             let row = &self.input_gain[i * self.nu..(i + 1) * self.nu];
             for (a, b) in row.iter().zip(u_prev) {
                 acc += *a * *b;
+            }
+            f[i] = acc;
+        }
+    }
+
+    #[inline(never)]
+    fn linear_term_fixed<const NX: usize, const NY: usize, const NU: usize, const N: usize>(
+        &self,
+        dx: &[R],
+        error: &[R],
+        u_prev: &[R],
+        f: &mut [R],
+    ) {
+        let (dx, error, u_prev, f) = (&dx[..NX], &error[..NY], &u_prev[..NU], &mut f[..N]);
+        let (fx, fe, fu) = (
+            &self.state_gain[..N * NX],
+            &self.error_gain[..N * NY],
+            &self.input_gain[..N * NU],
+        );
+        for i in 0..N {
+            let mut acc = R::ZERO;
+            for k in 0..NX {
+                acc += fx[i * NX + k] * dx[k];
+            }
+            for k in 0..NY {
+                acc += fe[i * NY + k] * error[k];
+            }
+            for k in 0..NU {
+                acc += fu[i * NU + k] * u_prev[k];
             }
             f[i] = acc;
         }
