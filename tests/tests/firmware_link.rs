@@ -396,6 +396,59 @@ fn tcp_serial_port_on_loopback() {
     assert_eq!(result.expect("tcp link"), 5);
 }
 
+/// `--backend serial:DEVICE@115200` through termios, against QEMU's `-serial pty` (a pseudo
+/// terminal stands in for the LaunchPad's /dev/ttyACM0).
+#[test]
+fn serial_port_through_a_pty() {
+    use std::io::BufRead;
+    require_qemu!();
+    let mut args = mpc_node::link_backend::qemu_link_args(qemu_image(), "link");
+    let serial = args.iter().position(|a| a == "stdio").unwrap();
+    args[serial] = "pty".into();
+    let mut qemu = Command::new("qemu-system-arm")
+        .args(&args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // "char device redirected to /dev/pts/N (label serial0)"
+    let mut line = String::new();
+    let mut out = std::io::BufReader::new(qemu.stdout.take().unwrap());
+    out.read_line(&mut line).unwrap();
+    let device = line
+        .split_whitespace()
+        .find(|w| w.starts_with("/dev/"))
+        .map(String::from);
+    let controller = NodeController::default_for(sim_node::convert::PlantKind::Quadrotor);
+    let hover = QuadrotorParams::default().hover_input().to_vec();
+    let result = std::panic::catch_unwind(|| {
+        let device = device.expect("QEMU names its pty");
+        let spec = mpc_node::link_backend::parse_spec(&format!("serial:{device}@115200"))
+            .unwrap()
+            .unwrap();
+        let mut board = connect(&spec, &controller, &hover).expect("connect over the pty");
+        board.set_deadline(Duration::from_secs(10));
+        let mut twins = Twins::new(&controller, &hover);
+        let x = vec![0.1, 0.0, -0.2, 0.0, 1.2, 0.0, 0.1, 0.0, -0.1, 0.0, 0.2, 0.0];
+        let y = QuadrotorParams::output(&x.clone().try_into().unwrap()).to_vec();
+        let r = vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+        let samples = vec![(x, y, r); 5];
+        compare(
+            &mut board,
+            &mut twins,
+            &samples,
+            &[],
+            QUADROTOR_F32_TOLERANCE,
+            "serial",
+        )
+        .0
+    });
+    let _ = qemu.kill();
+    let _ = qemu.wait();
+    assert_eq!(result.expect("serial link"), 5);
+}
+
 /// Every bag in `bags/`: its recorded states and references go to the board over the link, and
 /// the commands must equal the host f32 controller's bit for bit (and the f64 controller's
 /// within tolerance). A bag whose controller is not the firmware's generated design (another
