@@ -257,6 +257,10 @@ impl Drop for LinkBackend {
 /// Opens the link of `spec` (see [`parse_spec`]) to a board running `controller`, whose previous
 /// input is `u_initial`.
 ///
+/// For `qemu`, the QEMU child is killed when the backend is dropped, and also (Linux
+/// `PR_SET_PDEATHSIG`) when the thread that called `connect` ends: connect from the thread that
+/// keeps the backend (the node's main thread).
+///
 /// # Errors
 /// The link cannot be opened, the board does not answer the Hello within 30 s, or it runs
 /// other controller data than the host's design.
@@ -311,11 +315,23 @@ pub fn connect(
                 )));
             }
             let mode = if law == Law::Ph { "link-ph" } else { "link" };
-            let mut child = std::process::Command::new("qemu-system-arm")
+            let mut command = std::process::Command::new("qemu-system-arm");
+            command
                 .args(qemu_link_args(&image, mode))
                 .stdin(Stdio::piped())
                 .stdout(Stdio::piped())
-                .stderr(Stdio::null())
+                .stderr(Stdio::null());
+            // QEMU must not outlive the node, even if the node is killed without unwinding.
+            // SAFETY: prctl(PR_SET_PDEATHSIG) is async-signal-safe and touches no memory of the
+            // parent; it runs in the child between fork and exec.
+            unsafe {
+                use std::os::unix::process::CommandExt;
+                command.pre_exec(|| {
+                    libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+                    Ok(())
+                });
+            }
+            let mut child = command
                 .spawn()
                 .map_err(|e| BackendError(format!("starting qemu-system-arm: {e}")))?;
             let (Some(stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else {
