@@ -69,6 +69,18 @@ enum Command {
         #[arg(long)]
         backend: Option<String>,
     },
+    /// Bag tools: `info` (like `ros2 bag info`), `repair` (a damaged or unfinished bag).
+    #[command(subcommand)]
+    Bag(mpc_node::bagcli::BagCommand),
+    /// The regression check: rebuild the bag's controller, feed it the recorded states and
+    /// references, compare its commands with the recorded ones.
+    Replay(mpc_node::replay::ReplayArgs),
+    /// Record fgmpc topics into a rosbag2 MCAP bag (like `ros2 bag record`); SIGINT/SIGTERM
+    /// finish the file.
+    Record(mpc_node::recorder::RecordArgs),
+    /// Republish a bag with its recorded timing and QoS, /clock included (like `ros2 bag play`),
+    /// in a loopback-only network namespace.
+    Play(mpc_node::play::PlayArgs),
     /// The paper's Table I beside ours (J(0), gap to J*, host time per step, f32 and f64).
     Table1 {
         /// Skip the host timing columns (faster).
@@ -147,6 +159,10 @@ fn main() -> Result<()> {
         } => std::process::exit(mpc_node::run::command(
             &plant, duration, record, realtime, config, backend,
         )?),
+        Command::Bag(cmd) => std::process::exit(mpc_node::bagcli::command(cmd)?),
+        Command::Replay(args) => std::process::exit(mpc_node::replay::command(args)?),
+        Command::Record(args) => std::process::exit(mpc_node::recorder::command(args)?),
+        Command::Play(args) => std::process::exit(mpc_node::play::command(args)?),
         Command::Codegen {
             plant,
             config,

@@ -1,0 +1,226 @@
+//! `fgmpc bag info FILE` and `fgmpc bag repair IN -o OUT`: what a bag holds, and a damaged or
+//! unfinished bag rewritten whole.
+//!
+//! Both say what is wrong with a bad file and where (record kind and byte offset, from
+//! [`mpc_bag::BagError`]) and never panic. A bag whose recorder was killed is not valid as it
+//! stands (no summary, no footer, maybe a half-written chunk); `info` then shows what the lenient
+//! reader can still read — everything up to the last complete chunk — and says where reading
+//! stopped and why, and `repair` writes that part out as a complete bag.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use mpc_bag::{Bag, BagError, BagInfo, WriterOptions};
+
+/// What `fgmpc bag info` found.
+#[derive(Debug)]
+pub struct InfoOutcome {
+    /// The text to print (`ros2 bag info` layout, plus the fgmpc run it records).
+    pub text: String,
+    /// `None` for a valid bag; for a damaged or unfinished one, what the strict reader said.
+    pub damage: Option<BagError>,
+}
+
+fn file_name(path: &Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}
+
+fn info_text(bag: &Bag, name: &str) -> String {
+    let mut text = BagInfo::of(bag, name).to_string();
+    if !text.ends_with('\n') {
+        text.push('\n');
+    }
+    text
+}
+
+/// The `fgmpc` metadata of a bag (controller, plant, mode), as `info` prints it.
+fn fgmpc_lines(bag: &Bag, out: &mut String) {
+    match bag.metadata_named("fgmpc") {
+        Some(m) => {
+            let get = |k: &str| m.entries.get(k).map_or("?", String::as_str);
+            let _ = writeln!(
+                out,
+                "fgmpc run:         plant {}, {} time, {} s simulated; controller in metadata \
+                 'fgmpc' ({} lines of YAML): `fgmpc replay` can check it",
+                get("plant"),
+                get("mode"),
+                get("duration_s"),
+                get("controller").lines().count()
+            );
+        }
+        None => {
+            let _ = writeln!(
+                out,
+                "fgmpc run:         none (no metadata record 'fgmpc': not recorded by `fgmpc run`, \
+                 `fgmpc replay` cannot rebuild its controller)"
+            );
+        }
+    }
+}
+
+/// Reads `path` strictly and summarises it; when the strict reader refuses the file but the
+/// lenient one can read a complete part of it, summarises that part and reports the damage.
+///
+/// # Errors
+/// A file that is not even partly a ROS 2 MCAP bag (empty, not MCAP, foreign profile, damaged
+/// before its first complete chunk): the error names what and where.
+pub fn info(path: &Path) -> Result<InfoOutcome> {
+    let name = file_name(path);
+    match Bag::open(path) {
+        Ok(bag) => {
+            let mut text = info_text(&bag, &name);
+            fgmpc_lines(&bag, &mut text);
+            Ok(InfoOutcome { text, damage: None })
+        }
+        Err(strict) => {
+            if matches!(strict, BagError::Io { .. }) {
+                return Err(strict).with_context(|| format!("bag info {}", path.display()));
+            }
+            let bag = match Bag::recover(path) {
+                Ok(bag) => bag,
+                Err(_) => {
+                    return Err(strict)
+                        .with_context(|| format!("{} is not a usable bag", path.display()))
+                }
+            };
+            let mut text = format!(
+                "DAMAGED OR UNFINISHED BAG: {strict}\n\
+                 Readable part (up to the last complete chunk) follows; \
+                 `fgmpc bag repair {} -o FIXED.mcap` rewrites it as a complete bag.\n",
+                path.display()
+            );
+            if let Some(r) = bag.recovery() {
+                let _ = writeln!(
+                    text,
+                    "Recovered:         {} messages in {} chunks; reading stopped at byte offset {} \
+                     ({} bytes unused): {}",
+                    bag.message_count(),
+                    bag.chunk_count(),
+                    r.stopped_at,
+                    r.dropped_bytes,
+                    r.reason
+                );
+            }
+            text.push_str(&info_text(&bag, &name));
+            fgmpc_lines(&bag, &mut text);
+            Ok(InfoOutcome {
+                text,
+                damage: Some(strict),
+            })
+        }
+    }
+}
+
+/// What `fgmpc bag repair` did, as it prints it.
+#[derive(Debug)]
+pub struct RepairOutcome {
+    /// The text to print.
+    pub text: String,
+    /// Messages written to the output.
+    pub messages: u64,
+}
+
+/// Rewrites the readable part of `input` (all of a valid bag; up to the last complete chunk of a
+/// damaged one) as a complete bag `output`, metadata records included. The output names itself
+/// in its rosbag2 metadata.
+///
+/// # Errors
+/// `input` equals `output`, or the input is not even partly a ROS 2 bag (the error names what and
+/// where), or the output cannot be written.
+pub fn repair(input: &Path, output: &Path) -> Result<RepairOutcome> {
+    if input == output
+        || (output.exists()
+            && std::fs::canonicalize(input).ok() == std::fs::canonicalize(output).ok())
+    {
+        bail!(
+            "bag repair: the output {} is the input; write the repaired bag to another file",
+            output.display()
+        );
+    }
+    let report = mpc_bag::repair(input, output, WriterOptions::default())
+        .with_context(|| format!("bag repair {} -o {}", input.display(), output.display()))?;
+    let mut text = String::new();
+    match &report.recovery {
+        None => {
+            let _ = writeln!(
+                text,
+                "{} was complete: {} messages in {} chunks rewritten to {}",
+                input.display(),
+                report.messages,
+                report.chunks_read,
+                output.display()
+            );
+        }
+        Some(r) => {
+            let _ = writeln!(
+                text,
+                "{}: reading stopped at byte offset {} ({}); {} bytes after it dropped",
+                input.display(),
+                r.stopped_at,
+                r.reason,
+                r.dropped_bytes
+            );
+            let _ = writeln!(
+                text,
+                "recovered {} messages from {} complete chunks into {}",
+                report.messages,
+                report.chunks_read,
+                output.display()
+            );
+        }
+    }
+    let _ = writeln!(
+        text,
+        "{} metadata record(s) copied; the output passes the strict reader",
+        report.metadata_copied
+    );
+    // Check the claim just made.
+    Bag::open(output).with_context(|| format!("re-reading {}", output.display()))?;
+    Ok(RepairOutcome {
+        text,
+        messages: report.messages,
+    })
+}
+
+/// `fgmpc bag …`.
+#[derive(Debug, clap::Subcommand)]
+pub enum BagCommand {
+    /// Topics, types, counts, duration, chunks and the fgmpc run a bag records (like
+    /// `ros2 bag info`); for a damaged or unfinished bag, its readable part and where it stops
+    /// (exit status 1).
+    Info {
+        /// The bag (.mcap).
+        file: std::path::PathBuf,
+    },
+    /// Rewrites the readable part of a damaged or unfinished bag (a killed recorder: up to its
+    /// last complete chunk) as a complete bag.
+    Repair {
+        /// The damaged bag.
+        input: std::path::PathBuf,
+        /// Where to write the repaired bag.
+        #[arg(short = 'o', long = "output")]
+        output: std::path::PathBuf,
+    },
+}
+
+/// Runs `fgmpc bag …`; returns the exit status.
+///
+/// # Errors
+/// As [`info`] and [`repair`].
+pub fn command(cmd: BagCommand) -> Result<i32> {
+    match cmd {
+        BagCommand::Info { file } => {
+            let outcome = info(&file)?;
+            print!("{}", outcome.text);
+            Ok(i32::from(outcome.damage.is_some()))
+        }
+        BagCommand::Repair { input, output } => {
+            print!("{}", repair(&input, &output)?.text);
+            Ok(0)
+        }
+    }
+}

@@ -1,0 +1,358 @@
+//! `fgmpc record [-o FILE] [TOPIC…]`: records topics of the fgmpc loop into a rosbag2 MCAP bag,
+//! like `ros2 bag record` (all our topics by default).
+//!
+//! We speak only the message types we know (ros2-client needs the type at compile time), so the
+//! topics are the ones of SPEC 5's table, each with its type and offered QoS. A topic is added to
+//! the bag when its first message arrives, as `ros2 bag record` adds topics as it discovers them.
+//!
+//! Time: messages are logged in simulated time, as `fgmpc run` records them — a stamped message
+//! at its header stamp, `/clock` at its value, the unstamped `std_msgs/Float64` reference at the
+//! latest `/clock` (the wall clock while no `/clock` was heard) — both as log and publish time.
+//! Repeats of one stamp on one topic (the simulator repeats step 0 until the controller answers)
+//! are stored once. Messages wait [`REORDER_WINDOW_NS`] of log time before being written in
+//! (time, topic) order, so the order in the bag does not depend on DDS delivery order.
+//!
+//! Ending: SIGINT/SIGTERM (or `--duration`) write what is pending and finish the bag (summary,
+//! Statistics, footer). SIGKILL leaves the chunks already closed readable: the writer closes a
+//! chunk every second of log time (or 256 KiB) and flushes it, so `fgmpc bag info` shows and
+//! `fgmpc bag repair` restores everything up to the last closed chunk.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{bail, Context, Result};
+use mpc_bag::{BagWriter, ChannelId, TopicSpec, WriterOptions, ROSBAG2_METADATA_VERSION};
+use mpc_ros::msg::{
+    to_cdr, Clock, Float64, FlowCommand, Odometry, PhState, PoseStamped, RosMessage, SolverStats,
+    WrenchStamped,
+};
+use mpc_ros::node::{NodeConfig, RosNode, Subscription};
+use mpc_ros::qos;
+use mpc_ros::ros2_client::qos::{History, QosProfile};
+
+/// How long (in log time) a received message waits before it is written, so that messages of
+/// one step that arrive out of order are still written in (time, topic) order: one second,
+/// 20 quadrotor samples, well above any DDS delivery skew in a loopback loop.
+pub const REORDER_WINDOW_NS: i64 = 1_000_000_000;
+
+/// The bag-side description of a topic: name, type, schema and offered QoS.
+pub fn topic_spec<M: RosMessage>(topic: &str, offered: &QosProfile) -> TopicSpec {
+    TopicSpec {
+        topic: topic.to_string(),
+        type_name: M::info().ros_name(),
+        schema_text: M::info().schema(),
+        offered_qos_profiles: qos::offered_qos_profiles(
+            std::slice::from_ref(offered),
+            ROSBAG2_METADATA_VERSION,
+        ),
+    }
+}
+
+/// The topics `fgmpc record` knows: SPEC 5's table, as (topic, ROS type, QoS).
+pub fn known_topics() -> Vec<(&'static str, String, QosProfile)> {
+    fn row<M: RosMessage>(
+        topic: &'static str,
+        q: QosProfile,
+    ) -> (&'static str, String, QosProfile) {
+        (topic, M::info().ros_name(), q)
+    }
+    vec![
+        row::<Clock>("/clock", qos::clock()),
+        row::<Odometry>("/quadrotor/state", qos::state()),
+        row::<WrenchStamped>("/quadrotor/cmd", qos::command()),
+        row::<PoseStamped>("/quadrotor/reference", qos::reference()),
+        row::<SolverStats>("/quadrotor/mpc/stats", qos::stats()),
+        row::<PhState>("/ph/state", qos::state()),
+        row::<FlowCommand>("/ph/cmd", qos::command()),
+        row::<Float64>("/ph/reference", qos::reference()),
+        row::<SolverStats>("/ph/mpc/stats", qos::stats()),
+    ]
+}
+
+/// One subscribed topic, type erased: takes a message as (log time ns, CDR bytes).
+trait Tap {
+    fn spec(&self) -> &TopicSpec;
+    fn take(&mut self, latest_clock: Option<i64>) -> Result<Option<(i64, Vec<u8>)>>;
+    fn is_clock(&self) -> bool;
+}
+
+struct TypedTap<M: RosMessage> {
+    subscription: Subscription<M>,
+    spec: TopicSpec,
+    /// The log time of a message: its header stamp, or `None` for unstamped types.
+    stamp: fn(&M) -> Option<i64>,
+    clock: bool,
+}
+
+fn wall_ns() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as i64)
+}
+
+impl<M: RosMessage> Tap for TypedTap<M> {
+    fn spec(&self) -> &TopicSpec {
+        &self.spec
+    }
+    fn take(&mut self, latest_clock: Option<i64>) -> Result<Option<(i64, Vec<u8>)>> {
+        Ok(self.subscription.take()?.map(|(m, _)| {
+            let t = (self.stamp)(&m).or(latest_clock).unwrap_or_else(wall_ns);
+            (t, to_cdr(&m))
+        }))
+    }
+    fn is_clock(&self) -> bool {
+        self.clock
+    }
+}
+
+/// Reader QoS: the offered profile with a deep history (history depth is not part of QoS
+/// matching, and a keep-last-5 reader would drop samples a busy recorder has not taken yet).
+fn deep(q: &QosProfile) -> QosProfile {
+    q.clone().history(History::KeepLast { depth: 100_000 })
+}
+
+fn tap<M: RosMessage>(
+    node: &mut RosNode,
+    topic: &str,
+    q: &QosProfile,
+    stamp: fn(&M) -> Option<i64>,
+) -> Result<Box<dyn Tap>> {
+    Ok(Box::new(TypedTap {
+        subscription: node.subscription::<M>(topic, deep(q))?,
+        spec: topic_spec::<M>(topic, q),
+        stamp,
+        clock: topic == "/clock",
+    }))
+}
+
+fn subscribe(node: &mut RosNode, topic: &str) -> Result<Box<dyn Tap>> {
+    let Some((_, _, q)) = known_topics().into_iter().find(|(t, _, _)| *t == topic) else {
+        bail!(
+            "fgmpc record: unknown topic {topic:?}: only the fgmpc topics can be recorded \
+             (their types must be known at build time): {}",
+            known_topics()
+                .iter()
+                .map(|(t, ty, _)| format!("{t} ({ty})"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
+    match topic {
+        "/clock" => tap::<Clock>(node, topic, &q, |m| Some(m.clock.to_nanos())),
+        "/quadrotor/state" => tap::<Odometry>(node, topic, &q, |m| Some(m.header.stamp.to_nanos())),
+        "/quadrotor/cmd" => {
+            tap::<WrenchStamped>(node, topic, &q, |m| Some(m.header.stamp.to_nanos()))
+        }
+        "/quadrotor/reference" => {
+            tap::<PoseStamped>(node, topic, &q, |m| Some(m.header.stamp.to_nanos()))
+        }
+        "/ph/state" => tap::<PhState>(node, topic, &q, |m| Some(m.header.stamp.to_nanos())),
+        "/ph/cmd" => tap::<FlowCommand>(node, topic, &q, |m| Some(m.header.stamp.to_nanos())),
+        "/ph/reference" => tap::<Float64>(node, topic, &q, |_| None),
+        _ => tap::<SolverStats>(node, topic, &q, |m| Some(m.header.stamp.to_nanos())),
+    }
+}
+
+/// A recording in progress: subscriptions, the bag, and what waits to be written.
+pub struct Recorder {
+    taps: Vec<Box<dyn Tap>>,
+    writer: BagWriter<BufWriter<std::fs::File>>,
+    channels: BTreeMap<usize, ChannelId>,
+    pending: BTreeMap<(i64, usize), Vec<u8>>,
+    seen: BTreeSet<(i64, usize)>,
+    latest_clock: Option<i64>,
+    newest: i64,
+    path: PathBuf,
+}
+
+impl Recorder {
+    /// Subscribes to `topics` (all of [`known_topics`] when empty) on `node` and creates the bag.
+    ///
+    /// # Errors
+    /// An unknown topic, DDS, or the bag cannot be created.
+    pub fn new(node: &mut RosNode, topics: &[String], path: &Path) -> Result<Self> {
+        let names: Vec<String> = if topics.is_empty() {
+            known_topics()
+                .iter()
+                .map(|(t, _, _)| t.to_string())
+                .collect()
+        } else {
+            topics.to_vec()
+        };
+        let mut taps = vec![];
+        for (i, t) in names.iter().enumerate() {
+            if names[..i].contains(t) {
+                bail!("fgmpc record: topic {t} given twice");
+            }
+            taps.push(subscribe(node, t)?);
+        }
+        let writer = BagWriter::create(path, WriterOptions::default())
+            .with_context(|| format!("creating {}", path.display()))?;
+        Ok(Self {
+            taps,
+            writer,
+            channels: BTreeMap::new(),
+            pending: BTreeMap::new(),
+            seen: BTreeSet::new(),
+            latest_clock: None,
+            newest: i64::MIN,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// Takes every waiting message; writes those older than the reorder window. Returns how many
+    /// messages arrived.
+    ///
+    /// # Errors
+    /// DDS or bag errors.
+    pub fn poll(&mut self) -> Result<usize> {
+        let mut n = 0;
+        // The clock first, so unstamped messages taken below get the newest simulated time.
+        let order: Vec<usize> = (0..self.taps.len())
+            .filter(|i| self.taps[*i].is_clock())
+            .chain((0..self.taps.len()).filter(|i| !self.taps[*i].is_clock()))
+            .collect();
+        for i in order {
+            while let Some((t, cdr)) = self.taps[i].take(self.latest_clock)? {
+                n += 1;
+                if self.taps[i].is_clock() {
+                    self.latest_clock = Some(self.latest_clock.map_or(t, |c| c.max(t)));
+                }
+                if self.seen.insert((t, i)) {
+                    self.newest = self.newest.max(t);
+                    self.pending.insert((t, i), cdr);
+                }
+            }
+        }
+        self.write_before(Some(self.newest.saturating_sub(REORDER_WINDOW_NS)))?;
+        Ok(n)
+    }
+
+    fn write_before(&mut self, before: Option<i64>) -> Result<()> {
+        while let Some(entry) = self.pending.first_entry() {
+            let (t, i) = *entry.key();
+            if before.is_some_and(|b| t >= b) {
+                break;
+            }
+            let cdr = entry.remove();
+            let channel = match self.channels.get(&i) {
+                Some(c) => *c,
+                None => {
+                    let c = self.writer.add_topic(self.taps[i].spec())?;
+                    self.channels.insert(i, c);
+                    c
+                }
+            };
+            let time = t.max(0) as u64;
+            self.writer.write(channel, time, time, &cdr)?;
+        }
+        Ok(())
+    }
+
+    /// Writes everything pending and finishes the bag; returns (messages, topics).
+    ///
+    /// # Errors
+    /// Bag errors.
+    pub fn finish(mut self) -> Result<(u64, usize)> {
+        self.write_before(None)?;
+        let messages = self.writer.message_count();
+        let topics = self.channels.len();
+        self.writer
+            .finish()
+            .with_context(|| format!("finishing {}", self.path.display()))?;
+        Ok((messages, topics))
+    }
+}
+
+/// `fgmpc record [-o FILE] [TOPIC…] [--duration S]`.
+#[derive(Debug, clap::Args)]
+pub struct RecordArgs {
+    /// Topics to record (default: all fgmpc topics, see `fgmpc record --help`): /clock,
+    /// /quadrotor/{state,cmd,reference,mpc/stats}, /ph/{state,cmd,reference,mpc/stats}.
+    pub topics: Vec<String>,
+    /// The bag to write (default: fgmpc_record_<unix seconds>.mcap).
+    #[arg(short = 'o', long = "output")]
+    pub output: Option<PathBuf>,
+    /// Stop after this many wall seconds (default: until SIGINT/SIGTERM).
+    #[arg(long)]
+    pub duration: Option<f64>,
+}
+
+/// Records until `stop` (or `duration` wall seconds); returns (messages, topics).
+///
+/// # Errors
+/// DDS or bag errors, an unknown topic.
+pub fn record(
+    topics: &[String],
+    output: &Path,
+    duration: Option<Duration>,
+    stop: &AtomicBool,
+) -> Result<(u64, usize)> {
+    let mut node = RosNode::new(NodeConfig::new("fgmpc_record", "/")?)?;
+    let mut recorder = Recorder::new(&mut node, topics, output)?;
+    let start = Instant::now();
+    while !stop.load(Ordering::SeqCst) && duration.is_none_or(|d| start.elapsed() < d) {
+        if recorder.poll()? == 0 {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    recorder.poll()?;
+    recorder.finish()
+}
+
+/// Runs `fgmpc record` (in a loopback-only network namespace, re-running itself there when it
+/// can); returns the exit status.
+///
+/// # Errors
+/// Bad arguments, no way to keep DDS on loopback, DDS or bag errors.
+pub fn command(args: RecordArgs) -> Result<i32> {
+    let duration = match args.duration {
+        None => None,
+        Some(d) if d.is_finite() && d > 0.0 => Some(Duration::from_secs_f64(d)),
+        Some(d) => bail!("--duration: must be a positive number of seconds, got {d}"),
+    };
+    for t in &args.topics {
+        if !known_topics().iter().any(|(k, _, _)| k == t) {
+            // Same message as at subscription time, before any namespace is set up.
+            let mut names: Vec<&str> = known_topics().iter().map(|(k, _, _)| *k).collect();
+            names.sort_unstable();
+            bail!(
+                "fgmpc record: unknown topic {t:?} (fgmpc records only its own topics: {})",
+                names.join(", ")
+            );
+        }
+    }
+    match crate::run::isolation()? {
+        crate::run::Isolation::Reexec => return crate::run::reexec_in_namespace(),
+        crate::run::Isolation::LocalhostOnly => eprintln!(
+            "fgmpc record: no network namespace (not root or no unshare); DDS restricted to \
+             127.0.0.1 by the environment"
+        ),
+        crate::run::Isolation::LoopbackNamespace => {}
+    }
+    let output = args.output.unwrap_or_else(|| {
+        let secs = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        PathBuf::from(format!("fgmpc_record_{secs}.mcap"))
+    });
+    let stop = sim_node::signals::install().map_err(anyhow::Error::msg)?;
+    eprintln!(
+        "fgmpc record: recording {} to {} (SIGINT/SIGTERM to finish)",
+        if args.topics.is_empty() {
+            "all fgmpc topics".to_string()
+        } else {
+            args.topics.join(", ")
+        },
+        output.display()
+    );
+    let (messages, topics) = record(&args.topics, &output, duration, stop)?;
+    println!(
+        "fgmpc record: {messages} messages on {topics} topics written to {}",
+        output.display()
+    );
+    Ok(0)
+}
