@@ -352,6 +352,33 @@ pub fn info_quadrotor() -> String {
             let _ = writeln!(out, "    certified iterations for ε = {eps:e}: {i}");
         }
     }
+    let (_, scenario) = quadrotor(Preconditioner::None);
+    let qp = k0_qp(&plain, &scenario);
+    let u0 = DVector::from_fn(n, |i, _| scenario.u_prev[i % nu]);
+    let free = qp.hessian.clone().cholesky().map(|c| -c.solve(&qp.linear));
+    let _ = writeln!(
+        out,
+        "  k = 0 QP of the scenario (SPEC 3.1, rest convention):"
+    );
+    let _ = writeln!(out, "    J(ΔU = 0) = {:.10}", qp.cost(&u0));
+    if let Some(z) = free {
+        let _ = writeln!(
+            out,
+            "    J* without input bounds = {:.10} (Cholesky)",
+            qp.cost(&z)
+        );
+    }
+    match exact_k0(&plain, &scenario) {
+        Ok((_, j)) => {
+            let _ = writeln!(out, "    J* with input bounds    = {j:.12} (Clarabel)");
+        }
+        Err(e) => {
+            let _ = writeln!(
+                out,
+                "    J* with input bounds: reference solver failed: {e}"
+            );
+        }
+    }
     let t = mpc_core::design::predict::move_sum_matrix(nu, nc);
     let h_du = t.transpose() * &plain.hessian_u * &t;
     let (mu, l) = mpc_core::design::bounds::spectrum(&h_du);
