@@ -23,6 +23,9 @@ use crate::real::Real;
 /// Largest problem the active-set finish ([`polish`]) handles (bit masks of this width).
 pub const POLISH_MAX_VARIABLES: usize = 64;
 
+/// Rounds of primal-dual active-set steps [`polish`] tries before its monotone primal phase.
+const PRIMAL_DUAL_ROUNDS: u32 = 3;
+
 /// A box-constrained QP's constant data: the Hessian and the FGM step constants.
 ///
 /// # Memory
@@ -431,9 +434,11 @@ pub struct PolishStats {
 /// `z` snaps to them. On a face (active set A held at its bounds b) the minimiser is
 /// `z = z_u + H⁻¹[:, A] ν` with `z_u = −H⁻¹ f` and `H⁻¹[A, A] ν = b − z_u[A]`, and ν is the
 /// gradient on A, i.e. the bounds' multipliers: only a |A| × |A| system is factorised per round,
-/// using the H⁻¹ precomputed offline. A candidate outside the box is approached as far as
-/// feasibility allows and the blocking bound is added; at a feasible candidate, a bound whose
-/// multiplier has the wrong sign is released. `z` stays feasible and every round lowers the
+/// using the H⁻¹ precomputed offline. First, up to three primal-dual rounds re-select the whole
+/// active set from each candidate (violated bounds in, wrong-sign multipliers out); if that
+/// does not settle, primal rounds follow from the FGM point: a candidate outside the box is
+/// approached as far as feasibility allows and the blocking bound is added; at a feasible
+/// candidate, a bound whose multiplier has the wrong sign is released. `z` stays feasible and every round lowers the
 /// cost; `Optimal` means the KKT conditions hold (the exact optimum), and a finish that runs out
 /// of rounds falls back to the FGM point if that was better, so the result is never worse than
 /// the FGM's.
@@ -507,6 +512,63 @@ pub fn polish<R: Real>(
     }
     let tolerance = R::from_f64(256.0) * R::EPSILON * scale;
     let mut rounds = 0;
+    // Phase 1, primal-dual active-set steps: every face solve re-selects the whole active set
+    // from the candidate's bound violations and the multipliers' signs, so several missing
+    // bounds are found in one solve (the primal method below finds one per solve). An unchanged
+    // set means a feasible candidate with correct multipliers: the KKT point. It can cycle on
+    // some Hessians, so it gets a few rounds and then hands over, from the unchanged FGM point.
+    let (mut dual_fixed, mut dual_upper) = (fixed, at_upper);
+    while rounds < max_rounds.min(PRIMAL_DUAL_ROUNDS) {
+        rounds += 1;
+        if !solve_face(
+            inv,
+            zu,
+            lb,
+            ub,
+            dual_fixed,
+            dual_upper,
+            n,
+            work.factor,
+            work.candidate,
+            work.multipliers,
+        ) {
+            break;
+        }
+        let candidate = &work.candidate[..n];
+        let (mut next_fixed, mut next_upper) = (0u64, 0u64);
+        let mut slot = 0;
+        for i in 0..n {
+            let bit = 1u64 << i;
+            if dual_fixed & bit != 0 {
+                let nu = work.multipliers[slot];
+                slot += 1;
+                let keep = if dual_upper & bit != 0 {
+                    nu <= tolerance
+                } else {
+                    nu >= -tolerance
+                };
+                if keep {
+                    next_fixed |= bit;
+                    next_upper |= dual_upper & bit;
+                }
+            } else if candidate[i] < lb[i] {
+                next_fixed |= bit;
+            } else if candidate[i] > ub[i] {
+                next_fixed |= bit;
+                next_upper |= bit;
+            }
+        }
+        if next_fixed == dual_fixed && next_upper == dual_upper {
+            z.copy_from_slice(candidate);
+            return PolishStats {
+                outcome: PolishOutcome::Optimal,
+                rounds,
+            };
+        }
+        dual_fixed = next_fixed;
+        dual_upper = next_upper;
+    }
+    // Phase 2, primal active-set steps from the FGM point: monotone, feasible throughout.
     while rounds < max_rounds {
         rounds += 1;
         if !solve_face(
