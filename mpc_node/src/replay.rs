@@ -101,6 +101,8 @@ pub struct ReplayReport {
     pub iteration_deviation: u32,
     /// The tolerance applied.
     pub tolerance: f64,
+    /// Unstamped references moved to the sample the node took them in: (logged, applied) ns.
+    pub moved_references: Vec<(i64, i64)>,
 }
 
 impl ReplayReport {
@@ -170,6 +172,15 @@ impl fmt::Display for ReplayReport {
                 line(f, c)?;
             }
         }
+        for (logged, applied) in &self.moved_references {
+            writeln!(
+                f,
+                "  unstamped reference logged at {:.3} s taken as received before the state of \
+                 {:.3} s (the recorder stamps it with the latest /clock it had seen)",
+                *logged as f64 * 1e-9,
+                *applied as f64 * 1e-9
+            )?;
+        }
         writeln!(
             f,
             "  solver status differs on {} commands; iterations differ by up to {}",
@@ -189,7 +200,8 @@ impl fmt::Display for ReplayReport {
 #[derive(Clone, Debug)]
 enum Event {
     Clock,
-    Reference(Result<Vec<f64>, String>),
+    /// A reference; `Some(id)` for an unstamped one (logged at the recorder's latest `/clock`).
+    Reference(Result<Vec<f64>, String>, Option<usize>),
     State(Measurement),
 }
 
@@ -199,7 +211,7 @@ impl Event {
     fn rank(&self) -> u8 {
         match self {
             Self::Clock => 0,
-            Self::Reference(_) => 1,
+            Self::Reference(..) => 1,
             Self::State(_) => 2,
         }
     }
@@ -217,6 +229,8 @@ struct Recording {
     stats: BTreeMap<i64, (u8, u32)>,
     /// Recorded core states by stamp.
     states: BTreeMap<i64, Vec<f64>>,
+    /// Unstamped references.
+    unstamped: usize,
 }
 
 fn decode<M: mpc_ros::msg::RosMessage>(topic: &str, log_time: u64, data: &[u8]) -> Result<M> {
@@ -302,6 +316,7 @@ fn read(path: &Path, controller: Option<&NodeController>) -> Result<Recording> {
         commands: BTreeMap::new(),
         stats: BTreeMap::new(),
         states: BTreeMap::new(),
+        unstamped: 0,
     };
     for m in bag.messages() {
         let topic = m.channel.topic.as_str();
@@ -341,7 +356,7 @@ fn read(path: &Path, controller: Option<&NodeController>) -> Result<Recording> {
             rec.commands.entry(stamp).or_insert(u);
         } else if topic == ref_topic {
             bag.require_topic(&ref_topic, ref_type)?;
-            let (stamp, r) = match plant {
+            let (stamp, r, id) = match plant {
                 PlantKind::Quadrotor => {
                     let r: PoseStamped = decode(topic, m.log_time, m.data)?;
                     (
@@ -349,6 +364,7 @@ fn read(path: &Path, controller: Option<&NodeController>) -> Result<Recording> {
                         convert::reference_from_pose(&r)
                             .map(|v| v.to_vec())
                             .map_err(|e| e.to_string()),
+                        None,
                     )
                 }
                 // std_msgs/Float64 has no stamp: the recorder logs it at the simulated time.
@@ -359,10 +375,12 @@ fn read(path: &Path, controller: Option<&NodeController>) -> Result<Recording> {
                         convert::reference_from_float(&r)
                             .map(|v| v.to_vec())
                             .map_err(|e| e.to_string()),
+                        Some(rec.unstamped),
                     )
                 }
             };
-            rec.events.push((stamp, Event::Reference(r)));
+            rec.unstamped += usize::from(id.is_some());
+            rec.events.push((stamp, Event::Reference(r, id)));
         } else if topic == stats_topic {
             let s: SolverStats = decode(topic, m.log_time, m.data)?;
             rec.stats
@@ -456,13 +474,13 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport> {
             options.tolerance
         );
     }
-    let rec = read(path, options.controller.as_ref())?;
-    let mut sup = supervisor(&rec)?;
+    let mut rec = read(path, options.controller.as_ref())?;
+    let moved_references = place_unstamped_references(&mut rec, options.tolerance)?;
     let mut commands: BTreeMap<i64, Vec<f64>> = BTreeMap::new();
     let mut stats: BTreeMap<i64, (u8, u32)> = BTreeMap::new();
     let mut resimulated_states = BTreeMap::new();
-    let mut now: Option<i64> = None;
     if options.resimulate {
+        let mut sup = supervisor(&rec)?;
         resimulate(
             &rec,
             &mut sup,
@@ -471,24 +489,7 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport> {
             &mut resimulated_states,
         )?;
     } else {
-        for (t, event) in &rec.events {
-            match event {
-                Event::Clock => {
-                    now = Some(*t);
-                    let _ = sup.on_time(*t);
-                }
-                Event::Reference(r) => {
-                    let _ = sup.on_reference(r.clone());
-                }
-                Event::State(m) => {
-                    let d = sup.on_state(Time::from_nanos(*t), now.unwrap_or(*t), m.clone());
-                    if !d.repeat {
-                        commands.entry(*t).or_insert(d.input.clone());
-                        stats.entry(*t).or_insert((d.status, d.iterations));
-                    }
-                }
-            }
-        }
+        (commands, stats) = replay_events(&rec, None)?;
     }
     let (inputs, compared, unpaired) = compare(&input_names(rec.plant), &commands, &rec.commands);
     let states = if options.resimulate {
@@ -515,7 +516,88 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport> {
         status_mismatches,
         iteration_deviation,
         tolerance: options.tolerance,
+        moved_references,
     })
+}
+
+type Commands = BTreeMap<i64, Vec<f64>>;
+type StatsByStamp = BTreeMap<i64, (u8, u32)>;
+
+/// Feeds the recorded events (up to stamp `until`) to a fresh supervisor, as the node would.
+fn replay_events(rec: &Recording, until: Option<i64>) -> Result<(Commands, StatsByStamp)> {
+    let mut sup = supervisor(rec)?;
+    let (mut commands, mut stats) = (BTreeMap::new(), BTreeMap::new());
+    let mut now: Option<i64> = None;
+    for (t, event) in &rec.events {
+        if until.is_some_and(|u| *t > u) {
+            break;
+        }
+        match event {
+            Event::Clock => {
+                now = Some(*t);
+                let _ = sup.on_time(*t);
+            }
+            Event::Reference(r, _) => {
+                let _ = sup.on_reference(r.clone());
+            }
+            Event::State(m) => {
+                let d = sup.on_state(Time::from_nanos(*t), now.unwrap_or(*t), m.clone());
+                if !d.repeat {
+                    commands.entry(*t).or_insert(d.input.clone());
+                    stats.entry(*t).or_insert((d.status, d.iterations));
+                }
+            }
+        }
+    }
+    Ok((commands, stats))
+}
+
+/// Places each unstamped reference (`std_msgs/Float64` on `/ph/reference`) at the sample the
+/// node evidently took it in. The recorder logs such a message at the latest `/clock` it had
+/// seen, which can be one sample early or late (the reference is reliable, the clock best
+/// effort, and DDS does not order across topics), while the node takes it before the state of
+/// the step it was published for. Of the recorded sample and its two neighbours, the first
+/// (in that order) under which the commands around it match the recorded ones within
+/// `tolerance` is used; none matching leaves the recorded time (and the replay then fails
+/// there). Returns (recorded, applied) stamps of the moved ones.
+fn place_unstamped_references(rec: &mut Recording, tolerance: f64) -> Result<Vec<(i64, i64)>> {
+    let ts = (rec.controller.sample_time() * 1e9).round() as i64;
+    let mut moved = vec![];
+    for id in 0..rec.unstamped {
+        let position = |rec: &Recording| {
+            rec.events
+                .iter()
+                .position(|(_, e)| matches!(e, Event::Reference(_, Some(i)) if *i == id))
+        };
+        let Some(at) = position(rec) else { continue };
+        let recorded = rec.events[at].0;
+        let mut chosen = recorded;
+        for candidate in [recorded, recorded - ts, recorded + ts] {
+            if let Some(at) = position(rec) {
+                rec.events[at].0 = candidate;
+            }
+            rec.events.sort_by_key(|(t, e)| (*t, e.rank()));
+            let window = (recorded - ts)..=(recorded + 2 * ts);
+            let (commands, _) = replay_events(rec, Some(*window.end()))?;
+            let matches = commands.range(window).all(|(t, u)| {
+                rec.commands.get(t).is_some_and(|r| {
+                    u.iter().zip(r).all(|(a, b)| a == b || (a - b).abs() <= tolerance)
+                })
+            });
+            if matches {
+                chosen = candidate;
+                break;
+            }
+        }
+        if let Some(at) = position(rec) {
+            rec.events[at].0 = chosen;
+        }
+        rec.events.sort_by_key(|(t, e)| (*t, e.rank()));
+        if chosen != recorded {
+            moved.push((recorded, chosen));
+        }
+    }
+    Ok(moved)
 }
 
 /// The simulator's plant at the start of the recorded run.
@@ -580,7 +662,7 @@ fn resimulate(
         .events
         .iter()
         .filter_map(|(t, e)| match e {
-            Event::Reference(r) => Some((*t, r.clone())),
+            Event::Reference(r, _) => Some((*t, r.clone())),
             _ => None,
         })
         .collect();
