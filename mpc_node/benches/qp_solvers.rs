@@ -184,7 +184,8 @@ fn main() {
         }
     }
     // With the finish, fewer FGM iterations mean more active-set rounds: scan for the fastest.
-    println!("\nFGM + Jacobi + active-set finish by FGM iteration count (whole control step):");
+    println!("\nFGM + Jacobi + active-set finish by FGM iteration count (whole control step;");
+    println!(" 0 iterations = the active-set finish alone from U = 1⊗u(k−1), not counted as FGM):");
     println!(
         "{:<52} {:>7} {:>7} {:>11} {:>10}",
         "", "iter", "rounds", "gap", "µs"
@@ -209,7 +210,8 @@ fn main() {
                 "{:<52} {:>7} {:>7} {:>11.2e} {:>10.3}",
                 name, i, solve.polish_rounds, g, t
             );
-            if g <= goal && t < fgm_best.1 {
+            // Zero iterations is the active-set finish alone: shown, but not an FGM result.
+            if i > 0 && g <= goal && t < fgm_best.1 {
                 fgm_best = (format!("{name}, {i} iterations"), t);
             }
         }
@@ -260,7 +262,7 @@ fn main() {
     rows.push(("Clarabel".into(), t_clarabel));
 
     println!(
-        "\nfastest FGM reaching {goal:e}: {} at {:.3} µs",
+        "\nfastest FGM (≥ 1 iteration) reaching {goal:e}: {} at {:.3} µs",
         fgm_best.0, fgm_best.1
     );
     for (name, t) in rows {
