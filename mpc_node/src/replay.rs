@@ -468,7 +468,7 @@ fn compare(
 /// The bag cannot be read strictly, lacks the `fgmpc` metadata or the plant's topics, a message
 /// does not decode, the controller does not rebuild, or (resimulating) the plant fails.
 pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport> {
-    if !(options.tolerance >= 0.0) {
+    if options.tolerance.is_nan() || options.tolerance < 0.0 {
         bail!(
             "--tolerance: must be a non-negative number, got {}",
             options.tolerance
@@ -581,7 +581,9 @@ fn place_unstamped_references(rec: &mut Recording, tolerance: f64) -> Result<Vec
             let (commands, _) = replay_events(rec, Some(*window.end()))?;
             let matches = commands.range(window).all(|(t, u)| {
                 rec.commands.get(t).is_some_and(|r| {
-                    u.iter().zip(r).all(|(a, b)| a == b || (a - b).abs() <= tolerance)
+                    u.iter()
+                        .zip(r)
+                        .all(|(a, b)| a == b || (a - b).abs() <= tolerance)
                 })
             });
             if matches {
