@@ -552,3 +552,61 @@ fn record_finishes_on_sigint_and_sigkill_leaves_its_chunks_readable() {
         },
     );
 }
+
+#[test]
+fn play_republishes_a_golden_bag_that_record_captures_unchanged() {
+    let fgmpc = fgmpc_binary();
+    netns::run_in_loopback_ns(
+        "play_republishes_a_golden_bag_that_record_captures_unchanged",
+        || {
+            let dir = temp_dir("play");
+            let copy = dir.join("copy.mcap");
+            let golden = root().join("bags/quadrotor_hover.mcap");
+            let mut rec = Command::new(&fgmpc)
+                .args(["record", "--duration", "8", "-o"])
+                .arg(&copy)
+                .stdout(Stdio::null())
+                .spawn()
+                .unwrap();
+            std::thread::sleep(Duration::from_secs(1));
+            let play = Command::new(&fgmpc)
+                .args(["play", "--rate", "10", "--delay", "1.5"])
+                .arg(&golden)
+                .output()
+                .unwrap();
+            assert!(
+                play.status.success(),
+                "{}",
+                String::from_utf8_lossy(&play.stderr)
+            );
+            assert!(rec.wait().unwrap().success());
+            // Same topics, log times (the recorder logs simulated time) and CDR bytes. Reliable
+            // topics arrive whole; a best-effort one (/clock, state) may lose a sample on a
+            // loaded machine, so there every captured message must be a recorded one and at
+            // most 5 % may be missing.
+            let (copy, golden) = (Bag::open(&copy).unwrap(), Bag::open(&golden).unwrap());
+            for c in golden.channels() {
+                let key = |b: &Bag| -> Vec<(u64, Vec<u8>)> {
+                    b.messages_on(&c.topic)
+                        .map(|m| (m.log_time, m.data.to_vec()))
+                        .collect()
+                };
+                let (got, want) = (key(&copy), key(&golden));
+                let best_effort = c.offered_qos_profiles().unwrap().contains("reliability: 2");
+                if best_effort {
+                    assert!(got.iter().all(|m| want.contains(m)), "{}", c.topic);
+                    assert!(
+                        got.len() * 20 >= want.len() * 19,
+                        "{}: {} of {}",
+                        c.topic,
+                        got.len(),
+                        want.len()
+                    );
+                } else {
+                    assert_eq!(got, want, "{}", c.topic);
+                }
+            }
+            let _ = std::fs::remove_dir_all(&dir);
+        },
+    );
+}
