@@ -79,9 +79,9 @@ fn mpc_node_over_dds_holds_safe_commands_and_says_why() {
             };
             let x0 = mpc_core::design::quadrotor::paper_scenario(&p).x0;
             let step = |k: i64,
-                            m: Odometry,
-                            commands: &mut Vec<[f64; 4]>,
-                            seen: &mut Vec<(i64, u8)>|
+                        m: Odometry,
+                        commands: &mut Vec<[f64; 4]>,
+                        seen: &mut Vec<(i64, u8)>|
              -> u8 {
                 clock
                     .publish(Clock {
