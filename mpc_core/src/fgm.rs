@@ -298,28 +298,14 @@ fn iterate_with<R: Real>(
     };
     while iterations < untracked {
         gradient(h, f, w, g);
-        for i in 0..n {
-            let t = (w[i] - step * g[i]).clamp_to(lb[i], ub[i]);
-            w[i] = t + momentum * (t - z[i]);
-            z[i] = t;
-        }
+        project_and_extrapolate::<R, false>(z, w, g, lb, ub, step, momentum);
         iterations += 1;
     }
     while iterations < settings.max_iterations {
         gradient(h, f, w, g);
-        let mut largest = R::ZERO;
-        for i in 0..n {
-            let t = (w[i] - step * g[i]).clamp_to(lb[i], ub[i]);
-            let d = (t - w[i]).abs();
-            if d > largest {
-                largest = d;
-            }
-            w[i] = t + momentum * (t - z[i]);
-            z[i] = t;
-        }
+        last_move = project_and_extrapolate::<R, true>(z, w, g, lb, ub, step, momentum);
         iterations += 1;
-        last_move = largest;
-        if largest <= threshold {
+        if last_move <= threshold {
             converged = true;
             break;
         }
@@ -329,6 +315,34 @@ fn iterate_with<R: Real>(
         gradient_map_norm: last_move / step,
         converged,
     }
+}
+
+/// The projected gradient step and the extrapolation of one iteration:
+/// `t = P(w − g/Lh)`, `w ← t + c (t − z)`, `z ← t`. With `TRACK` it also returns
+/// `‖t − w‖∞` (the early-exit and gradient-map measure), otherwise zero.
+#[inline(always)]
+fn project_and_extrapolate<R: Real, const TRACK: bool>(
+    z: &mut [R],
+    w: &mut [R],
+    g: &[R],
+    lb: &[R],
+    ub: &[R],
+    step: R,
+    momentum: R,
+) -> R {
+    let mut largest = R::ZERO;
+    for i in 0..z.len() {
+        let t = (w[i] - step * g[i]).clamp_to(lb[i], ub[i]);
+        if TRACK {
+            let d = (t - w[i]).abs();
+            if d > largest {
+                largest = d;
+            }
+        }
+        w[i] = t + momentum * (t - z[i]);
+        z[i] = t;
+    }
+    largest
 }
 
 /// [`gradient_dyn`] for a size known at compile time. On the Cortex-M4, `v` is first copied into
