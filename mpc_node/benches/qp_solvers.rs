@@ -7,31 +7,11 @@
 //! (warm_start off), with its termination checked every iteration.
 
 use mpc_core::controller::Settings;
-use mpc_core::design::{Design, HostController, Preconditioner, QpInstance};
-use mpc_core::plant::quadrotor::QuadrotorParams;
+use mpc_core::design::{Design, Preconditioner, QpInstance};
 use mpc_core::real::Real;
 use mpc_node::report::{self, Variant, VARIANTS};
 use nalgebra::DVector;
 use std::hint::black_box;
-use std::time::Instant;
-
-/// Median of `rounds` batches of `batch` calls, in µs per call.
-fn median_us(rounds: usize, batch: usize, mut f: impl FnMut()) -> f64 {
-    for _ in 0..batch {
-        f(); // warm caches and branch predictors
-    }
-    let mut samples: Vec<f64> = (0..rounds)
-        .map(|_| {
-            let t = Instant::now();
-            for _ in 0..batch {
-                f();
-            }
-            t.elapsed().as_secs_f64() * 1e6 / batch as f64
-        })
-        .collect();
-    samples.sort_by(f64::total_cmp);
-    samples[rounds / 2]
-}
 
 /// Smallest FGM iteration count (of a variant, precision R) whose k = 0 plan reaches `gap`.
 fn iterations_for<R: Real>(
@@ -65,25 +45,13 @@ fn iterations_for<R: Real>(
     Some(hi)
 }
 
+/// Bench-grade timing of one whole control step: 41 batches of 2000 steps.
 fn time_fgm<R: Real>(
     design: &Design,
     scenario: &mpc_core::design::quadrotor::Scenario,
     settings: Settings<R>,
 ) -> f64 {
-    let buffers = design.buffers::<R>();
-    let cast = |v: &[f64]| v.iter().map(|x| R::from_f64(*x)).collect::<Vec<R>>();
-    let (x, y, r, u) = (
-        cast(&scenario.x0),
-        cast(&QuadrotorParams::output(&scenario.x0)),
-        cast(&scenario.reference),
-        cast(&scenario.u_prev),
-    );
-    let mut c = HostController::new(&buffers, settings, &u).expect("consistent buffers");
-    median_us(41, 2000, || {
-        c.state.restart();
-        c.state.set_input(&c.controller.data, &u);
-        black_box(c.step(black_box(&x), &y, &r));
-    })
+    report::time_k0(design, scenario, settings, 41, 2000)
 }
 
 fn osqp_problem(qp: &QpInstance, eps: f64) -> osqp::Problem {
@@ -227,7 +195,7 @@ fn main() {
         }
         eps /= 10.0;
     };
-    let t_osqp = median_us(41, 200, || {
+    let t_osqp = report::median_us(41, 200, || {
         z = osqp_solve(&mut prob);
     });
     println!(
@@ -237,7 +205,7 @@ fn main() {
         gap(&z),
         t_osqp
     );
-    let t_osqp_setup = median_us(21, 50, || {
+    let t_osqp_setup = report::median_us(21, 50, || {
         let mut p = osqp_problem(&qp, eps);
         black_box(osqp_solve(&mut p));
     });
@@ -248,7 +216,7 @@ fn main() {
     rows.push(("OSQP".into(), t_osqp));
 
     let mut zc = DVector::zeros(12);
-    let t_clarabel = median_us(21, 50, || {
+    let t_clarabel = report::median_us(21, 50, || {
         zc = mpc_node::oracle::box_qp(&qp.hessian, &qp.linear, &qp.lower, &qp.upper)
             .expect("clarabel");
     });

@@ -121,8 +121,33 @@ pub fn solve_k0<R: Real>(design: &Design, scenario: &Scenario, settings: Setting
     }
 }
 
-/// Median host time of one full k = 0 control step (linear term, FGM, finish) in µs.
-pub fn time_k0<R: Real>(design: &Design, scenario: &Scenario, settings: Settings<R>) -> f64 {
+/// Median over `rounds` batches of `batch` calls of `f`, in µs per call (after one warm-up batch).
+pub fn median_us(rounds: usize, batch: usize, mut f: impl FnMut()) -> f64 {
+    for _ in 0..batch {
+        f();
+    }
+    let mut samples: Vec<f64> = (0..rounds.max(1))
+        .map(|_| {
+            let t = Instant::now();
+            for _ in 0..batch {
+                f();
+            }
+            t.elapsed().as_secs_f64() * 1e6 / batch as f64
+        })
+        .collect();
+    samples.sort_by(f64::total_cmp);
+    samples[samples.len() / 2]
+}
+
+/// Median host time of one full k = 0 control step (linear term, FGM, finish) from a cold start,
+/// in µs, over `rounds` batches of `batch` steps.
+pub fn time_k0<R: Real>(
+    design: &Design,
+    scenario: &Scenario,
+    settings: Settings<R>,
+    rounds: usize,
+    batch: usize,
+) -> f64 {
     let buffers = design.buffers::<R>();
     let cast = |v: &[f64]| v.iter().map(|x| R::from_f64(*x)).collect::<Vec<R>>();
     let (x, y, r, u) = (
@@ -132,19 +157,11 @@ pub fn time_k0<R: Real>(design: &Design, scenario: &Scenario, settings: Settings
         cast(&scenario.u_prev),
     );
     let mut c = HostController::new(&buffers, settings, &u).expect("consistent buffers");
-    let mut samples = Vec::with_capacity(31);
-    let batch = 200;
-    for _ in 0..31 {
-        let t = Instant::now();
-        for _ in 0..batch {
-            c.state.restart();
-            c.state.set_input(&c.controller.data, &u);
-            std::hint::black_box(c.step(std::hint::black_box(&x), &y, &r));
-        }
-        samples.push(t.elapsed().as_secs_f64() * 1e6 / batch as f64);
-    }
-    samples.sort_by(f64::total_cmp);
-    samples[samples.len() / 2]
+    median_us(rounds, batch, || {
+        c.state.restart();
+        c.state.set_input(&c.controller.data, &u);
+        std::hint::black_box(c.step(std::hint::black_box(&x), &y, &r));
+    })
 }
 
 /// The exact k = 0 optimum (Clarabel) of the unscaled QP: (U*, J*).
@@ -205,11 +222,11 @@ pub fn table1(timing: bool) -> Result<String, String> {
                 (
                     format!(
                         "{:9.3}",
-                        time_k0::<f64>(&design, &scenario, v.settings(iterations))
+                        time_k0::<f64>(&design, &scenario, v.settings(iterations), 31, 200)
                     ),
                     format!(
                         "{:9.3}",
-                        time_k0::<f32>(&design, &scenario, v.settings(iterations))
+                        time_k0::<f32>(&design, &scenario, v.settings(iterations), 31, 200)
                     ),
                 )
             } else {
