@@ -273,7 +273,7 @@ pub struct RecordArgs {
     /// Topics to record (default: all fgmpc topics, see `fgmpc record --help`): /clock,
     /// /quadrotor/{state,cmd,reference,mpc/stats}, /ph/{state,cmd,reference,mpc/stats}.
     pub topics: Vec<String>,
-    /// The bag to write (default: fgmpc_record_<unix seconds>.mcap).
+    /// The bag to write (default: `fgmpc_record_<unix seconds>.mcap`).
     #[arg(short = 'o', long = "output")]
     pub output: Option<PathBuf>,
     /// Stop after this many wall seconds (default: until SIGINT/SIGTERM).

@@ -15,7 +15,7 @@ use std::time::Instant;
 
 /// Iteration counts of the paper's Table I.
 pub const TABLE1_ITERATIONS: [u32; 8] = [5, 10, 15, 20, 25, 30, 40, 60];
-/// The paper's Table I: (iterations, J(0), t [ms]) on the board, double precision in software.
+/// The paper's Table I: (iterations, J(0), t in ms) on the board, double precision in software.
 pub const PAPER_TABLE1: [(u32, f64, f64); 8] = [
     (5, 15.5196, 4.29),
     (10, 13.4574, 5.50),
