@@ -121,13 +121,18 @@ pub struct BagWriter<W: Write + Seek> {
 }
 
 impl BagWriter<BufWriter<File>> {
-    /// Creates (truncates) a bag file.
+    /// Creates (truncates) a bag file, and its directory if that is missing.
     ///
     /// # Errors
     /// [`BagError::Io`] if the file cannot be created, [`BagError::Mcap`] if the header cannot
     /// be written.
     pub fn create(path: impl AsRef<Path>, options: WriterOptions) -> Result<Self, BagError> {
         let path = path.as_ref();
+        // Like `ros2 bag record -o`, a missing output directory is created.
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| BagError::io(format!("creating directory {}", dir.display()), e))?;
+        }
         let file = File::create(path)
             .map_err(|e| BagError::io(format!("creating {}", path.display()), e))?;
         let name = options.file_name.clone().unwrap_or_else(|| {

@@ -223,3 +223,13 @@ fn info_prints_like_ros2_bag_info() {
     assert_eq!(i, BagInfo::of(&Bag::open(&path).unwrap(), "sample.mcap"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn create_makes_a_missing_output_directory() {
+    let dir = std::env::temp_dir().join(format!("mpc_bag_mkdir_{}", std::process::id()));
+    let path = dir.join("out").join("run.mcap");
+    let w = BagWriter::create(&path, WriterOptions::default()).unwrap();
+    w.finish().unwrap();
+    assert_eq!(Bag::open(&path).unwrap().message_count(), 0);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
