@@ -12,6 +12,12 @@
 //! are stored once. Messages wait [`REORDER_WINDOW_NS`] of log time before being written in
 //! (time, topic) order, so the order in the bag does not depend on DDS delivery order.
 //!
+//! `fgmpc run` records with the same [`Recorder`]: restricted to its plant's topics, logging an
+//! unstamped message heard before the first `/clock` at simulated time 0
+//! ([`Recorder::start_clock_at`]), with its metadata record ([`Recorder::add_metadata`]), and
+//! seeing every stored message for its summary ([`Recorder::poll_with`]); without `--record` it
+//! writes no bag ([`Recorder::open`] with no path).
+//!
 //! Ending: SIGINT/SIGTERM (or `--duration`) write what is pending and finish the bag (summary,
 //! Statistics, footer). SIGKILL leaves the chunks already closed readable: the writer closes a
 //! chunk every second of log time (or 256 KiB) and flushes it, so `fgmpc bag info` shows and
@@ -77,6 +83,8 @@ trait Tap {
     fn spec(&self) -> &TopicSpec;
     fn take(&mut self, latest_clock: Option<i64>) -> Result<Option<(i64, Vec<u8>)>>;
     fn is_clock(&self) -> bool;
+    /// Publishers matched with this subscription.
+    fn publishers(&self, node: &mut RosNode) -> usize;
 }
 
 struct TypedTap<M: RosMessage> {
@@ -105,6 +113,9 @@ impl<M: RosMessage> Tap for TypedTap<M> {
     }
     fn is_clock(&self) -> bool {
         self.clock
+    }
+    fn publishers(&self, node: &mut RosNode) -> usize {
+        self.subscription.inner().get_publisher_count(node.ros2())
     }
 }
 
@@ -156,16 +167,17 @@ fn subscribe(node: &mut RosNode, topic: &str) -> Result<Box<dyn Tap>> {
     }
 }
 
-/// A recording in progress: subscriptions, the bag, and what waits to be written.
+/// A recording in progress: subscriptions, the bag (if any), and what waits to be written.
 pub struct Recorder {
     taps: Vec<Box<dyn Tap>>,
-    writer: BagWriter<BufWriter<std::fs::File>>,
+    /// `None`: messages are taken, deduplicated and ordered, but not stored.
+    writer: Option<BagWriter<BufWriter<std::fs::File>>>,
     channels: BTreeMap<usize, ChannelId>,
     pending: BTreeMap<(i64, usize), Vec<u8>>,
     seen: BTreeSet<(i64, usize)>,
     latest_clock: Option<i64>,
     newest: i64,
-    path: PathBuf,
+    path: Option<PathBuf>,
 }
 
 impl Recorder {
@@ -174,6 +186,15 @@ impl Recorder {
     /// # Errors
     /// An unknown topic, DDS, or the bag cannot be created.
     pub fn new(node: &mut RosNode, topics: &[String], path: &Path) -> Result<Self> {
+        Self::open(node, topics, Some(path))
+    }
+
+    /// As [`Recorder::new`], with `path: None` for a recorder that writes no bag (the messages
+    /// still go through [`Recorder::poll_with`]).
+    ///
+    /// # Errors
+    /// An unknown topic, DDS, or the bag cannot be created.
+    pub fn open(node: &mut RosNode, topics: &[String], path: Option<&Path>) -> Result<Self> {
         let names: Vec<String> = if topics.is_empty() {
             known_topics()
                 .iter()
@@ -189,8 +210,13 @@ impl Recorder {
             }
             taps.push(subscribe(node, t)?);
         }
-        let writer = BagWriter::create(path, WriterOptions::default())
-            .with_context(|| format!("creating {}", path.display()))?;
+        let writer = match path {
+            Some(path) => Some(
+                BagWriter::create(path, WriterOptions::default())
+                    .with_context(|| format!("creating {}", path.display()))?,
+            ),
+            None => None,
+        };
         Ok(Self {
             taps,
             writer,
@@ -199,8 +225,35 @@ impl Recorder {
             seen: BTreeSet::new(),
             latest_clock: None,
             newest: i64::MIN,
-            path: path.to_path_buf(),
+            path: path.map(Path::to_path_buf),
         })
+    }
+
+    /// Logs unstamped messages taken before the first `/clock` at `t` ns instead of the wall
+    /// clock (`fgmpc run`: the simulation starts at 0, so the bytes do not depend on the wall
+    /// clock).
+    pub fn start_clock_at(&mut self, t: i64) {
+        self.latest_clock = Some(self.latest_clock.map_or(t, |c| c.max(t)));
+    }
+
+    /// Adds a metadata record to the bag (nothing without a bag), see
+    /// [`BagWriter::add_metadata`].
+    ///
+    /// # Errors
+    /// Bag errors.
+    pub fn add_metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> Result<()> {
+        if let Some(w) = self.writer.as_mut() {
+            w.add_metadata(name, entries)?;
+        }
+        Ok(())
+    }
+
+    /// Publishers matched with the subscription to `topic` (0 for a topic not recorded).
+    pub fn publisher_count(&self, node: &mut RosNode, topic: &str) -> usize {
+        self.taps
+            .iter()
+            .find(|t| t.spec().topic == topic)
+            .map_or(0, |t| t.publishers(node))
     }
 
     /// Takes every waiting message; writes those older than the reorder window. Returns how many
@@ -209,6 +262,15 @@ impl Recorder {
     /// # Errors
     /// DDS or bag errors.
     pub fn poll(&mut self) -> Result<usize> {
+        self.poll_with(|_, _, _| {})
+    }
+
+    /// As [`Recorder::poll`], and hands every message that will be stored (the first of its
+    /// stamp on its topic) to `seen` as (topic, log time ns, CDR bytes), in the order taken.
+    ///
+    /// # Errors
+    /// DDS or bag errors.
+    pub fn poll_with(&mut self, mut seen: impl FnMut(&str, i64, &[u8])) -> Result<usize> {
         let mut n = 0;
         // The clock first, so unstamped messages taken below get the newest simulated time.
         let order: Vec<usize> = (0..self.taps.len())
@@ -222,6 +284,7 @@ impl Recorder {
                     self.latest_clock = Some(self.latest_clock.map_or(t, |c| c.max(t)));
                 }
                 if self.seen.insert((t, i)) {
+                    seen(&self.taps[i].spec().topic, t, &cdr);
                     self.newest = self.newest.max(t);
                     self.pending.insert((t, i), cdr);
                 }
@@ -238,31 +301,39 @@ impl Recorder {
                 break;
             }
             let cdr = entry.remove();
+            let Some(writer) = self.writer.as_mut() else {
+                continue;
+            };
             let channel = match self.channels.get(&i) {
                 Some(c) => *c,
                 None => {
-                    let c = self.writer.add_topic(self.taps[i].spec())?;
+                    let c = writer.add_topic(self.taps[i].spec())?;
                     self.channels.insert(i, c);
                     c
                 }
             };
             let time = t.max(0) as u64;
-            self.writer.write(channel, time, time, &cdr)?;
+            writer.write(channel, time, time, &cdr)?;
         }
         Ok(())
     }
 
-    /// Writes everything pending and finishes the bag; returns (messages, topics).
+    /// Writes everything pending and finishes the bag; returns (messages, topics) written (0, 0
+    /// without a bag).
     ///
     /// # Errors
     /// Bag errors.
     pub fn finish(mut self) -> Result<(u64, usize)> {
         self.write_before(None)?;
-        let messages = self.writer.message_count();
         let topics = self.channels.len();
-        self.writer
+        let Some(writer) = self.writer.take() else {
+            return Ok((0, 0));
+        };
+        let messages = writer.message_count();
+        let path = self.path.take().unwrap_or_default();
+        writer
             .finish()
-            .with_context(|| format!("finishing {}", self.path.display()))?;
+            .with_context(|| format!("finishing {}", path.display()))?;
         Ok((messages, topics))
     }
 }

@@ -3,14 +3,16 @@
 //! plant's scenario, records every topic of the loop into a rosbag2 MCAP file, stops both nodes
 //! with SIGINT, and prints the control summary and the DDS figures.
 //!
-//! Recording: this process is a third DDS participant. Every message is stored with simulated
-//! time as both log and publish time (its header stamp; the latest `/clock` for the unstamped
-//! pH reference), ordered by (time, topic), so a deterministic lockstep run writes identical
-//! bytes (in lockstep the node reports `solve_time_us = 0` for that reason). Repeats of one
-//! stamp on one topic (the simulator repeats step 0 until the controller answers) are stored
-//! once. The bag carries the controller configuration in a metadata record `fgmpc`
-//! (`controller`: the YAML of [`NodeController`], `plant`, `mode`), so `fgmpc replay` can
-//! rebuild the controller.
+//! Recording: this process is a third DDS participant and records with the same [`Recorder`] as
+//! `fgmpc record`, restricted to the plant's topics. Every message is stored with simulated time
+//! as both log and publish time (its header stamp; the latest `/clock` for the unstamped pH
+//! reference), ordered by (time, topic), so a deterministic lockstep run writes identical bytes
+//! (in lockstep the node reports `solve_time_us = 0` for that reason). Repeats of one stamp on
+//! one topic (the simulator repeats step 0 until the controller answers) are stored once. The bag
+//! carries the controller configuration in a metadata record `fgmpc` (`controller`: the YAML of
+//! [`NodeController`], `plant`, `mode`, `duration_s`), so `fgmpc replay` can rebuild the
+//! controller. The summary is computed from decoded copies of the stored messages, handed over by
+//! [`Recorder::poll_with`].
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
@@ -21,21 +23,18 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
-use mpc_bag::{BagWriter, ChannelId, TopicSpec, WriterOptions, ROSBAG2_METADATA_VERSION};
 use mpc_core::plant::{quadrotor, PhParams, QuadrotorParams};
 use mpc_core::sim::closed_loop::PH_PROGRAMME;
 use mpc_ros::msg::{
-    to_cdr, Clock, Float64, FlowCommand, Odometry, PhState, PoseStamped, RosMessage, SolverStats,
-    WrenchStamped,
+    from_cdr, Float64, FlowCommand, Odometry, PhState, PoseStamped, SolverStats, WrenchStamped,
 };
-use mpc_ros::node::{NodeConfig, RosNode, Subscription};
-use mpc_ros::qos;
-use mpc_ros::ros2_client::qos::{History, QosProfile};
+use mpc_ros::node::{NodeConfig, RosNode};
 use sim_node::convert::{self, PlantKind};
 use sim_node::run::{LatencyStats, SimSummary};
 
 use crate::backend::NodeController;
 use crate::node::NodeSummary;
+use crate::recorder::Recorder;
 
 /// How simulated time runs.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -202,236 +201,86 @@ fn list(v: &[f64]) -> String {
     )
 }
 
-/// One recorded message.
-struct Recorded {
-    cdr: Vec<u8>,
+/// The topics of one plant's loop, in the order [`crate::recorder::Recorder`] breaks ties of
+/// log time with: clock, state, command, reference, stats.
+fn plant_topics(plant: PlantKind) -> Vec<String> {
+    let p = plant.name();
+    vec![
+        "/clock".to_string(),
+        format!("/{p}/state"),
+        format!("/{p}/cmd"),
+        format!("/{p}/reference"),
+        format!("/{p}/mpc/stats"),
+    ]
 }
 
-/// The recorder: subscriptions with deep reader histories (history depth is not part of QoS
-/// matching), and the messages not yet written, by (time, topic).
-struct Recorder {
-    clock: Subscription<Clock>,
-    plant: PlantKind,
-    quad: Option<(
-        Subscription<Odometry>,
-        Subscription<WrenchStamped>,
-        Subscription<PoseStamped>,
-    )>,
-    ph: Option<(
-        Subscription<PhState>,
-        Subscription<FlowCommand>,
-        Subscription<Float64>,
-    )>,
-    stats: Subscription<SolverStats>,
-    pending: BTreeMap<(i64, usize), Recorded>,
-    latest_clock: i64,
-    /// Analysis copies: state by stamp, command by stamp, stats, references (time, value).
+/// Decoded copies of the recorded messages, for the summary: state by stamp, command by stamp,
+/// solver status counts, references (time, value) in arrival order.
+#[derive(Default)]
+struct Analysis {
     states: BTreeMap<i64, Vec<f64>>,
     commands: BTreeMap<i64, Vec<f64>>,
     statuses: BTreeMap<u8, u64>,
     references: Vec<(i64, Vec<f64>)>,
 }
 
-const TOPIC_CLOCK: usize = 0;
-const TOPIC_STATE: usize = 1;
-const TOPIC_CMD: usize = 2;
-const TOPIC_REFERENCE: usize = 3;
-const TOPIC_STATS: usize = 4;
-
-fn deep(q: QosProfile) -> QosProfile {
-    q.history(History::KeepLast { depth: 100_000 })
-}
-
-impl Recorder {
-    fn new(node: &mut RosNode, plant: PlantKind) -> Result<Self> {
-        let p = plant.name();
-        let clock = node.subscription("/clock", deep(qos::clock()))?;
-        let stats = node.subscription(&format!("/{p}/mpc/stats"), deep(qos::stats()))?;
-        let (mut quad, mut ph) = (None, None);
-        match plant {
-            PlantKind::Quadrotor => {
-                quad = Some((
-                    node.subscription(&format!("/{p}/state"), deep(qos::state()))?,
-                    node.subscription(&format!("/{p}/cmd"), deep(qos::command()))?,
-                    node.subscription(&format!("/{p}/reference"), deep(qos::reference()))?,
-                ))
-            }
-            PlantKind::Ph => {
-                ph = Some((
-                    node.subscription(&format!("/{p}/state"), deep(qos::state()))?,
-                    node.subscription(&format!("/{p}/cmd"), deep(qos::command()))?,
-                    node.subscription(&format!("/{p}/reference"), deep(qos::reference()))?,
-                ))
-            }
-        }
-        Ok(Self {
-            clock,
-            plant,
-            quad,
-            ph,
-            stats,
-            pending: BTreeMap::new(),
-            latest_clock: 0,
-            states: BTreeMap::new(),
-            commands: BTreeMap::new(),
-            statuses: BTreeMap::new(),
-            references: vec![],
-        })
-    }
-
-    /// The topics in channel order, for the bag.
-    fn topic_specs(&self) -> Vec<TopicSpec> {
-        let p = self.plant.name();
-        fn spec<M: RosMessage>(topic: String, q: QosProfile) -> TopicSpec {
-            TopicSpec {
-                topic,
-                type_name: M::info().ros_name(),
-                schema_text: M::info().schema(),
-                offered_qos_profiles: qos::offered_qos_profiles(&[q], ROSBAG2_METADATA_VERSION),
-            }
-        }
-        let mut v = vec![spec::<Clock>("/clock".into(), qos::clock())];
-        match self.plant {
-            PlantKind::Quadrotor => {
-                v.push(spec::<Odometry>(format!("/{p}/state"), qos::state()));
-                v.push(spec::<WrenchStamped>(format!("/{p}/cmd"), qos::command()));
-                v.push(spec::<PoseStamped>(
-                    format!("/{p}/reference"),
-                    qos::reference(),
-                ));
-            }
-            PlantKind::Ph => {
-                v.push(spec::<PhState>(format!("/{p}/state"), qos::state()));
-                v.push(spec::<FlowCommand>(format!("/{p}/cmd"), qos::command()));
-                v.push(spec::<Float64>(format!("/{p}/reference"), qos::reference()));
-            }
-        }
-        v.push(spec::<SolverStats>(format!("/{p}/mpc/stats"), qos::stats()));
-        v
-    }
-
-    /// (command publishers, stats publishers) seen.
-    fn controller_matched(&self, node: &mut RosNode) -> (usize, usize) {
-        let n = node.ros2();
-        let cmd = match (&self.quad, &self.ph) {
-            (Some(q), _) => q.1.inner().get_publisher_count(n),
-            (_, Some(p)) => p.1.inner().get_publisher_count(n),
-            _ => 0,
+impl Analysis {
+    /// Takes one stored message (the first of its stamp on its topic) of `plant`'s loop.
+    fn observe(&mut self, plant: PlantKind, topic: &str, t: i64, cdr: &[u8]) {
+        let Some(name) = topic
+            .strip_prefix('/')
+            .and_then(|s| s.strip_prefix(plant.name()))
+        else {
+            return;
         };
-        (cmd, self.stats.inner().get_publisher_count(n))
-    }
-
-    fn keep(&mut self, time: i64, topic: usize, cdr: Vec<u8>) {
-        self.pending
-            .entry((time, topic))
-            .or_insert(Recorded { cdr });
-    }
-
-    /// Takes everything waiting; returns how many messages.
-    fn drain(&mut self) -> Result<usize> {
-        let mut n = 0;
-        while let Some((c, _)) = self.clock.take()? {
-            self.latest_clock = self.latest_clock.max(c.clock.to_nanos());
-            self.keep(c.clock.to_nanos(), TOPIC_CLOCK, to_cdr(&c));
-            n += 1;
-        }
-        if let Some((state, cmd, reference)) = &self.quad {
-            let (mut s, mut c, mut r) = (vec![], vec![], vec![]);
-            while let Some((m, _)) = state.take()? {
-                s.push(m);
+        match (plant, name) {
+            (_, "/mpc/stats") => {
+                if let Ok(m) = from_cdr::<SolverStats>(cdr) {
+                    *self.statuses.entry(m.status).or_default() += 1;
+                }
             }
-            while let Some((m, _)) = cmd.take()? {
-                c.push(m);
-            }
-            while let Some((m, _)) = reference.take()? {
-                r.push(m);
-            }
-            n += s.len() + c.len() + r.len();
-            for m in s {
-                let t = m.header.stamp.to_nanos();
-                if let Ok(x) = convert::state_from_odometry(&m) {
+            (PlantKind::Quadrotor, "/state") => {
+                if let Some(x) = from_cdr::<Odometry>(cdr)
+                    .ok()
+                    .and_then(|m| convert::state_from_odometry(&m).ok())
+                {
                     self.states.entry(t).or_insert(x.to_vec());
                 }
-                self.keep(t, TOPIC_STATE, to_cdr(&m));
             }
-            for m in c {
-                let t = m.header.stamp.to_nanos();
-                self.commands
-                    .entry(t)
-                    .or_insert(convert::input_from_wrench(&m).to_vec());
-                self.keep(t, TOPIC_CMD, to_cdr(&m));
+            (PlantKind::Quadrotor, "/cmd") => {
+                if let Ok(m) = from_cdr::<WrenchStamped>(cdr) {
+                    self.commands
+                        .entry(t)
+                        .or_insert(convert::input_from_wrench(&m).to_vec());
+                }
             }
-            for m in r {
-                let t = m.header.stamp.to_nanos();
-                if let Ok(v) = convert::reference_from_pose(&m) {
+            (PlantKind::Quadrotor, "/reference") => {
+                if let Some(v) = from_cdr::<PoseStamped>(cdr)
+                    .ok()
+                    .and_then(|m| convert::reference_from_pose(&m).ok())
+                {
                     self.references.push((t, v.to_vec()));
                 }
-                self.keep(t, TOPIC_REFERENCE, to_cdr(&m));
             }
+            (PlantKind::Ph, "/state") => {
+                if let Ok(m) = from_cdr::<PhState>(cdr) {
+                    self.states
+                        .entry(t)
+                        .or_insert(vec![m.acid, m.base, m.buffer, m.ph]);
+                }
+            }
+            (PlantKind::Ph, "/cmd") => {
+                if let Ok(m) = from_cdr::<FlowCommand>(cdr) {
+                    self.commands.entry(t).or_insert(vec![m.base_flow]);
+                }
+            }
+            (PlantKind::Ph, "/reference") => {
+                if let Ok(m) = from_cdr::<Float64>(cdr) {
+                    self.references.push((t, vec![m.data]));
+                }
+            }
+            _ => {}
         }
-        if let Some((state, cmd, reference)) = &self.ph {
-            let (mut s, mut c, mut r) = (vec![], vec![], vec![]);
-            while let Some((m, _)) = state.take()? {
-                s.push(m);
-            }
-            while let Some((m, _)) = cmd.take()? {
-                c.push(m);
-            }
-            while let Some((m, _)) = reference.take()? {
-                r.push(m);
-            }
-            n += s.len() + c.len() + r.len();
-            for m in s {
-                let t = m.header.stamp.to_nanos();
-                self.states
-                    .entry(t)
-                    .or_insert(vec![m.acid, m.base, m.buffer, m.ph]);
-                self.keep(t, TOPIC_STATE, to_cdr(&m));
-            }
-            for m in c {
-                let t = m.header.stamp.to_nanos();
-                self.commands.entry(t).or_insert(vec![m.base_flow]);
-                self.keep(t, TOPIC_CMD, to_cdr(&m));
-            }
-            for m in r {
-                let t = self.latest_clock;
-                self.references.push((t, vec![m.data]));
-                self.keep(t, TOPIC_REFERENCE, to_cdr(&m));
-            }
-        }
-        while let Some((m, _)) = self.stats.take()? {
-            let t = m.header.stamp.to_nanos();
-            if !self.pending.contains_key(&(t, TOPIC_STATS)) {
-                *self.statuses.entry(m.status).or_default() += 1;
-            }
-            self.keep(t, TOPIC_STATS, to_cdr(&m));
-            n += 1;
-        }
-        Ok(n)
-    }
-
-    /// Writes the pending messages older than `before` ns (all with `None`).
-    fn write(
-        &mut self,
-        bag: &mut Option<(BagWriter<std::io::BufWriter<std::fs::File>>, Vec<ChannelId>)>,
-        before: Option<i64>,
-    ) -> Result<()> {
-        let keys: Vec<(i64, usize)> = self
-            .pending
-            .keys()
-            .take_while(|(t, _)| before.is_none_or(|b| *t < b))
-            .copied()
-            .collect();
-        for key in keys {
-            let Some(m) = self.pending.remove(&key) else {
-                continue;
-            };
-            if let Some((writer, channels)) = bag.as_mut() {
-                let time = key.0.max(0) as u64;
-                writer.write(channels[key.1], time, time, &m.cdr)?;
-            }
-        }
-        Ok(())
     }
 }
 
@@ -529,32 +378,24 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
     let lockstep = options.mode == TimeMode::Lockstep;
 
     let mut node = RosNode::new(NodeConfig::new("fgmpc_recorder", "/")?)?;
-    let mut recorder = Recorder::new(&mut node, plant)?;
-    let mut bag = match &options.record {
-        Some(path) => {
-            let mut w = BagWriter::create(path, WriterOptions::default())
-                .with_context(|| format!("creating {}", path.display()))?;
-            let mut channels = vec![];
-            for spec in recorder.topic_specs() {
-                channels.push(w.add_topic(&spec)?);
-            }
-            let mode = match options.mode {
-                TimeMode::Lockstep => "lockstep".to_string(),
-                TimeMode::Realtime(f) => format!("realtime {f}"),
-            };
-            w.add_metadata(
-                "fgmpc",
-                BTreeMap::from([
-                    ("controller".to_string(), yaml.clone()),
-                    ("plant".to_string(), plant.name().to_string()),
-                    ("mode".to_string(), mode),
-                    ("duration_s".to_string(), format!("{duration:?}")),
-                ]),
-            )?;
-            Some((w, channels))
-        }
-        None => None,
+    let topics = plant_topics(plant);
+    let mut recorder = Recorder::open(&mut node, &topics, options.record.as_deref())?;
+    // The simulation starts at 0: an unstamped reference heard before any /clock is logged there.
+    recorder.start_clock_at(0);
+    let mode = match options.mode {
+        TimeMode::Lockstep => "lockstep".to_string(),
+        TimeMode::Realtime(f) => format!("realtime {f}"),
     };
+    recorder.add_metadata(
+        "fgmpc",
+        BTreeMap::from([
+            ("controller".to_string(), yaml.clone()),
+            ("plant".to_string(), plant.name().to_string()),
+            ("mode".to_string(), mode),
+            ("duration_s".to_string(), format!("{duration:?}")),
+        ]),
+    )?;
+    let mut analysis = Analysis::default();
 
     let p = plant.name();
     let mut mpc_args = vec![
@@ -575,7 +416,11 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
     let (mut mpc, mpc_out) = spawn(&mpc_bin, &mpc_args, &dir.join("mpc_node.log"))?;
     // The recorder must hear the controller's first command: wait for its writers.
     let start = Instant::now();
-    while recorder.controller_matched(&mut node) != (1, 1) {
+    while (
+        recorder.publisher_count(&mut node, &topics[2]),
+        recorder.publisher_count(&mut node, &topics[4]),
+    ) != (1, 1)
+    {
         if let Some(s) = mpc.try_wait()? {
             bail!(
                 "mpc_node exited ({s}); its log: {}",
@@ -612,10 +457,9 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
     }
     let (mut sim, sim_out) = spawn(&sim_bin, &sim_args, &dir.join("sim_node.log"))?;
     let ts = controller.sample_time();
-    let margin = (5.0 * ts * 1e9) as i64;
+    let mut observe = |topic: &str, t: i64, cdr: &[u8]| analysis.observe(plant, topic, t, cdr);
     let sim_status = loop {
-        let n = recorder.drain()?;
-        recorder.write(&mut bag, Some(recorder.latest_clock - margin))?;
+        let n = recorder.poll_with(&mut observe)?;
         if let Some(s) = sim.try_wait()? {
             break s;
         }
@@ -629,19 +473,14 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
     // The last command and stats may still be on their way.
     let settle = Instant::now();
     while settle.elapsed() < Duration::from_millis(300) {
-        if recorder.drain()? == 0 {
+        if recorder.poll_with(&mut observe)? == 0 {
             std::thread::sleep(Duration::from_millis(5));
         }
     }
     interrupt(&mpc);
     let mpc_status = wait_with_timeout(&mut mpc, Duration::from_secs(10))?;
-    recorder.drain()?;
-    recorder.write(&mut bag, None)?;
-    let mut recorded = 0;
-    if let Some((w, _)) = bag.take() {
-        recorded = w.message_count();
-        w.finish()?;
-    }
+    recorder.poll_with(&mut observe)?;
+    let (recorded, _) = recorder.finish()?;
     let sim_summary: Option<SimSummary> = summary_line(&sim_out, "SIM_SUMMARY");
     let node_summary: Option<NodeSummary> = summary_line(&mpc_out, "MPC_SUMMARY");
     if !sim_status.success() || sim_summary.is_none() {
@@ -663,13 +502,13 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
         recorded,
         ..Default::default()
     };
-    report.text = summarise(plant, &recorder, &mut report, ts, options);
+    report.text = summarise(plant, &analysis, &mut report, ts, options);
     Ok(report)
 }
 
 fn summarise(
     plant: PlantKind,
-    rec: &Recorder,
+    rec: &Analysis,
     report: &mut RunReport,
     ts: f64,
     options: &RunOptions,
