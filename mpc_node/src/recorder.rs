@@ -7,13 +7,16 @@
 //!
 //! Time: messages are logged in simulated time, as `fgmpc run` records them — a stamped message
 //! at its header stamp, `/clock` at its value, the unstamped `std_msgs/Float64` reference at the
-//! latest `/clock` (the wall clock while no `/clock` was heard) — both as log and publish time.
+//! latest `/clock` published before it by DDS source timestamp (the simulated time at which it
+//! was sent, whatever order DDS delivers the topics in; the wall clock while no `/clock` was
+//! heard) — both as log and publish time.
 //! Repeats of one stamp on one topic (the simulator repeats step 0 until the controller answers)
-//! are stored once. Messages wait [`REORDER_WINDOW_NS`] of log time before being written in
+//! are stored once. Messages wait [`REORDER_CLOCK_TICKS`] newer `/clock` values
+//! ([`REORDER_WINDOW_NS`] of log time without a `/clock`) before being written in
 //! (time, topic) order, so the order in the bag does not depend on DDS delivery order.
 //!
 //! `fgmpc run` records with the same [`Recorder`]: restricted to its plant's topics, logging an
-//! unstamped message heard before the first `/clock` at simulated time 0
+//! unstamped message sent before the first `/clock` at simulated time 0
 //! ([`Recorder::start_clock_at`]), with its metadata record ([`Recorder::add_metadata`]), and
 //! seeing every stored message for its summary ([`Recorder::poll_with`]); without `--record` it
 //! writes no bag ([`Recorder::open`] with no path).
@@ -43,6 +46,10 @@ use mpc_ros::ros2_client::qos::{History, QosProfile};
 /// one step that arrive out of order are still written in (time, topic) order: one second,
 /// 20 quadrotor samples, well above any DDS delivery skew in a loopback loop.
 pub const REORDER_WINDOW_NS: i64 = 1_000_000_000;
+
+/// The same window when a `/clock` is heard, in distinct clock values: a message is written
+/// once this many newer `/clock` values have arrived.
+pub const REORDER_CLOCK_TICKS: usize = 5;
 
 /// The bag-side description of a topic: name, type, schema and offered QoS.
 pub fn topic_spec<M: RosMessage>(topic: &str, offered: &QosProfile) -> TopicSpec {
@@ -78,10 +85,18 @@ pub fn known_topics() -> Vec<(&'static str, String, QosProfile)> {
     ]
 }
 
-/// One subscribed topic, type erased: takes a message as (log time ns, CDR bytes).
+/// A message as taken: its header stamp (or `/clock` value; `None` for unstamped types), the
+/// writer's DDS source timestamp, and its CDR bytes.
+struct Taken {
+    stamp: Option<i64>,
+    source: Option<i64>,
+    cdr: Vec<u8>,
+}
+
+/// One subscribed topic, type erased.
 trait Tap {
     fn spec(&self) -> &TopicSpec;
-    fn take(&mut self, latest_clock: Option<i64>) -> Result<Option<(i64, Vec<u8>)>>;
+    fn take(&mut self) -> Result<Option<Taken>>;
     fn is_clock(&self) -> bool;
     /// Publishers matched with this subscription.
     fn publishers(&self, node: &mut RosNode) -> usize;
@@ -105,10 +120,11 @@ impl<M: RosMessage> Tap for TypedTap<M> {
     fn spec(&self) -> &TopicSpec {
         &self.spec
     }
-    fn take(&mut self, latest_clock: Option<i64>) -> Result<Option<(i64, Vec<u8>)>> {
-        Ok(self.subscription.take()?.map(|(m, _)| {
-            let t = (self.stamp)(&m).or(latest_clock).unwrap_or_else(wall_ns);
-            (t, to_cdr(&m))
+    fn take(&mut self) -> Result<Option<Taken>> {
+        Ok(self.subscription.take()?.map(|(m, info)| Taken {
+            stamp: (self.stamp)(&m),
+            source: info.source_timestamp().map(|t| t.to_nanos()),
+            cdr: to_cdr(&m),
         }))
     }
     fn is_clock(&self) -> bool {
@@ -176,6 +192,12 @@ pub struct Recorder {
     pending: BTreeMap<(i64, usize), Vec<u8>>,
     seen: BTreeSet<(i64, usize)>,
     latest_clock: Option<i64>,
+    /// The simulated time before the first `/clock` ([`Recorder::start_clock_at`]).
+    start: Option<i64>,
+    /// `/clock` values by their DDS source timestamp, in arrival (= publication) order.
+    clocks: Vec<(i64, i64)>,
+    /// Unstamped messages waiting for a `/clock` published after them: (source ts, tap, CDR).
+    unstamped: Vec<(i64, usize, Vec<u8>)>,
     newest: i64,
     path: Option<PathBuf>,
 }
@@ -224,6 +246,9 @@ impl Recorder {
             pending: BTreeMap::new(),
             seen: BTreeSet::new(),
             latest_clock: None,
+            start: None,
+            clocks: vec![],
+            unstamped: vec![],
             newest: i64::MIN,
             path: path.map(Path::to_path_buf),
         })
@@ -233,6 +258,7 @@ impl Recorder {
     /// clock (`fgmpc run`: the simulation starts at 0, so the bytes do not depend on the wall
     /// clock).
     pub fn start_clock_at(&mut self, t: i64) {
+        self.start = Some(t);
         self.latest_clock = Some(self.latest_clock.map_or(t, |c| c.max(t)));
     }
 
@@ -272,26 +298,95 @@ impl Recorder {
     /// DDS or bag errors.
     pub fn poll_with(&mut self, mut seen: impl FnMut(&str, i64, &[u8])) -> Result<usize> {
         let mut n = 0;
-        // The clock first, so unstamped messages taken below get the newest simulated time.
+        // The clock first, so unstamped messages taken below find the clocks published before
+        // them.
         let order: Vec<usize> = (0..self.taps.len())
             .filter(|i| self.taps[*i].is_clock())
             .chain((0..self.taps.len()).filter(|i| !self.taps[*i].is_clock()))
             .collect();
         for i in order {
-            while let Some((t, cdr)) = self.taps[i].take(self.latest_clock)? {
+            while let Some(m) = self.taps[i].take()? {
                 n += 1;
-                if self.taps[i].is_clock() {
-                    self.latest_clock = Some(self.latest_clock.map_or(t, |c| c.max(t)));
-                }
-                if self.seen.insert((t, i)) {
-                    seen(&self.taps[i].spec().topic, t, &cdr);
-                    self.newest = self.newest.max(t);
-                    self.pending.insert((t, i), cdr);
-                }
+                let t = match (m.stamp, m.source) {
+                    (Some(t), source) => {
+                        if self.taps[i].is_clock() {
+                            self.latest_clock = Some(self.latest_clock.map_or(t, |c| c.max(t)));
+                            if let Some(s) = source {
+                                self.clocks.push((s, t));
+                            }
+                        }
+                        t
+                    }
+                    (None, Some(s)) => {
+                        self.unstamped.push((s, i, m.cdr));
+                        continue;
+                    }
+                    (None, None) => self.latest_clock.unwrap_or_else(wall_ns),
+                };
+                self.store(i, t, m.cdr, &mut seen);
             }
         }
-        self.write_before(Some(self.newest.saturating_sub(REORDER_WINDOW_NS)))?;
+        self.resolve_unstamped(false, &mut seen);
+        // With a /clock, a message waits until REORDER_CLOCK_TICKS newer clock values have
+        // arrived (a window in samples, whatever the sample time: in lockstep a command can
+        // reach this reader after the next sample's /clock); without one, the ns window.
+        let before = if self.clocks.is_empty() {
+            Some(self.newest.saturating_sub(REORDER_WINDOW_NS))
+        } else {
+            self.clocks
+                .iter()
+                .rev()
+                .map(|(_, t)| *t)
+                .scan(None, |last, t| {
+                    let new = *last != Some(t);
+                    *last = Some(t);
+                    Some((new, t))
+                })
+                .filter(|(new, _)| *new)
+                .nth(REORDER_CLOCK_TICKS)
+                .map(|(_, t)| t)
+        };
+        if let Some(before) = before {
+            self.write_before(Some(before))?;
+        }
         Ok(n)
+    }
+
+    /// Keeps a message for writing unless its (time, topic) was stored already.
+    fn store(&mut self, i: usize, t: i64, cdr: Vec<u8>, seen: &mut impl FnMut(&str, i64, &[u8])) {
+        if self.seen.insert((t, i)) {
+            seen(&self.taps[i].spec().topic, t, &cdr);
+            self.newest = self.newest.max(t);
+            self.pending.insert((t, i), cdr);
+        }
+    }
+
+    /// Logs each unstamped message at the latest `/clock` published before it (by DDS source
+    /// timestamp): the simulated time at which it was sent, independent of the order in which
+    /// DDS delivers the topics, so a lockstep run records identical bytes. That clock is
+    /// certain once a later one has arrived; `all` resolves the rest with what has arrived.
+    fn resolve_unstamped(&mut self, all: bool, seen: &mut impl FnMut(&str, i64, &[u8])) {
+        let waiting = std::mem::take(&mut self.unstamped);
+        for (source, i, cdr) in waiting {
+            let later_clock = self.clocks.iter().any(|(s, _)| *s > source);
+            if !later_clock && !all {
+                self.unstamped.push((source, i, cdr));
+                continue;
+            }
+            let t = self
+                .clocks
+                .iter()
+                .rev()
+                .find(|(s, _)| *s <= source)
+                .map(|(_, t)| *t)
+                .or(if self.clocks.is_empty() {
+                    self.latest_clock
+                } else {
+                    self.start
+                })
+                .unwrap_or_else(wall_ns);
+            self.store(i, t, cdr, seen);
+        }
     }
 
     fn write_before(&mut self, before: Option<i64>) -> Result<()> {
@@ -324,6 +419,7 @@ impl Recorder {
     /// # Errors
     /// Bag errors.
     pub fn finish(mut self) -> Result<(u64, usize)> {
+        self.resolve_unstamped(true, &mut |_, _, _| {});
         self.write_before(None)?;
         let topics = self.channels.len();
         let Some(writer) = self.writer.take() else {

@@ -5,7 +5,7 @@
 //!
 //! Recording: this process is a third DDS participant and records with the same [`Recorder`] as
 //! `fgmpc record`, restricted to the plant's topics. Every message is stored with simulated time
-//! as both log and publish time (its header stamp; the latest `/clock` for the unstamped pH
+//! as both log and publish time (its header stamp; the latest `/clock` sent before it for the pH
 //! reference), ordered by (time, topic), so a deterministic lockstep run writes identical bytes
 //! (in lockstep the node reports `solve_time_us = 0` for that reason). Repeats of one stamp on
 //! one topic (the simulator repeats step 0 until the controller answers) are stored once. The bag
@@ -380,7 +380,7 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
     let mut node = RosNode::new(NodeConfig::new("fgmpc_recorder", "/")?)?;
     let topics = plant_topics(plant);
     let mut recorder = Recorder::open(&mut node, &topics, options.record.as_deref())?;
-    // The simulation starts at 0: an unstamped reference heard before any /clock is logged there.
+    // The simulation starts at 0: an unstamped reference sent before any /clock is logged there.
     recorder.start_clock_at(0);
     let mode = match options.mode {
         TimeMode::Lockstep => "lockstep".to_string(),
