@@ -381,40 +381,50 @@ fn lockstep_run_twice_writes_identical_bytes() {
     let fgmpc = fgmpc_binary();
     netns::run_in_loopback_ns("lockstep_run_twice_writes_identical_bytes", || {
         let dir = temp_dir("determinism");
-        let mut bags = vec![];
-        for run in ["a", "b"] {
-            std::fs::create_dir_all(dir.join(run)).unwrap();
-            // The same file name in both directories: the rosbag2 metadata names the file.
-            let bag = dir.join(run).join("run.mcap");
-            let out = Command::new(&fgmpc)
-                .args(["run", "quadrotor", "--duration", "2", "--record"])
-                .arg(&bag)
-                .output()
-                .unwrap();
-            assert!(
-                out.status.success(),
-                "fgmpc run: {}{}",
-                String::from_utf8_lossy(&out.stdout),
-                String::from_utf8_lossy(&out.stderr)
+        // The pH loop (1200 s: a set-point change, unstamped Float64 references) as well as the
+        // quadrotor: both record identical bytes whatever order DDS delivers the topics in.
+        for (plant, duration, messages) in
+            [("quadrotor", "2", 4 * 41 + 1), ("ph", "1200", 4 * 41 + 2)]
+        {
+            let mut bags = vec![];
+            for run in ["a", "b"] {
+                std::fs::create_dir_all(dir.join(run)).unwrap();
+                // The same file name in both directories: the rosbag2 metadata names the file.
+                let bag = dir.join(run).join(format!("{plant}.mcap"));
+                let out = Command::new(&fgmpc)
+                    .args(["run", plant, "--duration", duration, "--record"])
+                    .arg(&bag)
+                    .output()
+                    .unwrap();
+                assert!(
+                    out.status.success(),
+                    "fgmpc run {plant}: {}{}",
+                    String::from_utf8_lossy(&out.stdout),
+                    String::from_utf8_lossy(&out.stderr)
+                );
+                bags.push(std::fs::read(&bag).unwrap());
+            }
+            assert_eq!(
+                Bag::from_bytes(&bags[0]).unwrap().message_count(),
+                messages,
+                "{plant}"
             );
-            bags.push(std::fs::read(&bag).unwrap());
-        }
-        assert_eq!(
-            Bag::from_bytes(&bags[0]).unwrap().message_count(),
-            4 * 41 + 1
-        );
-        if bags[0] != bags[1] {
-            let at = bags[0].iter().zip(&bags[1]).position(|(a, b)| a != b);
-            panic!(
-                "two lockstep runs differ: {} vs {} bytes, first difference at byte {at:?}",
-                bags[0].len(),
-                bags[1].len()
-            );
-        }
-        // And the recording replays.
-        assert!(replay(&dir.join("a/run.mcap"), &ReplayOptions::default())
+            if bags[0] != bags[1] {
+                let at = bags[0].iter().zip(&bags[1]).position(|(a, b)| a != b);
+                panic!(
+                    "two lockstep {plant} runs differ: {} vs {} bytes, first difference at byte {at:?}",
+                    bags[0].len(),
+                    bags[1].len()
+                );
+            }
+            // And the recording replays.
+            assert!(replay(
+                &dir.join("a").join(format!("{plant}.mcap")),
+                &ReplayOptions::default()
+            )
             .unwrap()
             .passed());
+        }
         let _ = std::fs::remove_dir_all(&dir);
     });
 }
