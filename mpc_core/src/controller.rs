@@ -223,74 +223,107 @@ impl<'a, R: Real> ControllerData<'a, R> {
 
     /// Assembles the QP's linear term `f = F_Δx Δx + G (yʳ − y) + P u(k−1)` into `f`.
     pub fn linear_term(&self, dx: &[R], error: &[R], u_prev: &[R], f: &mut [R]) {
-        // The quadrotor's sizes get a constant-size kernel (unrolled on the Cortex-M4); the
-        // additions and their order are the same, so the result is bit-identical.
-        if (self.nx, self.ny, self.nu, self.n()) == (12, 6, 4, 12) {
-            return self.linear_term_fixed::<12, 6, 4, 12>(dx, error, u_prev, f);
-        }
-        let n = self.n();
-        for i in 0..n {
-            let mut acc = R::ZERO;
-            let row = &self.state_gain[i * self.nx..(i + 1) * self.nx];
-            for (a, b) in row.iter().zip(dx) {
-                acc += *a * *b;
-            }
-            let row = &self.error_gain[i * self.ny..(i + 1) * self.ny];
-            for (a, b) in row.iter().zip(error) {
-                acc += *a * *b;
-            }
-            let row = &self.input_gain[i * self.nu..(i + 1) * self.nu];
-            for (a, b) in row.iter().zip(u_prev) {
-                acc += *a * *b;
-            }
-            f[i] = acc;
-        }
-    }
-
-    #[inline(never)]
-    fn linear_term_fixed<const NX: usize, const NY: usize, const NU: usize, const N: usize>(
-        &self,
-        dx: &[R],
-        error: &[R],
-        u_prev: &[R],
-        f: &mut [R],
-    ) {
-        let (dx, error, u_prev, f) = (&dx[..NX], &error[..NY], &u_prev[..NU], &mut f[..N]);
-        let (fx, fe, fu) = (
-            &self.state_gain[..N * NX],
-            &self.error_gain[..N * NY],
-            &self.input_gain[..N * NU],
-        );
-        for i in 0..N {
-            let mut acc = R::ZERO;
-            for k in 0..NX {
-                acc += fx[i * NX + k] * dx[k];
-            }
-            for k in 0..NY {
-                acc += fe[i * NY + k] * error[k];
-            }
-            for k in 0..NU {
-                acc += fu[i * NU + k] * u_prev[k];
-            }
-            f[i] = acc;
-        }
+        let gains = LinearGains {
+            state: self.state_gain,
+            error: self.error_gain,
+            input: self.input_gain,
+        };
+        assemble_linear_term(&gains, self.n(), dx, error, u_prev, f);
     }
 
     /// Writes the cold start `U = [u(k−1); …; u(k−1)]` (ΔU = 0) in scaled variables.
     pub fn cold_start(&self, u_prev: &[R], z: &mut [R]) {
-        let nu = self.nu;
-        for (i, zi) in z.iter_mut().enumerate().take(self.n()) {
-            *zi = u_prev[i % nu] / self.scaling[i];
-        }
+        cold_start_moves(u_prev, self.scaling, self.nu, z);
     }
 
     /// Shifts the previous solution by one move and repeats the last (SPEC 2.5 warm start).
     pub fn shift_warm_start(&self, z: &mut [R]) {
-        let (n, nu, d) = (self.n(), self.nu, self.scaling);
-        // U_new[k] = U_old[k+1]; the last move stays where it is (repeated).
-        for i in 0..n.saturating_sub(nu) {
-            z[i] = z[i + nu] * d[i + nu] / d[i];
+        shift_moves(self.scaling, self.nu, z);
+    }
+}
+
+/// The three gains of the QP's linear term (row-major): `F_Δx` n × NX, `G` n × NY, `P` n × NU.
+/// The fuzzy controller assembles one per local model per step, so this works on bare slices.
+pub(crate) struct LinearGains<'s, R> {
+    pub(crate) state: &'s [R],
+    pub(crate) error: &'s [R],
+    pub(crate) input: &'s [R],
+}
+
+/// `f = F_Δx Δx + G (yʳ − y) + P u(k−1)` for `n` decision variables (NX, NY, NU from the
+/// lengths of `dx`, `error`, `u_prev`).
+pub(crate) fn assemble_linear_term<R: Real>(
+    gains: &LinearGains<'_, R>,
+    n: usize,
+    dx: &[R],
+    error: &[R],
+    u_prev: &[R],
+    f: &mut [R],
+) {
+    let (nx, ny, nu) = (dx.len(), error.len(), u_prev.len());
+    // The quadrotor's sizes get a constant-size kernel (unrolled on the Cortex-M4); the
+    // additions and their order are the same, so the result is bit-identical.
+    if (nx, ny, nu, n) == (12, 6, 4, 12) {
+        return linear_term_fixed::<R, 12, 6, 4, 12>(gains, dx, error, u_prev, f);
+    }
+    for i in 0..n {
+        let mut acc = R::ZERO;
+        let row = &gains.state[i * nx..(i + 1) * nx];
+        for (a, b) in row.iter().zip(dx) {
+            acc += *a * *b;
         }
+        let row = &gains.error[i * ny..(i + 1) * ny];
+        for (a, b) in row.iter().zip(error) {
+            acc += *a * *b;
+        }
+        let row = &gains.input[i * nu..(i + 1) * nu];
+        for (a, b) in row.iter().zip(u_prev) {
+            acc += *a * *b;
+        }
+        f[i] = acc;
+    }
+}
+
+fn linear_term_fixed<R: Real, const NX: usize, const NY: usize, const NU: usize, const N: usize>(
+    gains: &LinearGains<'_, R>,
+    dx: &[R],
+    error: &[R],
+    u_prev: &[R],
+    f: &mut [R],
+) {
+    let (dx, error, u_prev, f) = (&dx[..NX], &error[..NY], &u_prev[..NU], &mut f[..N]);
+    let (fx, fe, fu) = (
+        &gains.state[..N * NX],
+        &gains.error[..N * NY],
+        &gains.input[..N * NU],
+    );
+    for i in 0..N {
+        let mut acc = R::ZERO;
+        for k in 0..NX {
+            acc += fx[i * NX + k] * dx[k];
+        }
+        for k in 0..NY {
+            acc += fe[i * NY + k] * error[k];
+        }
+        for k in 0..NU {
+            acc += fu[i * NU + k] * u_prev[k];
+        }
+        f[i] = acc;
+    }
+}
+
+/// The cold start `U = [u(k−1); …; u(k−1)]` (ΔU = 0) in scaled variables `z = U / D`.
+pub(crate) fn cold_start_moves<R: Real>(u_prev: &[R], scaling: &[R], nu: usize, z: &mut [R]) {
+    for (i, zi) in z.iter_mut().enumerate().take(scaling.len()) {
+        *zi = u_prev[i % nu] / scaling[i];
+    }
+}
+
+/// The warm start: `U_new[k] = U_old[k+1]`, the last move repeated, in scaled variables.
+pub(crate) fn shift_moves<R: Real>(scaling: &[R], nu: usize, z: &mut [R]) {
+    let n = scaling.len();
+    for i in 0..n.saturating_sub(nu) {
+        z[i] = z[i + nu] * scaling[i + nu] / scaling[i];
     }
 }
 

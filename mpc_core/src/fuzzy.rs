@@ -36,7 +36,9 @@
 // hoistable; iterator chains over several slices read worse here.
 #![allow(clippy::needless_range_loop)]
 
-use crate::controller::{Settings, Status};
+use crate::controller::{
+    assemble_linear_term, cold_start_moves, shift_moves, LinearGains, Settings, Status,
+};
 use crate::fgm::{self, BoxQp, FgmWork, SetupError};
 use crate::real::{all_finite, Real};
 use core::marker::PhantomData;
@@ -600,30 +602,18 @@ impl<'a, R: Real> FuzzyController<'a, R> {
             for i in 0..n * nu {
                 input_gain[i] = pb[i] + lambda * pr[i];
             }
-            let (fx, fe) = (block(p.state_gain, n * nx), block(p.error_gain, n * ny));
-            for i in 0..n {
-                let mut acc = R::ZERO;
-                for k in 0..nx {
-                    acc += fx[i * nx + k] * dx[k];
-                }
-                for k in 0..ny {
-                    acc += fe[i * ny + k] * error[k];
-                }
-                for k in 0..nu {
-                    acc += input_gain[i * nu + k] * u_prev[k];
-                }
-                f[i] = acc;
-            }
+            let gains = LinearGains {
+                state: block(p.state_gain, n * nx),
+                error: block(p.error_gain, n * ny),
+                input: &input_gain[..n * nu],
+            };
+            assemble_linear_term(&gains, n, &dx[..nx], &error[..ny], &u_prev[..nu], f);
             let d = block(p.scaling, n);
             let z = &mut solutions[j * n..(j + 1) * n];
             if self.settings.warm_start && valid & (1u64 << j) != 0 {
-                for i in 0..n.saturating_sub(nu) {
-                    z[i] = z[i + nu] * d[i + nu] / d[i];
-                }
+                shift_moves(d, nu, z);
             } else {
-                for i in 0..n {
-                    z[i] = u_prev[i % nu] / d[i];
-                }
+                cold_start_moves(&u_prev[..nu], d, nu, z);
             }
             let (lower, upper) = (block(p.lower, n), block(p.upper, n));
             let stats = fgm::solve(
