@@ -12,6 +12,7 @@
 //!
 //! Skipped (with a message) when `qemu-system-arm` is not installed.
 
+use fgmpc_tests::firmware::qemu_image;
 use mpc_core::controller::Settings;
 use mpc_core::design::fuzzy::{ph_fuzzy_design, FuzzyBuffers, HostFuzzy};
 use mpc_core::design::{ControllerConfig, HostController, SolverConfig};
@@ -21,7 +22,6 @@ use mpc_node::backend::{Backend, NodeController, PhFuzzyConfig};
 use mpc_node::link_backend::{connect, LinkBackend, LinkSpec};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::OnceLock;
 use std::time::Duration;
 
 /// f32 vs f64, quadrotor, per input component relative to its box width: the Jacobi-scaled QP
@@ -47,32 +47,6 @@ macro_rules! require_qemu {
             return;
         }
     };
-}
-
-fn firmware_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../firmware")
-}
-
-/// Builds the firmware once per test process (as `firmware_qemu.rs` does) and returns the QEMU
-/// image.
-fn qemu_image() -> &'static Path {
-    static IMAGE: OnceLock<PathBuf> = OnceLock::new();
-    IMAGE.get_or_init(|| {
-        let dir = firmware_dir();
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let status = Command::new(cargo)
-            .args(["build", "--release", "--locked"])
-            .current_dir(&dir)
-            .env("CARGO_TARGET_DIR", dir.join("target"))
-            .env_remove("RUSTFLAGS")
-            .env_remove("CARGO_ENCODED_RUSTFLAGS")
-            .env_remove("CARGO_BUILD_RUSTFLAGS")
-            .env_remove("CARGO_BUILD_TARGET")
-            .status()
-            .expect("run cargo in firmware/");
-        assert!(status.success(), "firmware build failed");
-        dir.join("target/thumbv7em-none-eabihf/release/qemu")
-    })
 }
 
 fn qemu_backend(controller: &NodeController, u0: &[f64]) -> LinkBackend {

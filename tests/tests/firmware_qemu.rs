@@ -5,49 +5,21 @@
 //!
 //! Skipped (with a message) when `qemu-system-arm` is not installed.
 
+use fgmpc_tests::firmware::{firmware_dir, qemu_image};
 use mpc_core::link::{
     cobs_encode, crc32, encode, serialize, Decoder, FaultCode, FrameError, Measurement, Message,
     Vector, MAX_ENCODED, MAX_FRAME,
 };
 use std::io::{Read, Write};
-use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
-use std::sync::{mpsc, OnceLock};
+use std::sync::mpsc;
 use std::time::Duration;
-
-fn firmware_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../firmware")
-}
 
 fn have_qemu() -> bool {
     Command::new("qemu-system-arm")
         .arg("--version")
         .output()
         .is_ok_and(|o| o.status.success())
-}
-
-/// Builds both firmware binaries once per test process and returns the QEMU image.
-fn qemu_image() -> &'static Path {
-    static IMAGE: OnceLock<PathBuf> = OnceLock::new();
-    IMAGE.get_or_init(|| {
-        let dir = firmware_dir();
-        // Cargo reads .cargo/config.toml (target, rustflags, linker script) from the current
-        // directory, so the build must run inside firmware/ with its own target directory.
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let status = Command::new(cargo)
-            .args(["build", "--release", "--locked"])
-            .current_dir(&dir)
-            .env("CARGO_TARGET_DIR", dir.join("target"))
-            // Flags from the environment would replace the config's (-Tlink.x, target-cpu).
-            .env_remove("RUSTFLAGS")
-            .env_remove("CARGO_ENCODED_RUSTFLAGS")
-            .env_remove("CARGO_BUILD_RUSTFLAGS")
-            .env_remove("CARGO_BUILD_TARGET")
-            .status()
-            .expect("run cargo in firmware/");
-        assert!(status.success(), "firmware build failed");
-        dir.join("target/thumbv7em-none-eabihf/release/qemu")
-    })
 }
 
 fn qemu_args(mode: &str) -> Vec<String> {
