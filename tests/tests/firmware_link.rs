@@ -342,32 +342,35 @@ fn tcp_serial_port_on_loopback() {
         .stdout(Stdio::null())
         .spawn()
         .unwrap();
-    let controller = NodeController::default_for(sim_node::convert::PlantKind::Quadrotor);
-    let hover = QuadrotorParams::default().hover_input().to_vec();
-    let result = std::panic::catch_unwind(|| {
-        let spec = mpc_node::link_backend::parse_spec(&format!("tcp:127.0.0.1:{port}"))
-            .unwrap()
-            .unwrap();
-        let mut board = connect(&spec, &controller, &hover).expect("connect over TCP");
-        board.set_deadline(Duration::from_secs(10));
-        let mut twins = Twins::new(&controller, &hover);
-        let x = vec![0.1, 0.0, -0.2, 0.0, 1.2, 0.0, 0.1, 0.0, -0.1, 0.0, 0.2, 0.0];
-        let y = QuadrotorParams::output(&x.clone().try_into().unwrap()).to_vec();
-        let r = vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
-        let samples = vec![(x, y, r); 5];
-        compare(
-            &mut board,
-            &mut twins,
-            &samples,
-            &[],
-            QUADROTOR_F32_TOLERANCE,
-            "tcp",
-        )
-        .0
-    });
+    let result =
+        std::panic::catch_unwind(|| five_quadrotor_steps(&format!("tcp:127.0.0.1:{port}"), "tcp"));
     let _ = qemu.kill();
     let _ = qemu.wait();
     assert_eq!(result.expect("tcp link"), 5);
+}
+
+/// Five quadrotor steps over the link given by `spec` (`tcp:…` or `serial:…`), compared with the
+/// host twins; returns how many commands matched.
+fn five_quadrotor_steps(spec: &str, label: &str) -> usize {
+    let controller = NodeController::default_for(sim_node::convert::PlantKind::Quadrotor);
+    let hover = QuadrotorParams::default().hover_input().to_vec();
+    let spec = mpc_node::link_backend::parse_spec(spec).unwrap().unwrap();
+    let mut board = connect(&spec, &controller, &hover).expect("connect to the board");
+    board.set_deadline(Duration::from_secs(10));
+    let mut twins = Twins::new(&controller, &hover);
+    let x = vec![0.1, 0.0, -0.2, 0.0, 1.2, 0.0, 0.1, 0.0, -0.1, 0.0, 0.2, 0.0];
+    let y = QuadrotorParams::output(&x.clone().try_into().unwrap()).to_vec();
+    let r = vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+    let samples = vec![(x, y, r); 5];
+    compare(
+        &mut board,
+        &mut twins,
+        &samples,
+        &[],
+        QUADROTOR_F32_TOLERANCE,
+        label,
+    )
+    .0
 }
 
 /// `--backend serial:DEVICE@115200` through termios, against QEMU's `-serial pty` (a pseudo
@@ -394,29 +397,9 @@ fn serial_port_through_a_pty() {
         .split_whitespace()
         .find(|w| w.starts_with("/dev/"))
         .map(String::from);
-    let controller = NodeController::default_for(sim_node::convert::PlantKind::Quadrotor);
-    let hover = QuadrotorParams::default().hover_input().to_vec();
     let result = std::panic::catch_unwind(|| {
         let device = device.expect("QEMU names its pty");
-        let spec = mpc_node::link_backend::parse_spec(&format!("serial:{device}@115200"))
-            .unwrap()
-            .unwrap();
-        let mut board = connect(&spec, &controller, &hover).expect("connect over the pty");
-        board.set_deadline(Duration::from_secs(10));
-        let mut twins = Twins::new(&controller, &hover);
-        let x = vec![0.1, 0.0, -0.2, 0.0, 1.2, 0.0, 0.1, 0.0, -0.1, 0.0, 0.2, 0.0];
-        let y = QuadrotorParams::output(&x.clone().try_into().unwrap()).to_vec();
-        let r = vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
-        let samples = vec![(x, y, r); 5];
-        compare(
-            &mut board,
-            &mut twins,
-            &samples,
-            &[],
-            QUADROTOR_F32_TOLERANCE,
-            "serial",
-        )
-        .0
+        five_quadrotor_steps(&format!("serial:{device}@115200"), "serial")
     });
     let _ = qemu.kill();
     let _ = qemu.wait();
