@@ -13,7 +13,9 @@ pub mod kalman;
 #[cfg(feature = "design")]
 pub mod kalman_design;
 pub mod link;
+#[cfg(feature = "oracle")]
+pub mod oracle;
 pub mod plant;
 pub mod real;
-#[cfg(feature = "std")]
+#[cfg(feature = "sim")]
 pub mod sim;

@@ -4,6 +4,7 @@
 
 use mpc_core::controller::Settings;
 use mpc_core::design::fuzzy::{ph_fuzzy_design, FuzzyConfig};
+use mpc_core::design::Preconditioner;
 use mpc_core::plant::PhParams;
 use mpc_core::sim::closed_loop::{ph_fig9, PhController, StepMetrics, Trajectory, PH_PROGRAMME};
 
@@ -13,7 +14,14 @@ fn settings() -> Settings<f64> {
 }
 
 fn run(controller: PhController) -> Trajectory {
-    ph_fig9(controller, FuzzyConfig::default(), settings(), false).unwrap()
+    ph_fig9(
+        controller,
+        FuzzyConfig::default(),
+        Preconditioner::Jacobi,
+        settings(),
+        false,
+    )
+    .unwrap()
 }
 
 fn print(name: &str, m: &[StepMetrics]) {
@@ -78,7 +86,12 @@ fn fuzzy_tracks_offset_free_and_beats_the_single_model_far_from_ph_7() {
 
 #[test]
 fn f32_runtime_follows_f64() {
-    let design = ph_fuzzy_design(&PhParams::default(), FuzzyConfig::default()).unwrap();
+    let design = ph_fuzzy_design(
+        &PhParams::default(),
+        FuzzyConfig::default(),
+        Preconditioner::Jacobi,
+    )
+    .unwrap();
     let (b64, b32) = (design.buffers::<f64>(), design.buffers::<f32>());
     let q0 = 0.3;
     let mut c64 = mpc_core::design::fuzzy::HostFuzzy::new(&b64, settings(), &[q0]).unwrap();

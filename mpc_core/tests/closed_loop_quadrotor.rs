@@ -2,8 +2,7 @@
 //! FGM at 30 iterations against the exact QP solution per step (checked against Clarabel), and
 //! the optional steady-state Kalman filter on noisy measurements (seeded).
 
-#[path = "../../mpc_node/src/oracle.rs"]
-mod oracle;
+use mpc_core::oracle;
 
 use mpc_core::controller::{Settings, Status};
 use mpc_core::design::quadrotor::{paper_problem, paper_scenario};

@@ -1,8 +1,7 @@
 //! Property tests of the FGM against an independent oracle (Clarabel) on random strongly convex
 //! box-constrained QPs.
 
-#[path = "../../mpc_node/src/oracle.rs"]
-mod oracle;
+use mpc_core::oracle;
 
 use mpc_core::fgm::{self, BoxQp, FgmSettings, FgmWork, PolishOutcome, PolishWork};
 use nalgebra::{DMatrix, DVector};

@@ -8,12 +8,18 @@ use mpc_core::design::fuzzy::{
     Memberships,
 };
 use mpc_core::design::model::DiscreteModel;
+use mpc_core::design::Preconditioner;
 use mpc_core::plant::PhParams;
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 
 fn design() -> FuzzyDesign {
-    ph_fuzzy_design(&PhParams::default(), FuzzyConfig::default()).unwrap()
+    ph_fuzzy_design(
+        &PhParams::default(),
+        FuzzyConfig::default(),
+        Preconditioner::Jacobi,
+    )
+    .unwrap()
 }
 
 proptest! {
@@ -68,7 +74,7 @@ fn centres_outside_the_input_range_are_refused() {
         centres: Some(vec![0.05, 0.15, 0.25, 0.3, 0.4, 0.7]),
         ..FuzzyConfig::default()
     };
-    let e = ph_fuzzy_design(&PhParams::default(), config).unwrap_err();
+    let e = ph_fuzzy_design(&PhParams::default(), config, Preconditioner::Jacobi).unwrap_err();
     assert_eq!(
         e,
         FuzzyDesignError::CentreOutOfRange {
@@ -84,7 +90,7 @@ fn centres_outside_the_input_range_are_refused() {
         ..FuzzyConfig::default()
     };
     assert!(matches!(
-        ph_fuzzy_design(&PhParams::default(), config),
+        ph_fuzzy_design(&PhParams::default(), config, Preconditioner::Jacobi),
         Err(FuzzyDesignError::CentreOutOfRange { index: 1, .. })
     ));
     let config = FuzzyConfig {
@@ -92,7 +98,7 @@ fn centres_outside_the_input_range_are_refused() {
         ..FuzzyConfig::default()
     };
     assert!(matches!(
-        ph_fuzzy_design(&PhParams::default(), config),
+        ph_fuzzy_design(&PhParams::default(), config, Preconditioner::Jacobi),
         Err(FuzzyDesignError::CentreCount {
             expected: 6,
             got: 2
@@ -107,7 +113,7 @@ fn non_monotone_memberships_are_refused() {
         centres: Some(vec![0.05, 0.15, 0.3, 0.25, 0.4, 0.45]),
         ..FuzzyConfig::default()
     };
-    let e = ph_fuzzy_design(&PhParams::default(), config).unwrap_err();
+    let e = ph_fuzzy_design(&PhParams::default(), config, Preconditioner::Jacobi).unwrap_err();
     assert!(matches!(e, FuzzyDesignError::Membership(_)), "{e:?}");
     // Model 2 (qB = 0.3, pH 6.40) peaks above its right neighbour (qB = 0.25, pH 4.22).
     assert!(e.to_string().contains("model 2"), "{e}");
@@ -149,7 +155,7 @@ fn singular_gain_is_refused_naming_the_model() {
         models: 2,
         ..FuzzyConfig::default()
     };
-    let e = FuzzyDesign::new(integrator_models(), config).unwrap_err();
+    let e = FuzzyDesign::new(integrator_models(), config, Preconditioner::Jacobi).unwrap_err();
     assert!(
         matches!(e, FuzzyDesignError::SingularGain { model: 1, .. }),
         "{e:?}"

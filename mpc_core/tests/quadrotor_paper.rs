@@ -1,8 +1,7 @@
 //! The quadrotor QP of the paper (SPEC 3.1): the reference numbers, the oracle, and the solver
 //! variants to convergence.
 
-#[path = "../../mpc_node/src/oracle.rs"]
-mod oracle;
+use mpc_core::oracle;
 
 use mpc_core::controller::{
     state_len, workspace_len, Controller, ControllerState, Settings, Workspace,

@@ -7,15 +7,12 @@
 //! (e.g. a link that timed out), after which the node holds a safe command.
 
 use mpc_core::controller::Status;
-use mpc_core::design::config::PreconditionerConfig;
-use mpc_core::design::fuzzy::{ph_fuzzy_design, FuzzyBuffers, FuzzyConfig, HostFuzzy};
+use mpc_core::design::fuzzy::{ph_fuzzy_design, FuzzyBuffers, HostFuzzy};
 use mpc_core::design::{
-    ControllerBuffers, ControllerConfig, Design, HostController, Preconditioner, SolverConfig,
+    ControllerBuffers, ControllerConfig, ControllerSpec, Design, HostController, PhFuzzyConfig,
 };
 use mpc_core::plant::PhParams;
 use nalgebra::DVector;
-use serde::{Deserialize, Serialize};
-use sim_node::convert::PlantKind;
 
 /// One solved sample.
 #[derive(Clone, Debug, PartialEq)]
@@ -90,154 +87,18 @@ impl Backend for Box<dyn Backend> {
     }
 }
 
-/// The fuzzy pH controller's design options as a YAML file (SPEC 3.3; the fields of
-/// [`FuzzyConfig`], the preconditioner and FGM budget under `solver`).
+/// The in-process backend of `spec` with previous input `u_initial`.
 ///
-/// ```yaml
-/// fuzzy: { models: 6, prediction_horizon: 10, control_horizon: 10, output_weights: [1],
-///          rate_weight_scale: 0.1, schedule_reference_weight: 0.5 }   # centres: fuzzy c-means
-/// solver: { iterations: 50, warm_start: false, preconditioner: jacobi }
-/// ```
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PhFuzzyConfig {
-    /// Local models and weights.
-    pub fuzzy: FuzzyOptions,
-    /// FGM budget, warm start, preconditioner (`polish_rounds` is ignored: see
-    /// `mpc_core::fuzzy`).
-    pub solver: SolverConfig,
-}
-
-/// [`FuzzyConfig`] without the preconditioner.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-#[allow(missing_docs)] // each field is documented on FuzzyConfig
-pub struct FuzzyOptions {
-    pub models: usize,
-    pub prediction_horizon: usize,
-    pub control_horizon: usize,
-    pub output_weights: Vec<f64>,
-    pub rate_weight_scale: f64,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub centres: Option<Vec<f64>>,
-    pub schedule_reference_weight: f64,
-}
-
-impl Default for PhFuzzyConfig {
-    /// [`FuzzyConfig::default`] with the paper's method: 50 cold-started FGM iterations per local
-    /// model (as the Fig. 9 closed loop of `mpc_core`).
-    fn default() -> Self {
-        let f = FuzzyConfig::default();
-        Self {
-            fuzzy: FuzzyOptions {
-                models: f.models,
-                prediction_horizon: f.prediction_horizon,
-                control_horizon: f.control_horizon,
-                output_weights: f.output_weights,
-                rate_weight_scale: f.rate_weight_scale,
-                centres: f.centres,
-                schedule_reference_weight: f.schedule_reference_weight,
-            },
-            solver: SolverConfig {
-                iterations: 50,
-                tolerance: 0.0,
-                preconditioner: PreconditionerConfig::Jacobi,
-                warm_start: false,
-                polish_rounds: 0,
-            },
-        }
-    }
-}
-
-impl PhFuzzyConfig {
-    /// The design options as `mpc_core` takes them.
-    pub fn fuzzy_config(&self) -> FuzzyConfig {
-        let o = &self.fuzzy;
-        FuzzyConfig {
-            models: o.models,
-            prediction_horizon: o.prediction_horizon,
-            control_horizon: o.control_horizon,
-            output_weights: o.output_weights.clone(),
-            rate_weight_scale: o.rate_weight_scale,
-            preconditioner: match self.solver.preconditioner {
-                PreconditionerConfig::None => Preconditioner::None,
-                PreconditionerConfig::Jacobi => Preconditioner::Jacobi,
-            },
-            centres: o.centres.clone(),
-            schedule_reference_weight: o.schedule_reference_weight,
-        }
-    }
-}
-
-/// The controller a node runs: a linear MPC ([`ControllerConfig`]) or the fuzzy pH MPC.
-/// Its YAML text is what a bag stores (metadata record `fgmpc`) to rebuild the controller.
-#[derive(Clone, Debug, PartialEq)]
-pub enum NodeController {
-    /// One linear MPC.
-    Linear(ControllerConfig),
-    /// The six-model fuzzy MPC of the pH reactor.
-    PhFuzzy(PhFuzzyConfig),
-}
-
-impl NodeController {
-    /// The default controller of `plant`: the paper's quadrotor MPC with the default solver,
-    /// or the fuzzy pH MPC.
-    pub fn default_for(plant: PlantKind) -> Self {
-        match plant {
-            PlantKind::Quadrotor => {
-                Self::Linear(ControllerConfig::quadrotor(SolverConfig::default()))
-            }
-            PlantKind::Ph => Self::PhFuzzy(PhFuzzyConfig::default()),
-        }
-    }
-
-    /// Parses a configuration file's text: a fuzzy pH file has a top-level `fuzzy` key,
-    /// anything else is a [`ControllerConfig`].
-    ///
-    /// # Errors
-    /// Syntax or validation errors, naming `source` and the field.
-    pub fn from_yaml(text: &str, source: &str) -> Result<Self, BackendError> {
-        let value: serde_yaml::Value = serde_yaml::from_str(text)
-            .map_err(|e| BackendError(format!("config {source}: {e}")))?;
-        if value.get("fuzzy").is_some() {
-            let c: PhFuzzyConfig = serde_yaml::from_value(value)
-                .map_err(|e| BackendError(format!("config {source}: {e}")))?;
-            ph_fuzzy_design(&PhParams::default(), c.fuzzy_config())
-                .map_err(|e| BackendError(format!("config {source}: fuzzy: {e}")))?;
-            Ok(Self::PhFuzzy(c))
-        } else {
-            ControllerConfig::from_yaml(text, source)
-                .map(Self::Linear)
-                .map_err(|e| BackendError(e.to_string()))
-        }
-    }
-
-    /// YAML text (round-trips through [`Self::from_yaml`]).
-    pub fn to_yaml(&self) -> String {
-        match self {
-            Self::Linear(c) => c.to_yaml(),
-            Self::PhFuzzy(c) => serde_yaml::to_string(c).unwrap_or_default(),
-        }
-    }
-
-    /// Sample time Ts, s.
-    pub fn sample_time(&self) -> f64 {
-        match self {
-            Self::Linear(c) => c.sample_time,
-            Self::PhFuzzy(_) => PhParams::default().sample_time_s,
-        }
-    }
-
-    /// The in-process backend of this controller with previous input `u_initial`.
-    ///
-    /// # Errors
-    /// Design or setup failures.
-    pub fn backend(&self, u_initial: &[f64]) -> Result<Box<dyn Backend>, BackendError> {
-        Ok(match self {
-            Self::Linear(c) => Box::new(CoreBackend::new(c, u_initial)?),
-            Self::PhFuzzy(c) => Box::new(FuzzyBackend::new(c, u_initial)?),
-        })
-    }
+/// # Errors
+/// Design or setup failures.
+pub fn in_process(
+    spec: &ControllerSpec,
+    u_initial: &[f64],
+) -> Result<Box<dyn Backend>, BackendError> {
+    Ok(match spec {
+        ControllerSpec::Linear(c) => Box::new(CoreBackend::new(c, u_initial)?),
+        ControllerSpec::PhFuzzy(c) => Box::new(FuzzyBackend::new(c, u_initial)?),
+    })
 }
 
 /// The fuzzy multi-model MPC of `mpc_core` in this process, f64. Its cost and suboptimality
@@ -254,8 +115,12 @@ impl FuzzyBackend {
     /// # Errors
     /// The design fails, or `u_initial` is not one finite number.
     pub fn new(config: &PhFuzzyConfig, u_initial: &[f64]) -> Result<Self, BackendError> {
-        let design = ph_fuzzy_design(&PhParams::default(), config.fuzzy_config())
-            .map_err(|e| BackendError(format!("fuzzy design: {e}")))?;
+        let design = ph_fuzzy_design(
+            &PhParams::default(),
+            config.fuzzy.clone(),
+            config.preconditioner(),
+        )
+        .map_err(|e| BackendError(format!("fuzzy design: {e}")))?;
         let buffers: &'static FuzzyBuffers<f64> = Box::leak(Box::new(design.buffers()));
         let settings = ControllerConfig::quadrotor(config.solver.clone()).settings();
         let controller = HostFuzzy::new(buffers, settings, u_initial)
@@ -427,29 +292,15 @@ impl Backend for CoreBackend {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mpc_core::plant::QuadrotorParams;
-
-    #[test]
-    fn configurations_round_trip_through_yaml() {
-        for plant in [PlantKind::Quadrotor, PlantKind::Ph] {
-            let c = NodeController::default_for(plant);
-            let back = NodeController::from_yaml(&c.to_yaml(), "round trip").unwrap();
-            assert_eq!(back, c);
-        }
-        let e = NodeController::from_yaml("fuzzy: { models: 6 }\nsolver: {}\n", "p.yaml")
-            .unwrap_err()
-            .to_string();
-        assert!(e.starts_with("config p.yaml:"), "{e}");
-    }
+    use mpc_core::design::SolverConfig;
+    use mpc_core::plant::{PlantKind, QuadrotorParams};
 
     #[test]
     fn fuzzy_backend_blends_and_stays_in_bounds() {
         let params = PhParams::default();
         let q0 = params.base_flow_for_ph(7.0).unwrap();
         let x = params.steady_state(q0).unwrap();
-        let mut b = NodeController::default_for(PlantKind::Ph)
-            .backend(&[q0])
-            .unwrap();
+        let mut b = in_process(&ControllerSpec::default_for(PlantKind::Ph), &[q0]).unwrap();
         let out = b.step(&x, &[7.0], &[4.5]).unwrap();
         assert!((out.model_weights.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         assert!(out.input[0] >= 0.0 && out.input[0] <= 0.5);

@@ -6,14 +6,14 @@
 //! | parameter | default | meaning |
 //! |---|---|---|
 //! | `plant` | `quadrotor` | `quadrotor` or `ph` (topics and default controller) |
-//! | `config` | built in | controller YAML: a `ControllerConfig`, or a fuzzy pH file (see [`crate::backend::PhFuzzyConfig`]) |
+//! | `config` | built in | controller YAML: a `ControllerConfig`, or a fuzzy pH file (see [`mpc_core::design::PhFuzzyConfig`]) |
 //! | `use_sim_time` | false | node time from `/clock` (rosgraph_msgs/Clock) instead of the wall clock |
 //! | `initial_input` | hover / flow of pH 7 | u(−1) |
 //! | `safe_input` | hover / flow of pH 7 | commanded when no usable state is known |
 //! | `reference` | `[0, 0, 1, 0]` / `[7.0]` | `x, y, z, yaw` or pH until a reference message arrives |
 //! | `stale_periods` | 3 | samples without a usable state before the safe hold |
 //! | `report_solve_time` | true | false: `solve_time_us` = 0 (bit-identical bags in lockstep) |
-//! | `backend` | `inprocess` | where the controller runs: `inprocess`, `serial:DEV[@BAUD]`, `tcp:127.0.0.1:PORT` or `qemu[:IMAGE]` (the board over the link, [`crate::link_backend`]) |
+//! | `backend` | `inprocess` | where the controller runs: `inprocess`, `serial:DEV[@BAUD]`, `tcp:127.0.0.1:PORT` or `qemu[:IMAGE]` (the board over the link, [`crate::link`]) |
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -23,6 +23,8 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{bail, Context, Result};
 use mpc_core::plant::{quadrotor, PhParams, QuadrotorParams};
 use mpc_ros::args::Parameters;
+use mpc_ros::convert::{self, PlantKind};
+use mpc_ros::latency::LatencyStats;
 use mpc_ros::msg::{
     Clock, Float64, FlowCommand, Odometry, PhState, PoseStamped, SolverStats, Time, WrenchStamped,
 };
@@ -30,11 +32,9 @@ use mpc_ros::node::{Publisher, RosNode, Subscription};
 use mpc_ros::qos;
 use mpc_ros::ros2_client::log::LogLevel;
 use serde::{Deserialize, Serialize};
-use sim_node::convert::{self, PlantKind};
-use sim_node::run::LatencyStats;
 
-use crate::backend::NodeController;
 use crate::safety::{Decision, StateFault, Supervisor};
+use mpc_core::design::ControllerSpec;
 
 /// The node's options, from its parameters.
 #[derive(Clone, Debug, PartialEq)]
@@ -42,7 +42,7 @@ pub struct NodeOptions {
     /// Plant (topics).
     pub plant: PlantKind,
     /// The controller.
-    pub controller: NodeController,
+    pub controller: ControllerSpec,
     /// Node time from `/clock`.
     pub use_sim_time: bool,
     /// u(−1).
@@ -55,7 +55,7 @@ pub struct NodeOptions {
     pub stale_periods: u32,
     /// Report measured solve times (else 0).
     pub report_solve_time: bool,
-    /// Where the controller runs (see [`crate::link_backend::parse_spec`]).
+    /// Where the controller runs (see [`crate::link::parse_spec`]).
     pub backend: String,
 }
 
@@ -83,7 +83,7 @@ impl NodeOptions {
         };
         Self {
             plant,
-            controller: NodeController::default_for(plant),
+            controller: ControllerSpec::default_for(plant),
             use_sim_time: false,
             initial_input: u.clone(),
             safe_input: u,
@@ -106,7 +106,7 @@ impl NodeOptions {
         if let Some(path) = p.string("config")? {
             let text = std::fs::read_to_string(Path::new(&path))
                 .with_context(|| format!("parameter config: reading {path}"))?;
-            o.controller = NodeController::from_yaml(&text, &path)?;
+            o.controller = ControllerSpec::from_yaml(&text, &path)?;
         }
         let nu = o.initial_input.len();
         if let Some(u) = array(p, "initial_input", nu)? {
@@ -135,7 +135,7 @@ impl NodeOptions {
         }
         o.stale_periods = stale as u32;
         if let Some(b) = p.string("backend")? {
-            crate::link_backend::parse_spec(&b).context("parameter backend")?;
+            crate::link::parse_spec(&b).context("parameter backend")?;
             o.backend = b;
         }
         Ok(o)
@@ -146,8 +146,7 @@ impl NodeOptions {
     /// # Errors
     /// Design or setup failures, or inputs/references of the wrong size for the controller.
     pub fn supervisor(&self) -> Result<Supervisor<Box<dyn crate::backend::Backend>>> {
-        let backend =
-            crate::link_backend::backend(&self.backend, &self.controller, &self.initial_input)?;
+        let backend = crate::link::backend(&self.backend, &self.controller, &self.initial_input)?;
         let (nx, ny) = (backend.state_dim(), backend.output_dim());
         let (want_nx, want_ny) = match self.plant {
             PlantKind::Quadrotor => (quadrotor::NX, quadrotor::NY),
@@ -383,7 +382,7 @@ mod tests {
         let o =
             NodeOptions::from_parameters(&params(&["-p", "plant:=ph", "-p", "use_sim_time:=true"]))
                 .unwrap();
-        assert!(matches!(o.controller, NodeController::PhFuzzy(_)));
+        assert!(matches!(o.controller, ControllerSpec::PhFuzzy(_)));
         assert!(o.use_sim_time);
         assert!(o.supervisor().is_ok());
         let e = NodeOptions::from_parameters(&params(&["-p", "config:=/nonexistent.yaml"]))

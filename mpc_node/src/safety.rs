@@ -73,10 +73,10 @@ pub enum StateFault {
     Invalid(String),
 }
 
-impl From<&sim_node::convert::MessageError> for StateFault {
-    fn from(e: &sim_node::convert::MessageError) -> Self {
+impl From<&mpc_ros::convert::MessageError> for StateFault {
+    fn from(e: &mpc_ros::convert::MessageError) -> Self {
         match e {
-            sim_node::convert::MessageError::NonFinite(_) => Self::NonFinite(e.to_string()),
+            mpc_ros::convert::MessageError::NonFinite(_) => Self::NonFinite(e.to_string()),
             _ => Self::Invalid(e.to_string()),
         }
     }

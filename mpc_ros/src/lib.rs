@@ -1,4 +1,4 @@
-//! The ROS 2 layer shared by `sim_node` and `mpc_node` (SPEC 5).
+//! The ROS 2 layer shared by `sim_node`, `mpc_node` and the `fgmpc` tool (method §5).
 //!
 //! - [`msg`]: Rust mirrors of every message type the nodes use, their ROS/DDS names and `.msg`
 //!   texts, the rosbag2 `ros2msg` schema, and CDR bytes (for bags).
@@ -8,13 +8,21 @@
 //! - [`qos`]: the QoS profiles of SPEC 5's table and their rosbag2 YAML form.
 //! - [`node`]: a thin wrapper over `ros2-client`: a loopback-restricted context, a node with
 //!   rosout and `ros_discovery_info`, typed publishers and subscriptions, `/clock`.
+//! - [`convert`]: messages ↔ plant vectors, with the checks a controller needs, without DDS.
+//! - [`signals`]: SIGINT/SIGTERM as a stop flag.
+//! - [`netns`]: keeping DDS on loopback (network namespaces for tools and tests).
+//! - [`latency`]: latency statistics.
 #![warn(missing_docs)]
 
 pub mod args;
+pub mod convert;
+pub mod latency;
 pub mod msg;
 pub mod msgdef;
+pub mod netns;
 pub mod node;
 pub mod qos;
+pub mod signals;
 
 pub use ros2_client;
 pub use rustdds;

@@ -24,7 +24,7 @@ use mpc_core::plant::{quadrotor, PhParams, QuadrotorParams};
 use mpc_core::sim::{Disturbances, NoiseSpec, StepDisturbance};
 use mpc_ros::args::Parameters;
 
-use crate::convert::PlantKind;
+use mpc_ros::convert::PlantKind;
 
 /// How simulated time advances.
 #[derive(Clone, Copy, Debug, PartialEq)]

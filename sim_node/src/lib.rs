@@ -2,13 +2,11 @@
 //! a zero-order-hold command, publishing its state and `/clock` in simulated time, in lockstep
 //! with the controller or paced against the wall clock.
 //!
-//! - [`convert`]: messages ↔ plant vectors (also used by `mpc_node`), unit-tested without DDS.
 //! - [`config`]: the node's parameters.
 //! - [`run`]: the simulation loop.
-//! - [`signals`]: SIGINT/SIGTERM as a stop flag.
+//!
+//! Messages ↔ plant vectors and the stop signal come from `mpc_ros` (`convert`, `signals`).
 #![warn(missing_docs)]
 
 pub mod config;
-pub mod convert;
 pub mod run;
-pub mod signals;

@@ -23,43 +23,8 @@ use mpc_ros::ros2_client::log::LogLevel;
 use serde::Serialize;
 
 use crate::config::{Mode, SimConfig};
-use crate::convert::{self, PlantKind};
-
-/// Median, 99th percentile and maximum of a set of durations, µs.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
-pub struct LatencyStats {
-    /// Number of samples.
-    pub count: usize,
-    /// Median, µs.
-    pub median_us: f64,
-    /// 99th percentile (nearest rank), µs.
-    pub p99_us: f64,
-    /// Maximum, µs.
-    pub max_us: f64,
-}
-
-impl LatencyStats {
-    /// The statistics of `samples_us` (any order).
-    pub fn of(samples_us: &[f64]) -> Self {
-        let mut s = samples_us.to_vec();
-        s.sort_by(f64::total_cmp);
-        let rank = |q: f64| {
-            if s.is_empty() {
-                0.0
-            } else {
-                // Nearest-rank percentile: the smallest value with at least q of the samples ≤ it.
-                let i = ((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1;
-                s[i]
-            }
-        };
-        Self {
-            count: s.len(),
-            median_us: rank(0.5),
-            p99_us: rank(0.99),
-            max_us: s.last().copied().unwrap_or(0.0),
-        }
-    }
-}
+use mpc_ros::convert::{self, PlantKind};
+use mpc_ros::latency::LatencyStats;
 
 /// What a run did; printed by the binary as one `SIM_SUMMARY {json}` line on stdout.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]

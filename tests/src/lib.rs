@@ -1,3 +1,4 @@
 //! Shared helpers for the cross-crate tests.
 pub mod firmware;
-pub mod netns;
+pub use mpc_ros::netns;
+pub mod python;

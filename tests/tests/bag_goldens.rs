@@ -11,12 +11,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use fgmpc::replay::{replay, ReplayOptions};
+use fgmpc::{bagcli, recorder};
 use fgmpc_tests::netns;
 use mpc_bag::{Bag, BagError, BagWriter, TopicSpec, WriterOptions};
 use mpc_core::design::ControllerConfig;
-use mpc_node::backend::NodeController;
-use mpc_node::replay::{replay, ReplayOptions};
-use mpc_node::{bagcli, recorder};
+use mpc_core::design::ControllerSpec;
 use mpc_ros::msg::{to_cdr, Clock, Float64, PhState, RosMessage, Time};
 use mpc_ros::node::{NodeConfig, RosNode};
 use mpc_ros::qos;
@@ -64,11 +64,11 @@ fn golden_bags_decode_in_python_readers_and_follow_spec6() {
             "{}: {size} bytes",
             bag_path.display()
         );
-        let out = Command::new("python3")
+        let out = Command::new(fgmpc_tests::python::python_path())
             .arg(root().join("tests/interop/bag_check.py"))
             .arg(&bag_path)
             .output()
-            .expect("python3");
+            .expect("run the venv's python (./run-tests creates it)");
         assert!(
             out.status.success(),
             "{}: bag_check.py failed:\n{}{}",
@@ -97,7 +97,7 @@ fn golden_bags_decode_in_python_readers_and_follow_spec6() {
         assert_eq!(bag.statistics().unwrap().message_count, bag.message_count());
         let meta = bag.metadata_named("fgmpc").expect("fgmpc metadata");
         assert_eq!(meta.entries["mode"], "lockstep");
-        NodeController::from_yaml(&meta.entries["controller"], "golden").unwrap();
+        ControllerSpec::from_yaml(&meta.entries["controller"], "golden").unwrap();
     }
 }
 
@@ -131,13 +131,13 @@ fn replay_reproduces_every_golden_bag() {
     }
 }
 
-fn bag_controller(path: &Path) -> NodeController {
+fn bag_controller(path: &Path) -> ControllerSpec {
     let bag = Bag::open(path).unwrap();
     let yaml = &bag.metadata_named("fgmpc").unwrap().entries["controller"];
-    NodeController::from_yaml(yaml, "golden").unwrap()
+    ControllerSpec::from_yaml(yaml, "golden").unwrap()
 }
 
-fn changed(path: &Path, change: impl FnOnce(&mut NodeController)) -> f64 {
+fn changed(path: &Path, change: impl FnOnce(&mut ControllerSpec)) -> f64 {
     let mut c = bag_controller(path);
     change(&mut c);
     assert_ne!(c, bag_controller(path));
@@ -154,10 +154,10 @@ fn changed(path: &Path, change: impl FnOnce(&mut NodeController)) -> f64 {
     report.max_deviation()
 }
 
-fn linear(c: &mut NodeController) -> &mut ControllerConfig {
+fn linear(c: &mut ControllerSpec) -> &mut ControllerConfig {
     match c {
-        NodeController::Linear(l) => l,
-        NodeController::PhFuzzy(_) => panic!("expected the linear quadrotor controller"),
+        ControllerSpec::Linear(l) => l,
+        ControllerSpec::PhFuzzy(_) => panic!("expected the linear quadrotor controller"),
     }
 }
 
@@ -181,8 +181,8 @@ fn replay_fails_on_a_controller_changed_on_purpose() {
     assert!(d > 1e-3, "{d}");
     // The fuzzy pH controller with a fifth of its FGM budget.
     let d = changed(&ph, |c| match c {
-        NodeController::PhFuzzy(f) => f.solver.iterations = 10,
-        NodeController::Linear(_) => panic!("expected the fuzzy pH controller"),
+        ControllerSpec::PhFuzzy(f) => f.solver.iterations = 10,
+        ControllerSpec::Linear(_) => panic!("expected the fuzzy pH controller"),
     });
     assert!(d > 1e-3, "{d}");
 }
@@ -205,7 +205,7 @@ fn foreign_topics_bag(path: &Path, with_fgmpc_metadata: bool) {
                 ("plant".to_string(), "quadrotor".to_string()),
                 (
                     "controller".to_string(),
-                    NodeController::default_for(sim_node::convert::PlantKind::Quadrotor).to_yaml(),
+                    ControllerSpec::default_for(mpc_ros::convert::PlantKind::Quadrotor).to_yaml(),
                 ),
             ]
             .into_iter()

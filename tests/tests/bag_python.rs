@@ -130,12 +130,12 @@ fn write_bag(path: &Path, compression: Compression) {
 }
 
 fn bag_check(path: &Path, extra: &[String]) -> std::process::Output {
-    Command::new("python3")
+    Command::new(fgmpc_tests::python::python_path())
         .arg(script())
         .arg(path)
         .args(extra)
         .output()
-        .expect("python3 runs")
+        .expect("run the venv's python (./run-tests creates it)")
 }
 
 fn expectations() -> Vec<String> {

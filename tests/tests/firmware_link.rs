@@ -1,4 +1,4 @@
-//! The link backend (`mpc_node::link_backend`, what `--backend qemu|tcp:…` puts into the node)
+//! The link backend (`mpc_node::link`, what `--backend qemu|tcp:…` puts into the node)
 //! against the QEMU firmware: closed loops on both nonlinear plants, a restart, the TCP serial
 //! port, and every recorded bag in `bags/`.
 //!
@@ -10,16 +10,18 @@
 //! **f32 against f64.** The f64 host controller, fed the same measurements, must stay within
 //! [`QUADROTOR_F32_TOLERANCE`] / [`PH_F32_TOLERANCE`] of the board (see their comments).
 //!
-//! Skipped (with a message) when `qemu-system-arm` is not installed.
+//! A missing `qemu-system-arm` fails these tests (with the install line); only
+//! `FGMPC_SKIP_QEMU=1` skips them (`fgmpc_tests::require_qemu!`).
 
 use fgmpc_tests::firmware::qemu_image;
 use mpc_core::controller::Settings;
 use mpc_core::design::fuzzy::{ph_fuzzy_design, FuzzyBuffers, HostFuzzy};
 use mpc_core::design::{ControllerConfig, HostController, SolverConfig};
+use mpc_core::design::{ControllerSpec, PhFuzzyConfig};
 use mpc_core::plant::{PhParams, QuadrotorParams};
 use mpc_core::sim::{PhPlant, Plant, QuadrotorPlant};
-use mpc_node::backend::{Backend, NodeController, PhFuzzyConfig};
-use mpc_node::link_backend::{connect, LinkBackend, LinkSpec};
+use mpc_node::backend::Backend;
+use mpc_node::link::{connect, LinkBackend, LinkSpec};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -33,23 +35,10 @@ const QUADROTOR_F32_TOLERANCE: f64 = 1e-3;
 /// model, blending of ≤ 2 models; same reasoning (measured 1e-6 over the loop below).
 const PH_F32_TOLERANCE: f64 = 1e-3;
 
-fn have_qemu() -> bool {
-    Command::new("qemu-system-arm")
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success())
-}
+// Fails when qemu-system-arm is missing, unless FGMPC_SKIP_QEMU=1.
+use fgmpc_tests::require_qemu;
 
-macro_rules! require_qemu {
-    () => {
-        if !have_qemu() {
-            eprintln!("skipped: qemu-system-arm not installed");
-            return;
-        }
-    };
-}
-
-fn qemu_backend(controller: &NodeController, u0: &[f64]) -> LinkBackend {
+fn qemu_backend(controller: &ControllerSpec, u0: &[f64]) -> LinkBackend {
     let spec = LinkSpec::Qemu {
         image: Some(qemu_image().to_path_buf()),
     };
@@ -90,9 +79,9 @@ enum Twins {
 }
 
 impl Twins {
-    fn new(controller: &NodeController, u0: &[f64]) -> Self {
+    fn new(controller: &ControllerSpec, u0: &[f64]) -> Self {
         match controller {
-            NodeController::Linear(config) => {
+            ControllerSpec::Linear(config) => {
                 let design = config.design().expect("design");
                 let b32 = Box::leak(Box::new(design.buffers::<f32>()));
                 let b64 = Box::leak(Box::new(design.buffers::<f64>()));
@@ -109,8 +98,13 @@ impl Twins {
                     c64,
                 }
             }
-            NodeController::PhFuzzy(config) => {
-                let design = ph_fuzzy_design(&PhParams::default(), config.fuzzy_config()).unwrap();
+            ControllerSpec::PhFuzzy(config) => {
+                let design = ph_fuzzy_design(
+                    &PhParams::default(),
+                    config.fuzzy.clone(),
+                    config.preconditioner(),
+                )
+                .unwrap();
                 let b32: &'static FuzzyBuffers<f32> = Box::leak(Box::new(design.buffers()));
                 let b64: &'static FuzzyBuffers<f64> = Box::leak(Box::new(design.buffers()));
                 // The node's FuzzyBackend takes its settings the same way.
@@ -229,7 +223,7 @@ fn compare(
 #[test]
 fn quadrotor_over_the_link_backend_matches_the_host_bit_for_bit() {
     require_qemu!();
-    let controller = NodeController::Linear(ControllerConfig::quadrotor(SolverConfig::default()));
+    let controller = ControllerSpec::Linear(ControllerConfig::quadrotor(SolverConfig::default()));
     let params = QuadrotorParams::default();
     let hover = params.hover_input().to_vec();
     let mut board = qemu_backend(&controller, &hover);
@@ -278,7 +272,7 @@ fn quadrotor_over_the_link_backend_matches_the_host_bit_for_bit() {
 #[test]
 fn ph_over_the_link_backend_matches_the_host_bit_for_bit() {
     require_qemu!();
-    let controller = NodeController::PhFuzzy(PhFuzzyConfig::default());
+    let controller = ControllerSpec::PhFuzzy(PhFuzzyConfig::default());
     let params = PhParams::default();
     let q0 = params.base_flow_for_ph(7.0).unwrap();
     let mut board = qemu_backend(&controller, &[q0]);
@@ -333,7 +327,7 @@ fn tcp_serial_port_on_loopback() {
         .and_then(|l| l.local_addr())
         .map(|a| a.port())
         .unwrap();
-    let mut args = mpc_node::link_backend::qemu_link_args(qemu_image(), "link");
+    let mut args = mpc_node::link::qemu_link_args(qemu_image(), "link");
     let serial = args.iter().position(|a| a == "stdio").unwrap();
     args[serial] = format!("tcp:127.0.0.1:{port},server=on,wait=off");
     let mut qemu = Command::new("qemu-system-arm")
@@ -352,9 +346,9 @@ fn tcp_serial_port_on_loopback() {
 /// Five quadrotor steps over the link given by `spec` (`tcp:…` or `serial:…`), compared with the
 /// host twins; returns how many commands matched.
 fn five_quadrotor_steps(spec: &str, label: &str) -> usize {
-    let controller = NodeController::default_for(sim_node::convert::PlantKind::Quadrotor);
+    let controller = ControllerSpec::default_for(mpc_ros::convert::PlantKind::Quadrotor);
     let hover = QuadrotorParams::default().hover_input().to_vec();
-    let spec = mpc_node::link_backend::parse_spec(spec).unwrap().unwrap();
+    let spec = mpc_node::link::parse_spec(spec).unwrap().unwrap();
     let mut board = connect(&spec, &controller, &hover).expect("connect to the board");
     board.set_deadline(Duration::from_secs(10));
     let mut twins = Twins::new(&controller, &hover);
@@ -379,7 +373,7 @@ fn five_quadrotor_steps(spec: &str, label: &str) -> usize {
 fn serial_port_through_a_pty() {
     use std::io::BufRead;
     require_qemu!();
-    let mut args = mpc_node::link_backend::qemu_link_args(qemu_image(), "link");
+    let mut args = mpc_node::link::qemu_link_args(qemu_image(), "link");
     let serial = args.iter().position(|a| a == "stdio").unwrap();
     args[serial] = "pty".into();
     let mut qemu = Command::new("qemu-system-arm")
@@ -422,21 +416,20 @@ fn every_bag_replays_bit_identically_on_the_board() {
         })
         .unwrap_or_default();
     bags.sort();
-    if bags.is_empty() {
-        eprintln!(
-            "no bags in {}: nothing to replay on the board",
-            dir.display()
-        );
-        return;
-    }
+    // bags/ is part of the repository: no bags means a broken checkout, not a pass.
+    assert!(
+        !bags.is_empty(),
+        "no bags in {}: nothing to replay on the board",
+        dir.display()
+    );
     for path in bags {
         replay_bag(&path);
     }
 }
 
 fn replay_bag(path: &Path) {
+    use mpc_ros::convert;
     use mpc_ros::msg::{from_cdr, Float64, Odometry, PhState, PoseStamped};
-    use sim_node::convert;
     let name = path.display().to_string();
     let bag = mpc_bag::Bag::open(path).unwrap_or_else(|e| panic!("{name}: {e}"));
     let meta = bag.metadata_named("fgmpc");
@@ -451,10 +444,10 @@ fn replay_bag(path: &Path) {
         });
     let kind = convert::PlantKind::parse(&plant).unwrap();
     let controller = match meta.and_then(|m| m.entries.get("controller")) {
-        Some(yaml) => NodeController::from_yaml(yaml, &name).unwrap(),
-        None => NodeController::default_for(kind),
+        Some(yaml) => ControllerSpec::from_yaml(yaml, &name).unwrap(),
+        None => ControllerSpec::default_for(kind),
     };
-    let default = NodeController::default_for(kind);
+    let default = ControllerSpec::default_for(kind);
     if controller != default {
         eprintln!("{name}: skipped, its controller is not the firmware's generated design");
         return;

@@ -3,7 +3,8 @@
 //! its exit status (semihosting `debug::exit`: 0 on success, 1 on failure or panic). The link
 //! test talks to the firmware's UART0 over QEMU's stdio (no network).
 //!
-//! Skipped (with a message) when `qemu-system-arm` is not installed.
+//! A missing `qemu-system-arm` fails these tests (with the install line); only
+//! `FGMPC_SKIP_QEMU=1` skips them (`fgmpc_tests::require_qemu!`).
 
 use fgmpc_tests::firmware::{firmware_dir, qemu_image};
 use mpc_core::link::{
@@ -14,13 +15,6 @@ use std::io::{Read, Write};
 use std::process::{Command, Output, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
-
-fn have_qemu() -> bool {
-    Command::new("qemu-system-arm")
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success())
-}
 
 fn qemu_args(mode: &str) -> Vec<String> {
     [
@@ -57,14 +51,8 @@ fn run_mode(mode: &str) -> Output {
         .expect("run qemu-system-arm under timeout")
 }
 
-macro_rules! require_qemu {
-    () => {
-        if !have_qemu() {
-            eprintln!("skipped: qemu-system-arm not installed");
-            return;
-        }
-    };
-}
+// Fails when qemu-system-arm is missing, unless FGMPC_SKIP_QEMU=1.
+use fgmpc_tests::require_qemu;
 
 #[test]
 fn selftest_calibration_and_bench_pass_under_qemu() {
@@ -281,12 +269,13 @@ fn bad_frames_over_the_uart_are_counted_and_ignored() {
 /// (`UPDATE_GOLDEN=1` rewrites them on purpose); a difference is reported item by item.
 #[test]
 fn generated_constants_are_current() {
-    use mpc_node::codegen::{describe_difference, load_config, render, Target};
+    use fgmpc::codegen::load_config;
+    use mpc_core::design::codegen::{describe_difference, render, Target};
     let dir = firmware_dir().join("src/generated");
     let mut stale = String::new();
     for target in [Target::Quadrotor, Target::Ph] {
         let path = dir.join(target.file_name());
-        let fresh = render(target, &load_config(target, None).unwrap()).unwrap();
+        let fresh = render(&load_config(target, None).unwrap()).unwrap();
         if std::env::var_os("UPDATE_GOLDEN").is_some() {
             std::fs::write(&path, &fresh).expect("write generated constants");
             continue;
@@ -393,13 +382,13 @@ fn qemu_commands_match_the_host_f32_controller_bit_for_bit() {
 fn ph_law_ignores_bad_frames_over_the_uart() {
     use mpc_core::design::fuzzy::{ph_fuzzy_design, HostFuzzy};
     use mpc_core::design::ControllerConfig;
+    use mpc_core::design::PhFuzzyConfig;
     use mpc_core::plant::PhParams;
-    use mpc_node::backend::PhFuzzyConfig;
 
     require_qemu!();
     let config = PhFuzzyConfig::default();
     let params = PhParams::default();
-    let design = ph_fuzzy_design(&params, config.fuzzy_config()).unwrap();
+    let design = ph_fuzzy_design(&params, config.fuzzy.clone(), config.preconditioner()).unwrap();
     let buffers = design.buffers::<f32>();
     let settings = ControllerConfig::quadrotor(config.solver.clone()).settings::<f32>();
     let q0 = params.base_flow_for_ph(7.0).unwrap() as f32;

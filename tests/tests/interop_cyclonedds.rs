@@ -21,7 +21,7 @@ const CYCLONE_LOOPBACK: &str = "<CycloneDDS><Domain><General><Interfaces>\
 
 fn peer(args: &[&str]) -> Child {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("interop");
-    Command::new("python3")
+    Command::new(fgmpc_tests::python::python_path())
         .arg(dir.join("cyclone_peer.py"))
         .args(args)
         .current_dir(&dir)
@@ -30,7 +30,7 @@ fn peer(args: &[&str]) -> Child {
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
-        .expect("start python3 tests/interop/cyclone_peer.py")
+        .expect("start tests/interop/cyclone_peer.py with the venv's python")
 }
 
 /// The peer's stdout lines, read on a thread so that a full pipe never blocks it.

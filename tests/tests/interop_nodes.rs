@@ -23,12 +23,12 @@ use std::time::{Duration, Instant};
 
 use fgmpc_tests::netns;
 use mpc_core::plant::{quadrotor, PhParams, QuadrotorParams};
+use mpc_ros::convert;
 use mpc_ros::msg::{
     Float64, FlowCommand, Odometry, PhState, PoseStamped, RosMessage, SolverStats, Time,
     WrenchStamped,
 };
 use serde_json::Value;
-use sim_node::convert;
 
 const CYCLONE_LOOPBACK: &str = "<CycloneDDS><Domain><General><Interfaces>\
     <NetworkInterface address=\"127.0.0.1\"/></Interfaces>\
@@ -138,7 +138,7 @@ impl Proc {
     /// The CycloneDDS peer, configured for loopback without multicast.
     fn peer(args: &[&str]) -> Self {
         let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("interop");
-        let mut cmd = Command::new("python3");
+        let mut cmd = Command::new(fgmpc_tests::python::python_path());
         cmd.arg(dir.join("nodes_peer.py"))
             .args(args)
             .current_dir(&dir)

@@ -11,18 +11,18 @@ use std::time::Duration;
 use fgmpc_tests::netns;
 use mpc_core::controller::Settings;
 use mpc_core::design::fuzzy::FuzzyConfig;
-use mpc_core::design::{ControllerConfig, HostController, SolverConfig};
+use mpc_core::design::{ControllerConfig, HostController, Preconditioner, SolverConfig};
 use mpc_core::plant::{PhParams, QuadrotorParams};
 use mpc_core::sim::closed_loop::{self, LoopOptions, Observer, PhController, Trajectory};
 use mpc_core::sim::{Plant, QuadrotorPlant};
 use mpc_node::node::{self, NodeOptions};
 use mpc_ros::args::RosArgs;
+use mpc_ros::convert::{self, PlantKind};
 use mpc_ros::msg::{FlowCommand, Odometry, PhState, WrenchStamped};
 use mpc_ros::node::{NodeConfig, RosNode};
 use mpc_ros::qos;
 use mpc_ros::ros2_client::qos::History;
 use sim_node::config::SimConfig;
-use sim_node::convert::{self, PlantKind};
 
 /// States and commands by stamp (ns), as seen on the wire.
 type Recorded = (BTreeMap<i64, Vec<f64>>, BTreeMap<i64, Vec<f64>>);
@@ -207,6 +207,7 @@ fn ph_lockstep_over_dds_matches_the_offline_fuzzy_loop_exactly() {
             let offline = closed_loop::ph_fig9(
                 PhController::Fuzzy,
                 FuzzyConfig::default(),
+                Preconditioner::Jacobi,
                 Settings::plain(50),
                 false,
             )

@@ -11,11 +11,11 @@ use std::time::{Duration, Instant};
 use fgmpc_tests::netns;
 use mpc_core::plant::QuadrotorParams;
 use mpc_node::node::{self, NodeOptions};
+use mpc_ros::convert::{self, PlantKind};
 use mpc_ros::msg::{Clock, Odometry, PoseStamped, SolverStats, Time, WrenchStamped};
 use mpc_ros::node::{NodeConfig, RosNode, Subscription};
 use mpc_ros::qos;
 use mpc_ros::ros2_client::qos::History;
-use sim_node::convert::{self, PlantKind};
 
 const TS_NS: i64 = 50_000_000;
 

@@ -320,7 +320,8 @@ pub fn local_gain(model: &DiscreteModel, index: usize) -> Result<DMatrix<f64>, F
 }
 
 /// MPC settings shared by all local models.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct FuzzyConfig {
     /// Number of local models m (the paper: 6).
     pub models: usize,
@@ -332,16 +333,15 @@ pub struct FuzzyConfig {
     pub output_weights: Vec<f64>,
     /// ρ in `λʲ = ωʲ ρ gainⱼ²` (eq 46 has ρ = 1).
     pub rate_weight_scale: f64,
-    /// Diagonal scaling of every local QP (computed at `ωʲ = 1`).
-    pub preconditioner: Preconditioner,
     /// Operating points (input values, one per model, increasing); `None`: fuzzy c-means.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub centres: Option<Vec<f64>>,
     /// α of the scheduling variable `φ = (1 − α)·y + α·yʳ` (see [`crate::fuzzy`]).
     pub schedule_reference_weight: f64,
 }
 
 impl Default for FuzzyConfig {
-    /// Six models, Np = Nc = 10 (5 min ahead at Ts = 30 s), Q = 10, ρ = 1, Jacobi scaling,
+    /// Six models, Np = Nc = 10 (5 min ahead at Ts = 30 s), Q = 10, ρ = 1,
     /// centres from fuzzy c-means, scheduling on the midpoint α = ½ (see the module docs).
     fn default() -> Self {
         Self {
@@ -350,7 +350,6 @@ impl Default for FuzzyConfig {
             control_horizon: 10,
             output_weights: vec![10.0],
             rate_weight_scale: 1.0,
-            preconditioner: Preconditioner::Jacobi,
             centres: None,
             schedule_reference_weight: 0.5,
         }
@@ -458,7 +457,11 @@ impl FuzzyDesign {
     /// # Errors
     /// [`FuzzyDesignError`] naming the model or field: bad memberships, a singular `I − A`, a
     /// failed condensing, or a tracking Hessian that is not positive definite.
-    pub fn new(locals: LocalModels, config: FuzzyConfig) -> Result<Self, FuzzyDesignError> {
+    pub fn new(
+        locals: LocalModels,
+        config: FuzzyConfig,
+        preconditioner: Preconditioner,
+    ) -> Result<Self, FuzzyDesignError> {
         let m = locals.models.len();
         if m == 0 || m != locals.memberships.peak.len() || m != config.models {
             return Err(FuzzyDesignError::Invalid(format!(
@@ -505,7 +508,7 @@ impl FuzzyDesign {
                     config.output_weights.len()
                 )));
             }
-            let nominal = Design::new(problem, config.preconditioner)
+            let nominal = Design::new(problem, preconditioner)
                 .map_err(|error| FuzzyDesignError::Design { model: j, error })?;
             let t_inv = move_difference_matrix(nu, config.control_horizon);
             // The unit move penalty in U: M = T⁻ᵀ · 2 I · T⁻¹ (cost ½ Uᵀ H U, SPEC 2.3).
@@ -903,6 +906,7 @@ pub fn ph_reference_envelope(params: &PhParams) -> Result<(f64, f64), FuzzyDesig
 pub fn ph_fuzzy_design(
     params: &PhParams,
     config: FuzzyConfig,
+    preconditioner: Preconditioner,
 ) -> Result<FuzzyDesign, FuzzyDesignError> {
     let centres = match &config.centres {
         Some(c) => c.clone(),
@@ -946,6 +950,7 @@ pub fn ph_fuzzy_design(
             reference_max: DVector::from_element(1, r_hi),
         },
         config,
+        preconditioner,
     )
 }
 
@@ -958,6 +963,7 @@ pub fn ph_fuzzy_design(
 pub fn ph_linear_design(
     params: &PhParams,
     config: &FuzzyConfig,
+    preconditioner: Preconditioner,
     target_ph: f64,
 ) -> Result<Design, FuzzyDesignError> {
     let qb = params.base_flow_for_ph(target_ph).ok_or_else(|| {
@@ -979,7 +985,7 @@ pub fn ph_linear_design(
         reference_min: DVector::from_element(1, r_lo),
         reference_max: DVector::from_element(1, r_hi),
     };
-    Design::new(problem, config.preconditioner)
+    Design::new(problem, preconditioner)
         .map_err(|error| FuzzyDesignError::Design { model: 0, error })
 }
 

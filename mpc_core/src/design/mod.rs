@@ -3,6 +3,7 @@
 //! ([`condense::ControllerBuffers`]).
 
 pub mod bounds;
+pub mod codegen;
 pub mod condense;
 pub mod config;
 pub mod fuzzy;
@@ -10,8 +11,10 @@ pub mod host;
 pub mod model;
 pub mod predict;
 pub mod quadrotor;
+pub mod spec;
 
 pub use condense::{ControllerBuffers, Design, DesignError, Preconditioner, Problem, QpInstance};
 pub use config::{ConfigError, ControllerConfig, SolverConfig};
 pub use host::HostController;
 pub use model::DiscreteModel;
+pub use spec::{ControllerSpec, PhFuzzyConfig};

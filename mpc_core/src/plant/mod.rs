@@ -13,3 +13,41 @@ pub mod quadrotor;
 
 pub use ph::PhParams;
 pub use quadrotor::QuadrotorParams;
+
+/// Which of the built-in plants a node, a scenario or a bag is about.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlantKind {
+    /// The quadrotor of method §3.1.
+    Quadrotor,
+    /// The pH reactor of method §3.2.
+    Ph,
+}
+
+impl PlantKind {
+    /// `quadrotor` or `ph`, or `None` for any other name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "quadrotor" => Some(Self::Quadrotor),
+            "ph" => Some(Self::Ph),
+            _ => None,
+        }
+    }
+
+    /// Parses `quadrotor` or `ph`.
+    ///
+    /// # Errors
+    /// Any other name, quoted in the message.
+    #[cfg(feature = "std")]
+    pub fn parse(name: &str) -> Result<Self, std::string::String> {
+        Self::from_name(name)
+            .ok_or_else(|| std::format!("unknown plant {name:?} (expected quadrotor or ph)"))
+    }
+
+    /// `quadrotor` or `ph`: also the default namespace `/quadrotor`, `/ph`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Quadrotor => "quadrotor",
+            Self::Ph => "ph",
+        }
+    }
+}

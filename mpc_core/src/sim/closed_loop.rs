@@ -545,6 +545,7 @@ mod scenarios {
     pub fn ph_fig9(
         controller: PhController,
         config: FuzzyConfig,
+        preconditioner: Preconditioner,
         settings: Settings<f64>,
         measure_time: bool,
     ) -> Result<Trajectory, ScenarioError> {
@@ -573,14 +574,14 @@ mod scenarios {
         let mut observer = Observer::FullState;
         match controller {
             PhController::Fuzzy => {
-                let design = ph_fuzzy_design(&params, config)
+                let design = ph_fuzzy_design(&params, config, preconditioner)
                     .map_err(|e| ScenarioError::Design(e.to_string()))?;
                 let buffers = design.buffers::<f64>();
                 let mut c = HostFuzzy::new(&buffers, settings, &[q0])?;
                 Ok(run(&mut plant, &mut c, &mut observer, &reference, options)?)
             }
             PhController::Linear(ph) => {
-                let design = ph_linear_design(&params, &config, ph)
+                let design = ph_linear_design(&params, &config, preconditioner, ph)
                     .map_err(|e| ScenarioError::Design(e.to_string()))?;
                 let buffers = design.buffers::<f64>();
                 let mut c = HostController::new(&buffers, settings, &[q0])?;

@@ -7,7 +7,7 @@ use mpc_ros::args::{DdsEnv, RosArgs};
 use mpc_ros::node::{NodeConfig, RosNode};
 
 fn main() -> Result<()> {
-    let stop = sim_node::signals::install().map_err(anyhow::Error::msg)?;
+    let stop = mpc_ros::signals::install().map_err(anyhow::Error::msg)?;
     let (_rest, ros_args) = RosArgs::parse(std::env::args().skip(1))?;
     let env = DdsEnv::from_env()?;
     // The plant parameter picks the default namespace, so read it before the namespace is known.

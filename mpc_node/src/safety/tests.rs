@@ -2,7 +2,7 @@ use super::*;
 use crate::backend::{BackendOutput, CoreBackend};
 use mpc_core::design::{ControllerConfig, SolverConfig};
 use mpc_core::plant::QuadrotorParams;
-use sim_node::convert;
+use mpc_ros::convert;
 
 const TS: f64 = 0.05;
 const MS50: i64 = 50_000_000;

@@ -1,7 +1,10 @@
-//! Running DDS tests inside a network namespace that has only loopback (SPEC 5: no DDS
-//! traffic may leave loopback on these machines).
+//! Keeping DDS on loopback (method §5: no DDS traffic may leave loopback on these machines).
 //!
-//! A test calls [`run_in_loopback_ns`] with its own name: outside the namespace, that re-runs
+//! Tools ([`isolate`]): `fgmpc run`, `record` and `play` re-run themselves under `unshare -n`
+//! in a namespace with only `lo` when they can, or accept an explicit localhost-only
+//! environment, and refuse otherwise.
+//!
+//! Tests ([`run_in_loopback_ns`]): a test calls [`run_in_loopback_ns`] with its own name: outside the namespace, that re-runs
 //! the test binary, filtered to that one test, under `unshare -n` with `lo` up, and asserts it
 //! passed; inside, it checks that no other interface exists and runs the body. Child processes
 //! (nodes, the CycloneDDS peer) inherit the namespace. Needs root (or user namespaces).
@@ -11,6 +14,9 @@ use std::process::Command;
 
 /// Set in the environment of a test re-run inside the namespace.
 pub const INSIDE_VAR: &str = "FGMPC_IN_LOOPBACK_NETNS";
+
+/// Set in the environment of a tool re-run inside the namespace (so it never re-runs twice).
+const TOOL_INSIDE_VAR: &str = "FGMPC_RUN_IN_NETNS";
 
 /// The interfaces of this process's network namespace (from `/proc/self/net/dev`, which,
 /// unlike `/sys/class/net`, follows the namespace of the reading process).
@@ -96,4 +102,79 @@ pub fn run_in_netns_with(test_name: &str, setup: &str, expected: &[&str], body: 
         stdout.contains("1 passed"),
         "{test_name} did not run inside the network namespace"
     );
+}
+
+/// How a tool may start DDS participants (never off loopback).
+#[derive(Debug, PartialEq)]
+pub enum Isolation {
+    /// Already in a namespace that has only `lo`.
+    LoopbackNamespace,
+    /// Re-run the tool under `unshare -n` (root, unshare available).
+    Reexec,
+    /// No namespace possible, but `ROS_LOCALHOST_ONLY=1` / `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`
+    /// restricts DDS to 127.0.0.1.
+    LocalhostOnly,
+}
+
+/// Decides how to isolate DDS traffic, or says why it cannot.
+///
+/// # Errors
+/// Not root or no `unshare`, and no explicit localhost-only environment.
+pub fn isolation(tool: &str) -> Result<Isolation, String> {
+    if interfaces() == ["lo"] {
+        return Ok(Isolation::LoopbackNamespace);
+    }
+    // SAFETY: geteuid has no preconditions.
+    let root = unsafe { libc::geteuid() } == 0;
+    let unshare = std::env::var_os("PATH")
+        .is_some_and(|p| std::env::split_paths(&p).any(|d| d.join("unshare").is_file()));
+    if root && unshare && std::env::var_os(TOOL_INSIDE_VAR).is_none() {
+        return Ok(Isolation::Reexec);
+    }
+    let var = |k: &str| std::env::var(k).ok();
+    if var("ROS_LOCALHOST_ONLY").as_deref() == Some("1")
+        || var("ROS_AUTOMATIC_DISCOVERY_RANGE").as_deref() == Some("LOCALHOST")
+    {
+        return Ok(Isolation::LocalhostOnly);
+    }
+    Err(format!(
+        "{tool} starts DDS participants and must keep them on loopback: it needs root and \
+         `unshare` for a loopback-only network namespace (root: {root}, unshare found: {unshare}), \
+         or set ROS_LOCALHOST_ONLY=1 to restrict DDS to 127.0.0.1 without one"
+    ))
+}
+
+/// Re-runs this process's command line in a new network namespace with only `lo` up; returns
+/// its exit code.
+///
+/// # Errors
+/// `unshare` could not be started.
+pub fn reexec_in_namespace() -> Result<i32, String> {
+    let exe = std::env::current_exe().map_err(|e| format!("path of the executable: {e}"))?;
+    let status = loopback_ns_command("", exe)
+        .args(std::env::args_os().skip(1))
+        .env(TOOL_INSIDE_VAR, "1")
+        .status()
+        .map_err(|e| format!("starting unshare: {e}"))?;
+    Ok(status.code().unwrap_or(1))
+}
+
+/// What a tool does first: `Some(exit code)` when it was re-run in a loopback-only namespace
+/// (the caller returns that code), `None` when it may go on here (in such a namespace, or with a
+/// localhost-only environment, which it says on stderr).
+///
+/// # Errors
+/// As [`isolation`] and [`reexec_in_namespace`].
+pub fn isolate(tool: &str) -> Result<Option<i32>, String> {
+    match isolation(tool)? {
+        Isolation::Reexec => reexec_in_namespace().map(Some),
+        Isolation::LocalhostOnly => {
+            eprintln!(
+                "{tool}: no network namespace (not root or no unshare); DDS restricted to \
+                 127.0.0.1 by the environment"
+            );
+            Ok(None)
+        }
+        Isolation::LoopbackNamespace => Ok(None),
+    }
 }

@@ -6,6 +6,7 @@ use crate::plot::{Figure, Panel, Series, Stroke};
 use anyhow::{anyhow, Context, Result};
 use mpc_core::controller::Settings;
 use mpc_core::design::fuzzy::{ph_fuzzy_design, FuzzyConfig, HostFuzzy};
+use mpc_core::design::PhFuzzyConfig;
 use mpc_core::design::Preconditioner;
 use mpc_core::fgm::FgmSettings;
 use mpc_core::kalman_design::QuadrotorNoise;
@@ -312,11 +313,18 @@ pub fn quadrotor(options: &SimulateOptions) -> Result<String> {
 /// Design, simulation or file errors.
 pub fn ph(options: &SimulateOptions) -> Result<String> {
     let settings = Settings::plain(options.iterations);
-    let config = FuzzyConfig::default();
-    let fuzzy =
-        ph_fig9(PhController::Fuzzy, config.clone(), settings, true).map_err(|e| anyhow!("{e}"))?;
-    let linear = ph_fig9(PhController::Linear(7.0), config.clone(), settings, true)
+    let spec = PhFuzzyConfig::default();
+    let (config, pre) = (spec.fuzzy.clone(), spec.preconditioner());
+    let fuzzy = ph_fig9(PhController::Fuzzy, config.clone(), pre, settings, true)
         .map_err(|e| anyhow!("{e}"))?;
+    let linear = ph_fig9(
+        PhController::Linear(7.0),
+        config.clone(),
+        pre,
+        settings,
+        true,
+    )
+    .map_err(|e| anyhow!("{e}"))?;
     let p = PhParams::default();
     let mut out = String::new();
     writeln!(
@@ -475,8 +483,10 @@ pub fn ph(options: &SimulateOptions) -> Result<String> {
 /// # Errors
 /// Design errors.
 pub fn info_ph() -> Result<String> {
-    let config = FuzzyConfig::default();
-    let d = ph_fuzzy_design(&PhParams::default(), config.clone()).map_err(|e| anyhow!("{e}"))?;
+    let spec = PhFuzzyConfig::default();
+    let (config, pre) = (spec.fuzzy.clone(), spec.preconditioner());
+    let d =
+        ph_fuzzy_design(&PhParams::default(), config.clone(), pre).map_err(|e| anyhow!("{e}"))?;
     let mut out = String::new();
     writeln!(
         out,
@@ -488,7 +498,7 @@ pub fn info_ph() -> Result<String> {
         d.n(),
         config.output_weights,
         config.rate_weight_scale,
-        config.preconditioner,
+        pre,
         config.schedule_reference_weight
     )?;
     writeln!(
@@ -583,7 +593,8 @@ pub fn fig8(horizons: &[usize], iterations: &[u32]) -> Result<String> {
             control_horizon: h,
             ..FuzzyConfig::default()
         };
-        let d = ph_fuzzy_design(&params, config).map_err(|e| anyhow!("Np = Nc = {h}: {e}"))?;
+        let d = ph_fuzzy_design(&params, config, PhFuzzyConfig::default().preconditioner())
+            .map_err(|e| anyhow!("Np = Nc = {h}: {e}"))?;
         let b = d.buffers::<f32>();
         let mut col = vec![];
         for &it in iterations {

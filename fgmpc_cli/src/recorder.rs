@@ -492,13 +492,8 @@ pub fn command(args: RecordArgs) -> Result<i32> {
             );
         }
     }
-    match crate::run::isolation()? {
-        crate::run::Isolation::Reexec => return crate::run::reexec_in_namespace(),
-        crate::run::Isolation::LocalhostOnly => eprintln!(
-            "fgmpc record: no network namespace (not root or no unshare); DDS restricted to \
-             127.0.0.1 by the environment"
-        ),
-        crate::run::Isolation::LoopbackNamespace => {}
+    if let Some(code) = mpc_ros::netns::isolate("fgmpc record").map_err(anyhow::Error::msg)? {
+        return Ok(code);
     }
     let output = args.output.unwrap_or_else(|| {
         let secs = SystemTime::now()
@@ -506,7 +501,7 @@ pub fn command(args: RecordArgs) -> Result<i32> {
             .map_or(0, |d| d.as_secs());
         PathBuf::from(format!("fgmpc_record_{secs}.mcap"))
     });
-    let stop = sim_node::signals::install().map_err(anyhow::Error::msg)?;
+    let stop = mpc_ros::signals::install().map_err(anyhow::Error::msg)?;
     eprintln!(
         "fgmpc record: recording {} to {} (SIGINT/SIGTERM to finish)",
         if args.topics.is_empty() {

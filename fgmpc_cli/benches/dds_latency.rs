@@ -11,21 +11,18 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use mpc_node::node::{self, NodeOptions};
-use mpc_node::run::{isolation, reexec_in_namespace, Isolation};
 use mpc_ros::args::RosArgs;
+use mpc_ros::convert::PlantKind;
 use mpc_ros::node::{NodeConfig, RosNode};
 use sim_node::config::SimConfig;
-use sim_node::convert::PlantKind;
 
 fn main() -> anyhow::Result<()> {
     let steps: u64 = std::env::args()
         .skip(1)
         .find_map(|a| a.parse().ok())
         .unwrap_or(10_000);
-    match isolation()? {
-        Isolation::Reexec => std::process::exit(reexec_in_namespace()?),
-        Isolation::LocalhostOnly => eprintln!("no namespace: DDS restricted to 127.0.0.1"),
-        Isolation::LoopbackNamespace => {}
+    if let Some(code) = mpc_ros::netns::isolate("dds_latency").map_err(anyhow::Error::msg)? {
+        std::process::exit(code);
     }
     let duration = format!("duration:={:?}", (steps - 1) as f64 * 0.05);
     let (_, ros) = RosArgs::parse(["--ros-args", "-p", &duration, "-p", "lockstep_timeout:=0.5"])?;

@@ -16,7 +16,9 @@
 use mpc_core::plant::quadrotor::{
     NU, NX, PHI, PHI_RATE, PSI, PSI_RATE, THETA, THETA_RATE, X, X_RATE, Y, Y_RATE, Z, Z_RATE,
 };
-use mpc_ros::msg::{
+pub use mpc_core::plant::PlantKind;
+
+use crate::msg::{
     Float64, FlowCommand, Header, Odometry, PhState, Point, Pose, PoseStamped, PoseWithCovariance,
     Quaternion, Time, Twist, TwistWithCovariance, Vector3, Wrench, WrenchStamped,
 };
@@ -25,39 +27,6 @@ use mpc_ros::msg::{
 /// sent as f64 is within ≈ 1e-7 of unit length; anything past 1e-6 is not a rotation someone
 /// meant to send.
 pub const UNIT_QUATERNION_TOLERANCE: f64 = 1e-6;
-
-/// Which plant a node runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum PlantKind {
-    /// The quadrotor of SPEC 3.1.
-    Quadrotor,
-    /// The pH reactor of SPEC 3.2.
-    Ph,
-}
-
-impl PlantKind {
-    /// Parses `quadrotor` or `ph`.
-    ///
-    /// # Errors
-    /// Any other name.
-    pub fn parse(name: &str) -> Result<Self, String> {
-        match name {
-            "quadrotor" => Ok(Self::Quadrotor),
-            "ph" => Ok(Self::Ph),
-            other => Err(format!(
-                "unknown plant {other:?} (expected quadrotor or ph)"
-            )),
-        }
-    }
-
-    /// `quadrotor` or `ph`: also the default namespace `/quadrotor`, `/ph`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Quadrotor => "quadrotor",
-            Self::Ph => "ph",
-        }
-    }
-}
 
 /// Why a received message was not accepted as a measurement or reference.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]

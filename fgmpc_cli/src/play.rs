@@ -223,15 +223,10 @@ pub fn command(args: PlayArgs) -> Result<i32> {
     }
     // Check the bag before setting up DDS: a bad file is reported as it is.
     Bag::open(&args.file).with_context(|| format!("play {}", args.file.display()))?;
-    match crate::run::isolation()? {
-        crate::run::Isolation::Reexec => return crate::run::reexec_in_namespace(),
-        crate::run::Isolation::LocalhostOnly => eprintln!(
-            "fgmpc play: no network namespace (not root or no unshare); DDS restricted to \
-             127.0.0.1 by the environment"
-        ),
-        crate::run::Isolation::LoopbackNamespace => {}
+    if let Some(code) = mpc_ros::netns::isolate("fgmpc play").map_err(anyhow::Error::msg)? {
+        return Ok(code);
     }
-    let stop = sim_node::signals::install().map_err(anyhow::Error::msg)?;
+    let stop = mpc_ros::signals::install().map_err(anyhow::Error::msg)?;
     let n = play(
         &args.file,
         &PlayOptions {

@@ -170,7 +170,7 @@ pub fn time_k0<R: Real>(
 /// The oracle's failure, as text.
 pub fn exact_k0(design: &Design, scenario: &Scenario) -> Result<(DVector<f64>, f64), String> {
     let qp = k0_qp(design, scenario);
-    let z = crate::oracle::box_qp(&qp.hessian, &qp.linear, &qp.lower, &qp.upper)?;
+    let z = mpc_core::oracle::box_qp(&qp.hessian, &qp.linear, &qp.lower, &qp.upper)?;
     let j = qp.cost(&z);
     Ok((z, j))
 }
@@ -324,7 +324,7 @@ pub fn solve_k1(
         &DVector::from_row_slice(&scenario.reference),
         &DVector::from_vec(u0),
     );
-    let z = crate::oracle::box_qp(&qp.hessian, &qp.linear, &qp.lower, &qp.upper)?;
+    let z = mpc_core::oracle::box_qp(&qp.hessian, &qp.linear, &qp.lower, &qp.upper)?;
     Ok((qp.cost(&moves), qp.cost(&z)))
 }
 

@@ -1,4 +1,4 @@
-//! `fgmpc codegen`: the controller data of a design as f32 Rust constants for the firmware
+//! Code generation (`fgmpc codegen`): the controller data of a design as f32 Rust constants for the firmware
 //! (`firmware/src/generated/{quadrotor,ph}.rs`).
 //!
 //! The output is a pure function of the configuration: every number is printed with Rust's
@@ -14,15 +14,12 @@
 //! `tests/tests/firmware_qemu.rs` regenerates both files with [`render`] and fails with
 //! [`describe_difference`] when the committed ones differ (`UPDATE_GOLDEN=1` rewrites them).
 
-use crate::backend::{NodeController, PhFuzzyConfig};
-use anyhow::{anyhow, bail, Context, Result};
-use mpc_core::design::config::ModelConfig;
-use mpc_core::design::fuzzy::ph_fuzzy_design;
-use mpc_core::design::{ControllerConfig, SolverConfig};
-use mpc_core::link::crc32;
-use mpc_core::plant::{PhParams, QuadrotorParams};
+use super::config::ModelConfig;
+use super::fuzzy::ph_fuzzy_design;
+use super::{ControllerConfig, ControllerSpec, PhFuzzyConfig};
+use crate::link::crc32;
+use crate::plant::{PhParams, QuadrotorParams};
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
 
 /// Which controller to generate.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -43,82 +40,53 @@ impl Target {
     }
 }
 
-/// Where the firmware keeps its generated constants, relative to the repository root.
-pub const FIRMWARE_GENERATED_DIR: &str = "firmware/src/generated";
+/// Why a controller could not be turned into firmware constants.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CodegenError(pub String);
 
-/// The controller a target is generated from: the default of the target, or a YAML file
-/// (a `ControllerConfig` for `quadrotor`, a fuzzy pH file for `ph`).
-///
-/// # Errors
-/// The file cannot be read or parsed, or it is the other kind of controller.
-pub fn load_config(target: Target, config: Option<&Path>) -> Result<NodeController> {
-    let Some(path) = config else {
-        return Ok(match target {
-            Target::Quadrotor => {
-                NodeController::Linear(ControllerConfig::quadrotor(SolverConfig::default()))
-            }
-            Target::Ph => NodeController::PhFuzzy(PhFuzzyConfig::default()),
-        });
-    };
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("--config: reading {}", path.display()))?;
-    let controller = NodeController::from_yaml(&text, &path.display().to_string())?;
-    match (target, &controller) {
-        (Target::Quadrotor, NodeController::Linear(_))
-        | (Target::Ph, NodeController::PhFuzzy(_)) => Ok(controller),
-        (Target::Quadrotor, NodeController::PhFuzzy(_)) => bail!(
-            "--config {}: a fuzzy pH configuration; generate it with `fgmpc codegen ph`",
-            path.display()
-        ),
-        (Target::Ph, NodeController::Linear(_)) => bail!(
-            "--config {}: a linear controller configuration; `fgmpc codegen ph` needs a fuzzy \
-             pH file (top-level `fuzzy:` key)",
-            path.display()
-        ),
+impl core::fmt::Display for CodegenError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "codegen: {}", self.0)
     }
 }
 
-/// The generated source text of `target` for `controller`.
-///
-/// # Errors
-/// The design fails, or the controller does not fit the target.
-pub fn render(target: Target, controller: &NodeController) -> Result<String> {
-    match (target, controller) {
-        (Target::Quadrotor, NodeController::Linear(c)) => render_linear(c),
-        (Target::Ph, NodeController::PhFuzzy(c)) => render_ph(c),
-        _ => bail!("codegen: the configuration does not fit the target {target:?}"),
+impl std::error::Error for CodegenError {}
+
+type Result<T> = core::result::Result<T, CodegenError>;
+
+impl Target {
+    /// The generated file a specification goes to.
+    pub fn of(spec: &ControllerSpec) -> Self {
+        match spec {
+            ControllerSpec::Linear(_) => Self::Quadrotor,
+            ControllerSpec::PhFuzzy(_) => Self::Ph,
+        }
     }
 }
 
-/// The `CONTROLLER_HASH` the generated file of `controller` carries (what a board built from it
+/// The generated Rust source of `spec`: `quadrotor.rs` for a linear MPC, `ph.rs` for the
+/// fuzzy pH MPC (see [`Target::of`]).
+///
+/// # Errors
+/// The design fails.
+pub fn render(spec: &ControllerSpec) -> Result<String> {
+    match spec {
+        ControllerSpec::Linear(c) => render_linear(c),
+        ControllerSpec::PhFuzzy(c) => render_ph(c),
+    }
+}
+
+/// The `CONTROLLER_HASH` the generated file of `spec` carries (what a board built from it
 /// announces in its Hello).
 ///
 /// # Errors
 /// As [`render`].
-pub fn controller_hash(target: Target, controller: &NodeController) -> Result<u32> {
-    let text = render(target, controller)?;
+pub fn controller_hash(spec: &ControllerSpec) -> Result<u32> {
+    let text = render(spec)?;
     text.lines()
         .find_map(|l| l.strip_prefix("pub const CONTROLLER_HASH: u32 = 0x"))
         .and_then(|h| u32::from_str_radix(h.trim_end_matches(';'), 16).ok())
-        .ok_or_else(|| anyhow!("codegen: no CONTROLLER_HASH in the rendering"))
-}
-
-/// Renders `target` from `config` (default if `None`) and writes it into `out_dir`.
-/// Returns the path and whether its content changed.
-///
-/// # Errors
-/// As [`load_config`] and [`render`], or the file cannot be written.
-pub fn write(target: Target, config: Option<&Path>, out_dir: &Path) -> Result<(PathBuf, bool)> {
-    let text = render(target, &load_config(target, config)?)?;
-    let path = out_dir.join(target.file_name());
-    let old = std::fs::read_to_string(&path).ok();
-    let changed = old.as_deref() != Some(text.as_str());
-    if changed {
-        std::fs::create_dir_all(out_dir)
-            .with_context(|| format!("creating {}", out_dir.display()))?;
-        std::fs::write(&path, &text).with_context(|| format!("writing {}", path.display()))?;
-    }
-    Ok((path, changed))
+        .ok_or_else(|| CodegenError("no CONTROLLER_HASH in the rendering".into()))
 }
 
 /// What differs between a committed generated file and a fresh rendering, item by item
@@ -258,7 +226,7 @@ const LINT_HEADER: &str =
 
 /// The linear controller (by default the quadrotor of SPEC 3.1 with the default solver).
 fn render_linear(config: &ControllerConfig) -> Result<String> {
-    let design = config.design().map_err(|e| anyhow!("{e}"))?;
+    let design = config.design().map_err(|e| CodegenError(e.to_string()))?;
     let b = design.buffers::<f32>();
     let c = &design.problem.model.c;
     let output_matrix: Vec<f32> = (0..c.nrows())
@@ -375,13 +343,13 @@ fn render_linear(config: &ControllerConfig) -> Result<String> {
 /// The fuzzy pH controller (SPEC 3.3).
 fn render_ph(config: &PhFuzzyConfig) -> Result<String> {
     let params = PhParams::default();
-    let design = ph_fuzzy_design(&params, config.fuzzy_config())
-        .map_err(|e| anyhow!("fuzzy design: {e}"))?;
+    let design = ph_fuzzy_design(&params, config.fuzzy.clone(), config.preconditioner())
+        .map_err(|e| CodegenError(format!("fuzzy design: {e}")))?;
     let b = design.buffers::<f32>();
     // The sim's default start (pH 7 at steady state); the host restarts it with its own input.
     let u_initial = [params
         .base_flow_for_ph(7.0)
-        .ok_or_else(|| anyhow!("pH 7 is not reachable"))? as f32];
+        .ok_or_else(|| CodegenError("pH 7 is not reachable".into()))? as f32];
     let solver = &config.solver;
     let arrays: [Array<'_>; 22] = [
         (
@@ -525,13 +493,15 @@ fn render_ph(config: &PhFuzzyConfig) -> Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::design::SolverConfig;
+    use crate::plant::PlantKind;
 
     #[test]
     fn rendering_is_deterministic_and_hash_tracks_the_data() {
-        for target in [Target::Quadrotor, Target::Ph] {
-            let c = load_config(target, None).unwrap();
-            let a = render(target, &c).unwrap();
-            assert_eq!(a, render(target, &c).unwrap());
+        for plant in [PlantKind::Quadrotor, PlantKind::Ph] {
+            let c = ControllerSpec::default_for(plant);
+            let a = render(&c).unwrap();
+            assert_eq!(a, render(&c).unwrap());
             assert!(describe_difference(&a, &a).is_none());
         }
         let solver = SolverConfig {
@@ -539,11 +509,7 @@ mod tests {
             ..SolverConfig::default()
         };
         let other = render_linear(&ControllerConfig::quadrotor(solver)).unwrap();
-        let base = render(
-            Target::Quadrotor,
-            &load_config(Target::Quadrotor, None).unwrap(),
-        )
-        .unwrap();
+        let base = render(&ControllerSpec::default_for(PlantKind::Quadrotor)).unwrap();
         let d = describe_difference(&base, &other).unwrap();
         assert_eq!(d, "  ITERATIONS: 30 → 31\n");
     }

@@ -6,10 +6,10 @@
 //! every solver starts cold); OSQP is set up once and re-solved from a cold start each time
 //! (warm_start off), with its termination checked every iteration.
 
+use fgmpc::report::{self, Variant, VARIANTS};
 use mpc_core::controller::Settings;
 use mpc_core::design::{Design, Preconditioner, QpInstance};
 use mpc_core::real::Real;
-use mpc_node::report::{self, Variant, VARIANTS};
 use nalgebra::DVector;
 use std::hint::black_box;
 
@@ -217,7 +217,7 @@ fn main() {
 
     let mut zc = DVector::zeros(12);
     let t_clarabel = report::median_us(21, 50, || {
-        zc = mpc_node::oracle::box_qp(&qp.hessian, &qp.linear, &qp.lower, &qp.upper)
+        zc = mpc_core::oracle::box_qp(&qp.hessian, &qp.linear, &qp.lower, &qp.upper)
             .expect("clarabel");
     });
     println!(

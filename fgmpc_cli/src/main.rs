@@ -2,7 +2,8 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use mpc_node::{codegen, report, simulate};
+use fgmpc::{codegen, report, simulate};
+use mpc_core::design::codegen::Target;
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -71,16 +72,16 @@ enum Command {
     },
     /// Bag tools: `info` (like `ros2 bag info`), `repair` (a damaged or unfinished bag).
     #[command(subcommand)]
-    Bag(mpc_node::bagcli::BagCommand),
+    Bag(fgmpc::bagcli::BagCommand),
     /// The regression check: rebuild the bag's controller, feed it the recorded states and
     /// references, compare its commands with the recorded ones.
-    Replay(mpc_node::replay::ReplayArgs),
+    Replay(fgmpc::replay::ReplayArgs),
     /// Record fgmpc topics into a rosbag2 MCAP bag (like `ros2 bag record`); SIGINT/SIGTERM
     /// finish the file.
-    Record(mpc_node::recorder::RecordArgs),
+    Record(fgmpc::recorder::RecordArgs),
     /// Republish a bag with its recorded timing and QoS, /clock included (like `ros2 bag play`),
     /// in a loopback-only network namespace.
-    Play(mpc_node::play::PlayArgs),
+    Play(fgmpc::play::PlayArgs),
     /// The paper's Table I beside ours (J(0), gap to J*, host time per step, f32 and f64).
     Table1 {
         /// Skip the host timing columns (faster).
@@ -156,13 +157,13 @@ fn main() -> Result<()> {
             realtime,
             config,
             backend,
-        } => std::process::exit(mpc_node::run::command(
+        } => std::process::exit(fgmpc::run::command(
             &plant, duration, record, realtime, config, backend,
         )?),
-        Command::Bag(cmd) => std::process::exit(mpc_node::bagcli::command(cmd)?),
-        Command::Replay(args) => std::process::exit(mpc_node::replay::command(args)?),
-        Command::Record(args) => std::process::exit(mpc_node::recorder::command(args)?),
-        Command::Play(args) => std::process::exit(mpc_node::play::command(args)?),
+        Command::Bag(cmd) => std::process::exit(fgmpc::bagcli::command(cmd)?),
+        Command::Replay(args) => std::process::exit(fgmpc::replay::command(args)?),
+        Command::Record(args) => std::process::exit(fgmpc::recorder::command(args)?),
+        Command::Play(args) => std::process::exit(fgmpc::play::command(args)?),
         Command::Codegen {
             plant,
             config,
@@ -170,15 +171,18 @@ fn main() -> Result<()> {
             check,
         } => {
             let target = match plant {
-                PlantName::Quadrotor => codegen::Target::Quadrotor,
-                PlantName::Ph => codegen::Target::Ph,
+                PlantName::Quadrotor => Target::Quadrotor,
+                PlantName::Ph => Target::Ph,
             };
             if check {
-                let fresh =
-                    codegen::render(target, &codegen::load_config(target, config.as_deref())?)?;
+                let fresh = mpc_core::design::codegen::render(&codegen::load_config(
+                    target,
+                    config.as_deref(),
+                )?)?;
                 let path = out.join(target.file_name());
                 let committed = std::fs::read_to_string(&path).unwrap_or_default();
-                if let Some(d) = codegen::describe_difference(&committed, &fresh) {
+                if let Some(d) = mpc_core::design::codegen::describe_difference(&committed, &fresh)
+                {
                     eprint!("{} is not current:\n{d}", path.display());
                     std::process::exit(1);
                 }
@@ -195,10 +199,10 @@ fn main() -> Result<()> {
         Command::Table1 { no_timing, target } => {
             print!("{}", report::table1(!no_timing).map_err(|e| anyhow!(e))?);
             if target.as_deref() == Some("qemu") {
-                let image = mpc_node::link_backend::default_qemu_image();
+                let image = mpc_node::link::default_qemu_image();
                 print!(
                     "\n{}",
-                    mpc_node::link_backend::table1_qemu(&image, &report::PAPER_TABLE1)?
+                    fgmpc::qemu_bench::table1_qemu(&image, &report::PAPER_TABLE1)?
                 );
             }
         }

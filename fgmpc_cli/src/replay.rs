@@ -2,13 +2,13 @@
 //! closed loop.
 //!
 //! The bag carries the controller it was recorded with (metadata record `fgmpc`, key
-//! `controller`: the [`NodeController`] YAML; key `plant`). Replay rebuilds that controller with
+//! `controller`: the [`ControllerSpec`] YAML; key `plant`). Replay rebuilds that controller with
 //! the node's own code — [`NodeOptions::supervisor`], i.e. the same backend behind the same
 //! safety supervisor, with the node's defaults for the parameters `fgmpc run` does not set — and
 //! feeds it the recorded messages in the order the node sees them: at each stamp the `/clock`
 //! tick, then the references (the simulator publishes a reference before the state of its
 //! step), then the state. States and references are decoded by the node's conversions
-//! (`sim_node::convert`). Each computed command is paired with the recorded command of the same
+//! (`mpc_ros::convert`). Each computed command is paired with the recorded command of the same
 //! stamp (SPEC 5: a command carries its state's stamp), and the largest deviation per input
 //! channel is reported. The same code on the same inputs gives the same f64 operations, so a
 //! faithful replay deviates by exactly 0; the default tolerance only allows for a future change
@@ -29,16 +29,16 @@ use mpc_bag::Bag;
 use mpc_core::plant::{quadrotor, PhParams, QuadrotorParams};
 use mpc_core::sim::{Disturbed, PhPlant, Plant, QuadrotorPlant};
 use mpc_ros::args::RosArgs;
+use mpc_ros::convert::{self, PlantKind};
 use mpc_ros::msg::{
     from_cdr, Clock, Float64, FlowCommand, Odometry, PhState, PoseStamped, SolverStats, Time,
     WrenchStamped,
 };
 use sim_node::config::SimConfig;
-use sim_node::convert::{self, PlantKind};
 
-use crate::backend::NodeController;
-use crate::node::NodeOptions;
-use crate::safety::{StateFault, Supervisor};
+use mpc_core::design::ControllerSpec;
+use mpc_node::node::NodeOptions;
+use mpc_node::safety::{StateFault, Supervisor};
 
 /// Default `--tolerance`: the largest accepted |computed − recorded| per input channel, in the
 /// channel's units. Replay runs the recorded code path on bit-identical inputs and deviates by
@@ -54,7 +54,7 @@ pub struct ReplayOptions {
     /// Rerun the plant too and compare trajectories.
     pub resimulate: bool,
     /// Replay with this controller instead of the bag's (to see what a change does).
-    pub controller: Option<NodeController>,
+    pub controller: Option<ControllerSpec>,
 }
 
 impl Default for ReplayOptions {
@@ -220,7 +220,7 @@ impl Event {
 /// The recorded run, decoded.
 struct Recording {
     plant: PlantKind,
-    controller: NodeController,
+    controller: ControllerSpec,
     /// (stamp ns, event) in node order.
     events: Vec<(i64, Event)>,
     /// Recorded commands by stamp.
@@ -257,7 +257,7 @@ fn ph_measurement(m: &PhState) -> Measurement {
         .map_err(|e| StateFault::from(&e))
 }
 
-fn read(path: &Path, controller: Option<&NodeController>) -> Result<Recording> {
+fn read(path: &Path, controller: Option<&ControllerSpec>) -> Result<Recording> {
     let bag = Bag::open(path).with_context(|| format!("replay {}", path.display()))?;
     let meta = bag.metadata_named("fgmpc").ok_or_else(|| {
         anyhow!(
@@ -283,7 +283,7 @@ fn read(path: &Path, controller: Option<&NodeController>) -> Result<Recording> {
         .map_err(|e| anyhow!("replay {}: metadata 'fgmpc' key plant: {e}", path.display()))?;
     let controller = match controller {
         Some(c) => c.clone(),
-        None => NodeController::from_yaml(
+        None => ControllerSpec::from_yaml(
             entry("controller")?,
             &format!("{} metadata 'fgmpc' key controller", path.display()),
         )?,
@@ -399,7 +399,7 @@ fn read(path: &Path, controller: Option<&NodeController>) -> Result<Recording> {
     Ok(rec)
 }
 
-fn supervisor(rec: &Recording) -> Result<Supervisor<Box<dyn crate::backend::Backend>>> {
+fn supervisor(rec: &Recording) -> Result<Supervisor<Box<dyn mpc_node::backend::Backend>>> {
     // As `fgmpc run` starts mpc_node: the plant's defaults, this controller, simulated time.
     let mut options = NodeOptions::defaults(rec.plant);
     options.controller = rec.controller.clone();
@@ -654,7 +654,7 @@ fn initial_plant(rec: &Recording) -> Result<(Box<dyn Plant>, f64)> {
 /// The loop in lockstep without DDS: measure, convert as over the wire, control, step.
 fn resimulate(
     rec: &Recording,
-    sup: &mut Supervisor<Box<dyn crate::backend::Backend>>,
+    sup: &mut Supervisor<Box<dyn mpc_node::backend::Backend>>,
     commands: &mut BTreeMap<i64, Vec<f64>>,
     stats: &mut BTreeMap<i64, (u8, u32)>,
     states: &mut BTreeMap<i64, Vec<f64>>,
@@ -741,7 +741,7 @@ pub fn command(args: ReplayArgs) -> Result<i32> {
         Some(p) => {
             let text =
                 std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            Some(NodeController::from_yaml(&text, &p.display().to_string())?)
+            Some(ControllerSpec::from_yaml(&text, &p.display().to_string())?)
         }
         None => None,
     };

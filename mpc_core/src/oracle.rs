@@ -1,5 +1,5 @@
 //! Reference solver for box-constrained QPs: Clarabel (interior point, pure Rust), used as the
-//! independent oracle for J* in reports and tests. (The mpc_core tests include this file.)
+//! independent oracle for J* in reports and tests. (Feature `oracle`.)
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};

@@ -10,7 +10,7 @@
 //! (in lockstep the node reports `solve_time_us = 0` for that reason). Repeats of one stamp on
 //! one topic (the simulator repeats step 0 until the controller answers) are stored once. The bag
 //! carries the controller configuration in a metadata record `fgmpc` (`controller`: the YAML of
-//! [`NodeController`], `plant`, `mode`, `duration_s`), so `fgmpc replay` can rebuild the
+//! [`ControllerSpec`], `plant`, `mode`, `duration_s`), so `fgmpc replay` can rebuild the
 //! controller. The summary is computed from decoded copies of the stored messages, handed over by
 //! [`Recorder::poll_with`].
 
@@ -25,16 +25,18 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context, Result};
 use mpc_core::plant::{quadrotor, PhParams, QuadrotorParams};
 use mpc_core::sim::closed_loop::PH_PROGRAMME;
+use mpc_ros::convert::{self, PlantKind};
+use mpc_ros::latency::LatencyStats;
 use mpc_ros::msg::{
     from_cdr, Float64, FlowCommand, Odometry, PhState, PoseStamped, SolverStats, WrenchStamped,
 };
 use mpc_ros::node::{NodeConfig, RosNode};
-use sim_node::convert::{self, PlantKind};
-use sim_node::run::{LatencyStats, SimSummary};
+use mpc_ros::{netns, signals};
+use sim_node::run::SimSummary;
 
-use crate::backend::NodeController;
-use crate::node::NodeSummary;
 use crate::recorder::Recorder;
+use mpc_core::design::ControllerSpec;
+use mpc_node::node::NodeSummary;
 
 /// How simulated time runs.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -58,85 +60,8 @@ pub struct RunOptions {
     pub mode: TimeMode,
     /// Controller configuration file (default: the plant's default controller).
     pub config: Option<PathBuf>,
-    /// mpc_node's `backend` parameter (`None`: in-process), see [`crate::link_backend`].
+    /// mpc_node's `backend` parameter (`None`: in-process), see [`mpc_node::link`].
     pub backend: Option<String>,
-}
-
-/// Set in the environment of `fgmpc` re-run inside the network namespace.
-const INSIDE_VAR: &str = "FGMPC_RUN_IN_NETNS";
-
-/// The interfaces of this process's network namespace.
-fn interfaces() -> Vec<String> {
-    std::fs::read_to_string("/proc/self/net/dev")
-        .unwrap_or_default()
-        .lines()
-        .skip(2)
-        .filter_map(|l| l.split(':').next())
-        .map(|s| s.trim().to_string())
-        .collect()
-}
-
-/// How this process may start DDS participants (SPEC 5: never off loopback).
-#[derive(Debug, PartialEq)]
-pub enum Isolation {
-    /// Already in a namespace that has only `lo`.
-    LoopbackNamespace,
-    /// Re-run `fgmpc` under `unshare -n` (root, unshare available).
-    Reexec,
-    /// No namespace possible, but `ROS_LOCALHOST_ONLY=1` / `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`
-    /// restricts DDS to 127.0.0.1.
-    LocalhostOnly,
-}
-
-/// Decides how to isolate DDS traffic, or says why it cannot.
-///
-/// # Errors
-/// Not root or no `unshare`, and no explicit localhost-only environment.
-pub fn isolation() -> Result<Isolation> {
-    if interfaces() == ["lo"] {
-        return Ok(Isolation::LoopbackNamespace);
-    }
-    // SAFETY: geteuid has no preconditions.
-    let root = unsafe { libc::geteuid() } == 0;
-    let unshare = std::env::var_os("PATH")
-        .is_some_and(|p| std::env::split_paths(&p).any(|d| d.join("unshare").is_file()));
-    if root && unshare && std::env::var_os(INSIDE_VAR).is_none() {
-        return Ok(Isolation::Reexec);
-    }
-    let var = |k: &str| std::env::var(k).ok();
-    if var("ROS_LOCALHOST_ONLY").as_deref() == Some("1")
-        || var("ROS_AUTOMATIC_DISCOVERY_RANGE").as_deref() == Some("LOCALHOST")
-    {
-        return Ok(Isolation::LocalhostOnly);
-    }
-    bail!(
-        "fgmpc run starts DDS participants and must keep them on loopback: it needs root and \
-         `unshare` for a loopback-only network namespace (root: {root}, unshare found: {unshare}), \
-         or set ROS_LOCALHOST_ONLY=1 to restrict DDS to 127.0.0.1 without one"
-    )
-}
-
-/// Re-runs this `fgmpc` command in a new network namespace with only `lo` up; returns its exit
-/// code.
-///
-/// # Errors
-/// `unshare` could not be started.
-pub fn reexec_in_namespace() -> Result<i32> {
-    let exe = std::env::current_exe().context("path of fgmpc")?;
-    let status = Command::new("unshare")
-        .args([
-            "--net",
-            "sh",
-            "-c",
-            "ip link set lo up && exec \"$@\"",
-            "sh",
-        ])
-        .arg(exe)
-        .args(std::env::args_os().skip(1))
-        .env(INSIDE_VAR, "1")
-        .status()
-        .context("starting unshare")?;
-    Ok(status.code().unwrap_or(1))
 }
 
 /// A sibling binary of the running executable (`target/…/sim_node` next to `fgmpc`).
@@ -364,9 +289,9 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading {}", path.display()))?;
-            NodeController::from_yaml(&text, &path.display().to_string())?
+            ControllerSpec::from_yaml(&text, &path.display().to_string())?
         }
-        None => NodeController::default_for(plant),
+        None => ControllerSpec::default_for(plant),
     };
     let dir = std::env::temp_dir().join(format!("fgmpc-run-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
@@ -712,14 +637,10 @@ pub fn command(
         Some(f) if f.is_finite() && f > 0.0 => TimeMode::Realtime(f),
         Some(f) => bail!("--realtime: must be a positive factor, got {f}"),
     };
-    match isolation()? {
-        Isolation::Reexec => return reexec_in_namespace(),
-        Isolation::LocalhostOnly => eprintln!(
-            "fgmpc run: no network namespace (not root or no unshare); DDS restricted to 127.0.0.1 by the environment"
-        ),
-        Isolation::LoopbackNamespace => {}
+    if let Some(code) = netns::isolate("fgmpc run").map_err(anyhow::Error::msg)? {
+        return Ok(code);
     }
-    let stop = sim_node::signals::install().map_err(anyhow::Error::msg)?;
+    let stop = signals::install().map_err(anyhow::Error::msg)?;
     let options = RunOptions {
         plant,
         duration,

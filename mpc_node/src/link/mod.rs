@@ -1,0 +1,354 @@
+//! Hardware in the loop: the controller runs on the board (or its QEMU image) behind the
+//! `mpc_core::link` protocol, and this [`Backend`] puts it into the node.
+//!
+//! `--backend` / the node parameter `backend` takes:
+//!
+//! | spec | link |
+//! |---|---|
+//! | `serial:/dev/ttyACM0[@115200]` | a serial port, raw 8N1 through termios (the LaunchPad's debug USB) |
+//! | `tcp:127.0.0.1:PORT` | QEMU's `-serial tcp:127.0.0.1:PORT,server=on` (loopback only) |
+//! | `qemu[:IMAGE]` | starts `qemu-system-arm -M mps2-an386` with the firmware's QEMU image and talks over its stdio |
+//! | `inprocess` | no link: the in-process `mpc_core` controller |
+//!
+//! **Handshake.** The host sends a Hello naming the controller it wants (dimensions and the
+//! hash of the generated data, [`mpc_core::design::codegen::controller_hash`]); the board switches to that
+//! law and answers with its own Hello, which must match: same dimensions and the same hash, so
+//! host and board run the same design (a board flashed with other constants is refused).
+//!
+//! **Timing.** Each step sends a Measurement and waits for the Command with its sequence number
+//! for at most one sample period; no answer in time, a Fault, or a Command with a status that is
+//! not a solve is a [`BackendError`], and the node's supervisor holds its safe command. Late
+//! answers to earlier samples are recognised by their sequence number and dropped.
+//!
+//! **Measurement layout.** The quadrotor law takes the 12 plant states (the board computes
+//! y = C x itself); the pH law takes the 3 concentrations followed by the measured pH (the pH is
+//! no state: the sensor measures the charge-balance root), see `firmware/src/ph.rs`.
+//!
+//! The board computes in f32: inputs are f32 values widened to f64. Its `cost` is the scaled QP
+//! objective without the measurement-dependent constant, so the backend reports the full J as
+//! NaN (like the fuzzy in-process backend, whose blended move has no single QP cost either).
+
+pub mod transport;
+
+pub use transport::{default_qemu_image, parse_spec, qemu_link_args, LinkSpec};
+
+use crate::backend::{in_process, Backend, BackendError, BackendOutput};
+use mpc_core::controller::Status;
+use mpc_core::design::codegen;
+use mpc_core::design::ControllerSpec;
+use mpc_core::link::{
+    encode, Command, Decoder, Endpoint, Hello, Measurement, Message, Vector, MAX_ENCODED,
+};
+use std::io::Write;
+use std::process::Child;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+/// Which law the host wants on the board.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Law {
+    Quadrotor,
+    Ph,
+}
+
+/// The board's controller as a [`Backend`].
+pub struct LinkBackend {
+    tx: Box<dyn Write + Send>,
+    rx: mpsc::Receiver<u8>,
+    decoder: Decoder,
+    child: Option<Child>,
+    law: Law,
+    board: Hello,
+    seq: u32,
+    deadline: Duration,
+    nx: usize,
+    ny: usize,
+    /// (input bounds, reference bounds) of the host's design.
+    bounds: (Bounds, Bounds),
+}
+
+/// Lower and upper bounds.
+type Bounds = (Vec<f64>, Vec<f64>);
+
+impl Drop for LinkBackend {
+    fn drop(&mut self) {
+        if let Some(c) = self.child.as_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Opens the link of `spec` (see [`parse_spec`]) to a board running `controller`, whose previous
+/// input is `u_initial`.
+///
+/// For `qemu`, the QEMU child is killed when the backend is dropped, and also (Linux
+/// `PR_SET_PDEATHSIG`) when the thread that called `connect` ends: connect from the thread that
+/// keeps the backend (the node's main thread).
+///
+/// # Errors
+/// The link cannot be opened, the board does not answer the Hello within 30 s, or it runs
+/// other controller data than the host's design.
+pub fn connect(
+    spec: &LinkSpec,
+    controller: &ControllerSpec,
+    u_initial: &[f64],
+) -> Result<LinkBackend, BackendError> {
+    let law = match controller {
+        ControllerSpec::Linear(_) => Law::Quadrotor,
+        ControllerSpec::PhFuzzy(_) => Law::Ph,
+    };
+    let hash = codegen::controller_hash(controller)
+        .map_err(|e| BackendError(format!("controller data: {e}")))?;
+    // The host-side design gives the dimensions and bounds the supervisor checks against.
+    let local = in_process(controller, u_initial)?;
+    let bounds = (local.input_bounds(), local.reference_bounds());
+    let (nx, ny) = (local.state_dim(), local.output_dim());
+    let nu = bounds.0 .0.len();
+    let mode = if law == Law::Ph { "link-ph" } else { "link" };
+    let (tx, rx, child) = transport::open(spec, mode)?;
+    let (n_state, n_reference, n_models) = match law {
+        Law::Quadrotor => (nx, ny, 1),
+        Law::Ph => (nx + ny, ny, 6),
+    };
+    let wanted = Hello {
+        endpoint: Endpoint::Host,
+        n_state: n_state as u8,
+        n_reference: n_reference as u8,
+        n_input: nu as u8,
+        n_models,
+        max_iterations: 0,
+        sample_period_us: (controller.sample_time() * 1e6).round() as u32,
+        controller_hash: hash,
+    };
+    let mut link = LinkBackend {
+        tx,
+        rx,
+        decoder: Decoder::new(),
+        child,
+        law,
+        board: wanted,
+        seq: 0,
+        deadline: Duration::from_secs_f64(controller.sample_time()),
+        nx,
+        ny,
+        bounds,
+    };
+    // A leading delimiter flushes whatever partial frame the board holds.
+    link.write(&[0])?;
+    link.send(&Message::Hello(wanted))?;
+    // The Stats answer to a StatsRequest sent right after our Hello marks the end of the Hello's
+    // answer: the last board Hello before it is the reply (a boot-time Hello may come first).
+    link.send(&Message::StatsRequest)?;
+    let give_up = Instant::now() + Duration::from_secs(30);
+    let mut answer = None;
+    let board = loop {
+        match link.recv_until(give_up)? {
+            Some(Message::Hello(h)) if h.endpoint != Endpoint::Host => answer = Some(h),
+            Some(Message::Stats(_)) if answer.is_some() => break answer.unwrap_or(wanted),
+            Some(_) => {}
+            None => {
+                return Err(BackendError(
+                    "the board did not answer the Hello within 30 s".into(),
+                ))
+            }
+        }
+    };
+    if (
+        board.n_state,
+        board.n_reference,
+        board.n_input,
+        board.n_models,
+    ) != (
+        wanted.n_state,
+        wanted.n_reference,
+        wanted.n_input,
+        wanted.n_models,
+    ) || board.controller_hash != hash
+    {
+        return Err(BackendError(format!(
+            "the board runs another controller: {board:?}; the host's design needs {} states, \
+             {} references, {} inputs, {} models and data hash {hash:#010x} (regenerate with \
+             `fgmpc codegen` and rebuild/flash the firmware)",
+            wanted.n_state, wanted.n_reference, wanted.n_input, wanted.n_models
+        )));
+    }
+    link.board = board;
+    link.restart(u_initial);
+    Ok(link)
+}
+
+/// [`parse_spec`] then [`connect`]: the backend a `--backend` value asks for (the in-process one
+/// for `inprocess`).
+///
+/// # Errors
+/// As [`parse_spec`], [`connect`] and [`in_process`].
+pub fn backend(
+    spec: &str,
+    controller: &ControllerSpec,
+    u_initial: &[f64],
+) -> Result<Box<dyn Backend>, BackendError> {
+    match parse_spec(spec)? {
+        None => in_process(controller, u_initial),
+        Some(s) => Ok(Box::new(connect(&s, controller, u_initial)?)),
+    }
+}
+
+impl LinkBackend {
+    /// The board's Hello.
+    pub fn board(&self) -> &Hello {
+        &self.board
+    }
+
+    /// The longest wait for a Command (one sample period by default).
+    pub fn set_deadline(&mut self, deadline: Duration) {
+        self.deadline = deadline;
+    }
+
+    fn write(&mut self, bytes: &[u8]) -> Result<(), BackendError> {
+        self.tx
+            .write_all(bytes)
+            .and_then(|()| self.tx.flush())
+            .map_err(|e| BackendError(format!("link write: {e}")))
+    }
+
+    fn send(&mut self, msg: &Message) -> Result<(), BackendError> {
+        let mut buf = [0u8; MAX_ENCODED];
+        let n = encode(msg, &mut buf).map_err(|_| BackendError("link: frame too large".into()))?;
+        self.write(&buf[..n])
+    }
+
+    /// The next good message before `until`; bad frames are counted by the decoder and skipped.
+    fn recv_until(&mut self, until: Instant) -> Result<Option<Message>, BackendError> {
+        loop {
+            let Some(left) = until.checked_duration_since(Instant::now()) else {
+                return Ok(None);
+            };
+            match self.rx.recv_timeout(left) {
+                Ok(b) => {
+                    if let Some(Ok(m)) = self.decoder.push(b) {
+                        return Ok(Some(m));
+                    }
+                }
+                Err(mpsc::RecvTimeoutError::Timeout) => return Ok(None),
+                Err(mpsc::RecvTimeoutError::Disconnected) => {
+                    return Err(BackendError("the link closed".into()))
+                }
+            }
+        }
+    }
+
+    /// Sends one Measurement and waits for its Command.
+    fn exchange(&mut self, state: &[f32], reference: &[f32]) -> Result<Command, BackendError> {
+        self.seq = self.seq.wrapping_add(1);
+        let seq = self.seq;
+        let (Some(state), Some(reference)) =
+            (Vector::from_slice(state), Vector::from_slice(reference))
+        else {
+            return Err(BackendError("measurement too large for the link".into()));
+        };
+        self.send(&Message::Measurement(Measurement {
+            seq,
+            stamp_ns: None,
+            state,
+            reference,
+        }))?;
+        let until = Instant::now() + self.deadline;
+        loop {
+            match self.recv_until(until)? {
+                Some(Message::Command(c)) if c.seq == seq => return Ok(c),
+                Some(Message::Fault(f)) if f.seq == seq => {
+                    return Err(BackendError(format!("the board answered a fault: {f:?}")))
+                }
+                // Late answers to earlier samples, Hellos, Stats: not this sample's.
+                Some(_) => {}
+                None => {
+                    return Err(BackendError(format!(
+                        "the board did not answer sample {seq} within {:.0} ms",
+                        self.deadline.as_secs_f64() * 1e3
+                    )))
+                }
+            }
+        }
+    }
+}
+
+fn status(byte: u8) -> Option<Status> {
+    Some(match byte {
+        0 => Status::Converged,
+        1 => Status::MaxIterations,
+        2 => Status::NonFiniteInput,
+        3 => Status::InvalidDimension,
+        4 => Status::ReferenceOutOfRange,
+        _ => return None,
+    })
+}
+
+/// f64 → f32 for the wire: the board computes in f32.
+fn narrow(v: &[f64]) -> Vec<f32> {
+    v.iter().map(|&x| x as f32).collect()
+}
+
+impl Backend for LinkBackend {
+    fn state_dim(&self) -> usize {
+        self.nx
+    }
+    fn output_dim(&self) -> usize {
+        self.ny
+    }
+    fn input_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        self.bounds.0.clone()
+    }
+    fn reference_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        self.bounds.1.clone()
+    }
+
+    fn step(
+        &mut self,
+        x: &[f64],
+        y: &[f64],
+        reference: &[f64],
+    ) -> Result<BackendOutput, BackendError> {
+        if x.len() != self.nx || y.len() != self.ny || reference.len() != self.ny {
+            return Err(BackendError(format!(
+                "measurement has {} states, {} outputs, {} references; the board needs {}, {}, {}",
+                x.len(),
+                y.len(),
+                reference.len(),
+                self.nx,
+                self.ny,
+                self.ny
+            )));
+        }
+        let mut state = narrow(x);
+        if self.law == Law::Ph {
+            state.extend(narrow(y));
+        }
+        let c = self.exchange(&state, &narrow(reference))?;
+        let st = status(c.status).filter(|s| s.solved()).ok_or_else(|| {
+            BackendError(format!("the board held its input: status {}", c.status))
+        })?;
+        let input: Vec<f64> = c.input.as_slice().iter().map(|&u| f64::from(u)).collect();
+        if input.len() != self.bounds.0 .0.len() {
+            return Err(BackendError(format!(
+                "the board sent {} inputs",
+                input.len()
+            )));
+        }
+        Ok(BackendOutput {
+            input,
+            status: st,
+            iterations: u32::from(c.iterations),
+            cost: f64::NAN,
+            suboptimality_bound: f64::NAN,
+            model_weights: Vec::new(),
+        })
+    }
+
+    fn restart(&mut self, input: &[f64]) {
+        if let Some(v) = Vector::from_slice(&narrow(input)) {
+            // Not answered; a failure shows as a fault or a timeout at the next step.
+            let _ = self.send(&Message::Restart(v));
+        }
+    }
+}
