@@ -82,7 +82,7 @@ for path in sys.argv[2:]:
         count = sum(1 for n, _ in syms if tag in n)
         nb, nx, nu, ny, np_, nc = 4, c["NX"], c["NU"], c["NY"], c["NP"], c["NC"]
         if module == "quadrotor":
-            ns = nx + ny  # augmented state (SPEC 2.1)
+            ns = nx + ny  # augmented state (method §2.1)
             h, k, l = nu * nu * nc * nc * nb, ns * ny * np_ * nb, nu * ny * np_ * nc * nb
             ref = f"H {h} + K {k} + L {l} = {h + k + l} B"
         else:

@@ -1,12 +1,12 @@
 //! Benchmark (not a test): state → command latency over DDS on loopback and the lockstep step
 //! rate of the quadrotor loop. sim_node and mpc_node run as two RustDDS participants (threads
 //! of this process, through the nodes' library entry points), the simulator in lockstep for
-//! 10 000 steps (500 s simulated) after the SPEC 3.1 start; latency is measured by the simulator
+//! 10 000 steps (500 s simulated) after the method §3.1 start; latency is measured by the simulator
 //! from publishing a state to receiving the command stamped with it.
 //!
 //! `cargo bench -p mpc_node --bench dds_latency [-- STEPS]`. Re-runs itself inside a
 //! loopback-only network namespace (`unshare -n`, root) unless already in one: no DDS traffic
-//! leaves loopback. Goals (issue 4): p99 ≤ 1 ms, ≥ 2 000 steps/s.
+//! leaves loopback. Goals: p99 ≤ 1 ms, ≥ 2 000 steps/s.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 

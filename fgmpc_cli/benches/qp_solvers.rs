@@ -1,8 +1,8 @@
-//! Benchmark: the k = 0 quadrotor QP of SPEC 3.1 (12 variables, box constraints) solved by the
+//! Benchmark: the k = 0 quadrotor QP of method §3.1 (12 variables, box constraints) solved by the
 //! FGM variants (f64 and f32, one whole control step each) and, in the same run, by OSQP and
 //! Clarabel to a relative cost gap of 1e-6. Prints the median time of each and the ratios.
 //!
-//! Run: `cargo bench -p mpc_node --bench qp_solvers`. Every solver starts cold (SPEC 7: at k = 0
+//! Run: `cargo bench -p mpc_node --bench qp_solvers`. Every solver starts cold (method §7: at k = 0
 //! every solver starts cold); OSQP is set up once and re-solved from a cold start each time
 //! (warm_start off), with its termination checked every iteration.
 
@@ -32,7 +32,7 @@ fn iterations_for<R: Real>(
         }
     }
     let mut lo = 0;
-    // Gaps are not monotone in the iteration count (SPEC 2.7); report the first count in the
+    // Gaps are not monotone in the iteration count (method §2.7); report the first count in the
     // last doubling interval that reaches the goal.
     while lo + 1 < hi {
         let mid = (lo + hi) / 2;
@@ -99,7 +99,7 @@ fn main() {
     let (_, j_star) = report::exact_k0(&plain, &scenario).expect("oracle");
     let goal = 1e-6;
     let gap = |z: &DVector<f64>| (qp.cost(z) - j_star) / j_star;
-    println!("k = 0 quadrotor QP (SPEC 3.1), n = 12, J* = {j_star:.12}; goal: relative cost gap ≤ {goal:e}");
+    println!("k = 0 quadrotor QP (method §3.1), n = 12, J* = {j_star:.12}; goal: relative cost gap ≤ {goal:e}");
     println!("times: median µs per solve on this machine, one process, cold start\n");
     println!("{:<52} {:>7} {:>11} {:>10}", "solver", "iter", "gap", "µs");
 

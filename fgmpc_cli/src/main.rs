@@ -43,7 +43,7 @@ enum VariantName {
 #[derive(Subcommand)]
 enum Command {
     /// The closed loop over ROS 2: sim_node and mpc_node as separate processes in a loopback-only
-    /// network namespace, the plant's scenario (quadrotor: SPEC 3.1, pH: Fig. 9 set-points),
+    /// network namespace, the plant's scenario (quadrotor: method §3.1, pH: Fig. 9 set-points),
     /// optionally recorded as a rosbag2 MCAP bag; prints the control summary and DDS figures.
     Run {
         /// Which plant.

@@ -2,7 +2,7 @@
 //!
 //! Every message is published on its recorded topic with its recorded timing (log-time gaps
 //! divided by `--rate`) and the QoS the bag says was offered (`offered_qos_profiles` of its
-//! channel; the SPEC 5 profile of the topic when a channel carries none), `/clock` included, so
+//! channel; the method §5 profile of the topic when a channel carries none), `/clock` included, so
 //! a node with `use_sim_time` follows the bag's time. Messages are decoded into the fgmpc types
 //! before publishing (ros2-client publishes typed data), which also checks each one; a topic of
 //! a type fgmpc does not know is reported and skipped.

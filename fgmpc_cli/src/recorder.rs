@@ -2,7 +2,7 @@
 //! like `ros2 bag record` (all our topics by default).
 //!
 //! We speak only the message types we know (ros2-client needs the type at compile time), so the
-//! topics are the ones of SPEC 5's table, each with its type and offered QoS. A topic is added to
+//! topics are the ones of method §5's table, each with its type and offered QoS. A topic is added to
 //! the bag when its first message arrives, as `ros2 bag record` adds topics as it discovers them.
 //!
 //! Time: messages are logged in simulated time, as `fgmpc run` records them — a stamped message
@@ -64,7 +64,7 @@ pub fn topic_spec<M: RosMessage>(topic: &str, offered: &QosProfile) -> TopicSpec
     }
 }
 
-/// The topics `fgmpc record` knows: SPEC 5's table, as (topic, ROS type, QoS).
+/// The topics `fgmpc record` knows: method §5's table, as (topic, ROS type, QoS).
 pub fn known_topics() -> Vec<(&'static str, String, QosProfile)> {
     fn row<M: RosMessage>(
         topic: &'static str,

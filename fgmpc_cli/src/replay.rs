@@ -9,7 +9,7 @@
 //! tick, then the references (the simulator publishes a reference before the state of its
 //! step), then the state. States and references are decoded by the node's conversions
 //! (`mpc_ros::convert`). Each computed command is paired with the recorded command of the same
-//! stamp (SPEC 5: a command carries its state's stamp), and the largest deviation per input
+//! stamp (method §5: a command carries its state's stamp), and the largest deviation per input
 //! channel is reported. The same code on the same inputs gives the same f64 operations, so a
 //! faithful replay deviates by exactly 0; the default tolerance only allows for a future change
 //! of summation order.

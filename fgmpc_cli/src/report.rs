@@ -187,18 +187,18 @@ pub fn table1(timing: bool) -> Result<String, String> {
     let j_zero = k0_qp(&plain, &scenario).cost(&u0);
     let _ = writeln!(
         out,
-        "Table I: quadrotor, k = 0 QP of SPEC 3.1 (12 variables, cold start ΔU = 0)"
+        "Table I: quadrotor, k = 0 QP of method §3.1 (12 variables, cold start ΔU = 0)"
     );
     let _ = writeln!(out, "J(ΔU = 0) = {j_zero:.6}   J* (Clarabel, bounded) = {j_star:.10}   paper quadprog = {PAPER_QUADPROG}");
     let _ = writeln!(
         out,
-        "J is the full cost of SPEC 2.3 (constant included); gap = (J − J*)/J*."
+        "J is the full cost of method §2.3 (constant included); gap = (J − J*)/J*."
     );
     let _ = writeln!(
         out,
         "host µs = median time of one whole control step on this machine (f64 / f32)."
     );
-    let _ = writeln!(out, "The paper's J(0) cannot be matched number for number: its Hessian had κ ≈ 360, ours 7.9e4 (SPEC 2.7).\n");
+    let _ = writeln!(out, "The paper's J(0) cannot be matched number for number: its Hessian had κ ≈ 360, ours 7.9e4 (method §2.7).\n");
     for v in VARIANTS {
         let (design, scenario) = quadrotor(v.preconditioner);
         let _ = writeln!(out, "{}  (κ = {:.3e})", v.name, design.condition_number());
@@ -249,7 +249,7 @@ pub fn table1(timing: bool) -> Result<String, String> {
         let _ = writeln!(out);
     }
     let (design, scenario) = quadrotor(Preconditioner::Jacobi);
-    let _ = writeln!(out, "Warm start (SPEC 2.5) at k = 1, after an exact k = 0 step on the nonlinear plant; FGM + Jacobi, f64:");
+    let _ = writeln!(out, "Warm start (method §2.5) at k = 1, after an exact k = 0 step on the nonlinear plant; FGM + Jacobi, f64:");
     let _ = writeln!(
         out,
         "  {:>5} | {:>10} {:>10} | {:>10} {:>10}",
@@ -337,7 +337,7 @@ pub fn info_quadrotor() -> String {
     let (nx, nu, ny) = (p.model.nx(), p.model.nu(), p.model.ny());
     let (np, nc) = (p.prediction_horizon, p.control_horizon);
     let n = plain.n();
-    let _ = writeln!(out, "quadrotor MPC (SPEC 3.1)");
+    let _ = writeln!(out, "quadrotor MPC (method §3.1)");
     let _ = writeln!(
         out,
         "  NX = {nx} states, NU = {nu} inputs, NY = {ny} outputs, augmented NX̃ = {}",
@@ -375,7 +375,7 @@ pub fn info_quadrotor() -> String {
     let free = qp.hessian.clone().cholesky().map(|c| -c.solve(&qp.linear));
     let _ = writeln!(
         out,
-        "  k = 0 QP of the scenario (SPEC 3.1, rest convention):"
+        "  k = 0 QP of the scenario (method §3.1, rest convention):"
     );
     let _ = writeln!(out, "    J(ΔU = 0) = {:.10}", qp.cost(&u0));
     if let Some(z) = free {
@@ -457,7 +457,7 @@ pub fn export_qp(iterations: u32, variant: Variant) -> Result<serde_json::Value,
     Ok(serde_json::json!({
         "variables": "z = U = [u(0); u(1); u(2)], the absolute inputs [u1 (N), u2, u3, u4 (N·m)] of the \
                       first Nc = 3 moves, unscaled; cost = 0.5 zᵀHz + fᵀz + const equals the full MPC cost J \
-                      of SPEC 2.3 (outputs weighted diag(10,10,10,1,1,3) over Np = 20, Δu weighted I₄)",
+                      of method §2.3 (outputs weighted diag(10,10,10,1,1,3) over Np = 20, Δu weighted I₄)",
         "H": rows,
         "f": v(&qp.linear),
         "lb": v(&qp.lower),

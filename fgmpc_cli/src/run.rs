@@ -97,7 +97,7 @@ pub fn sibling_binary(name: &str) -> Result<PathBuf> {
 /// The scenario: (duration s, reference times, reference values, extra sim parameters).
 fn scenario(plant: PlantKind) -> (f64, Vec<f64>, Vec<f64>) {
     match plant {
-        // SPEC 3.1: from the paper's initial state to hover at (0, 0, 1), about 10 s.
+        // method §3.1: from the paper's initial state to hover at (0, 0, 1), about 10 s.
         PlantKind::Quadrotor => (
             10.0,
             vec![0.0],

@@ -155,8 +155,8 @@ pub fn quadrotor(options: &SimulateOptions) -> Result<String> {
     let mut out = String::new();
     writeln!(
         out,
-        "Quadrotor closed loop (paper Fig. 3, SPEC 3.1): nonlinear plant, {QUADROTOR_STEPS} samples \
-         × 50 ms, from x0 of SPEC 3.1 to hover at (0, 0, 1)."
+        "Quadrotor closed loop (paper Fig. 3, method §3.1): nonlinear plant, {QUADROTOR_STEPS} samples \
+         × 50 ms, from x0 of method §3.1 to hover at (0, 0, 1)."
     )?;
     writeln!(
         out,
@@ -329,7 +329,7 @@ pub fn ph(options: &SimulateOptions) -> Result<String> {
     let mut out = String::new();
     writeln!(
         out,
-        "pH neutralisation (paper Fig. 9, SPEC 3.3): exact plant, Ts = 30 s, {} samples ({:.1} h); \
+        "pH neutralisation (paper Fig. 9, method §3.3): exact plant, Ts = 30 s, {} samples ({:.1} h); \
          FGM {} iterations per local model, cold start, Jacobi scaling; Np = Nc = {}, ρ = {}, \
          scheduling φ = (1 − α)·pH + α·pHʳ with α = {}.",
         fuzzy.samples.len(),
@@ -490,7 +490,7 @@ pub fn info_ph() -> Result<String> {
     let mut out = String::new();
     writeln!(
         out,
-        "Fuzzy pH MPC (SPEC 3.3): {} local models, Np = {}, Nc = {}, n = {} per model, Q = {:?}, \
+        "Fuzzy pH MPC (method §3.3): {} local models, Np = {}, Nc = {}, n = {} per model, Q = {:?}, \
          λʲ = ωʲ·ρ·gainⱼ², ρ = {}, {:?} scaling, scheduling φ = (1 − α)·pH + α·pHʳ, α = {}.",
         d.locals.len(),
         config.prediction_horizon,
@@ -509,7 +509,7 @@ pub fn info_ph() -> Result<String> {
     writeln!(
         out,
         "Lh, μ: Weyl bounds λmax(H₀)+λ·λmax(M), λmin(H₀)+λ·λmin(M) of the scaled Hessian; iterations: \
-         certified cold-start count for ε = 1e-6 (SPEC 2.6)."
+         certified cold-start count for ε = 1e-6 (method §2.6)."
     )?;
     writeln!(
         out,

@@ -126,7 +126,7 @@ pub fn link_benches<K: Counter>(counter: &K, out: &mut impl Write) -> core::fmt:
 /// Iteration counts benchmarked for the quadrotor step (Table I's 5, 10, 30, 60 and between).
 pub const QUADROTOR_ITERATIONS: [u32; 8] = [5, 10, 15, 20, 25, 30, 40, 60];
 
-/// The paper's k = 0 scenario (SPEC 3.1): initial state, hover reference.
+/// The paper's k = 0 scenario (method §3.1): initial state, hover reference.
 pub const PAPER_STATE: [f32; 12] = [0.1, 0.0, -0.2, 0.0, 1.2, 0.0, 0.1, 0.0, -0.1, 0.0, 0.2, 0.0];
 /// Hover reference at (0, 0, 1) with zero angles.
 pub const PAPER_REFERENCE: [f32; 6] = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
@@ -239,7 +239,7 @@ impl<const N: usize> Write for NameBuf<N> {
 }
 
 /// pH scenarios of the benchmark: `(name, measured state ‖ pH, reference pH)`. The states are
-/// the steady states at pH 7.0 and 4.5 (SPEC 3.2; the Fig. 9 programme starts at 7 and steps to
+/// the steady states at pH 7.0 and 4.5 (method §3.2; the Fig. 9 programme starts at 7 and steps to
 /// 4.5; qB = 0.369 23 and 0.258 28 L/min), so the scheduling variable `φ = ½ (pH + pHʳ)` lands between two membership peaks and
 /// two local models are valid.
 pub const PH_SCENARIOS: [(&str, [f32; 4], f32); 2] = [

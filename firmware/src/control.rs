@@ -12,7 +12,7 @@ const STATE_LEN: usize = state_len(q::NX, q::NU, q::N);
 const WORK_LEN: usize = workspace_len(q::NX, q::NY, q::N);
 const _: () = assert!(q::N == q::NC * q::NU);
 
-/// The quadrotor MPC (SPEC 3.1) with its generated f32 data.
+/// The quadrotor MPC (method §3.1) with its generated f32 data.
 ///
 /// # Memory
 /// Constants in flash (see `generated::quadrotor`); in RAM `STATE_LEN + WORK_LEN` f32
@@ -94,7 +94,7 @@ impl QuadrotorMpc {
     }
 
     /// QP objective `½ zᵀ H z + fᵀ z` of the last solution in scaled variables (without the
-    /// measurement-dependent constant of SPEC 2.3's full J, which the host can add).
+    /// measurement-dependent constant of method §2.3's full J, which the host can add).
     pub fn objective(&self) -> f32 {
         let qp = self.controller.data.qp();
         qp.cost(self.state.solution(), self.work.linear_term(q::N))

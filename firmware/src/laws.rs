@@ -15,9 +15,9 @@ use mpc_core::link::Hello;
 /// Which controller answers Measurements.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Active {
-    /// The quadrotor MPC (SPEC 3.1).
+    /// The quadrotor MPC (method §3.1).
     Quadrotor,
-    /// The six-model fuzzy pH MPC (SPEC 3.3).
+    /// The six-model fuzzy pH MPC (method §3.3).
     Ph,
 }
 

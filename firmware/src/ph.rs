@@ -1,7 +1,7 @@
-//! The six-model fuzzy pH MPC of `mpc_core::fuzzy` (SPEC 3.3) over the generated constants, for
+//! The six-model fuzzy pH MPC of `mpc_core::fuzzy` (method §3.3) over the generated constants, for
 //! the link.
 //!
-//! The pH is not a state: it is the root of the charge balance (SPEC 3.2), which the plant's
+//! The pH is not a state: it is the root of the charge balance (method §3.2), which the plant's
 //! sensor measures. So this law's Measurement carries the measured state and output together,
 //! `state = [x1, x2, x3, pH]` (`n_state = NX + NY = 4`), and the reference is the target pH.
 

@@ -1,4 +1,4 @@
-//! ROS 2 bags (rosbag2 MCAP, SPEC 6) for fgmpc: a writer, a reader, `info` and `repair`.
+//! ROS 2 bags (rosbag2 MCAP, method §6) for fgmpc: a writer, a reader, `info` and `repair`.
 //!
 //! The crate knows no message types. Per topic the caller supplies a [`TopicSpec`]: topic name,
 //! ROS type name `pkg/msg/Type`, the full `ros2msg` schema text (the `.msg` text and its

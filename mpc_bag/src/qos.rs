@@ -29,7 +29,7 @@ pub enum History {
 }
 
 /// One offered QoS profile as rosbag2 records it. Deadline, lifespan and liveliness lease are
-/// infinite and liveliness automatic, as for the publishers of SPEC 5.
+/// infinite and liveliness automatic, as for the publishers of method §5.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Qos {
     /// Reliability.
@@ -104,7 +104,7 @@ pub fn offered_qos_profiles(profiles: &[Qos]) -> String {
     y.trim_end().to_owned()
 }
 
-/// A `ros2msg` schema text as SPEC 6 and rosbag2 write it: the type's `.msg` text, then each
+/// A `ros2msg` schema text as method §6 and rosbag2 write it: the type's `.msg` text, then each
 /// dependency (depth first, each once, in the order given) as `\n`, 80 `=`, `\nMSG: pkg/Type\n`
 /// and its text. Dependency names may be given as `pkg/msg/Type` or `pkg/Type`; trailing newlines
 /// of every text are trimmed so the separators sit on their own lines.

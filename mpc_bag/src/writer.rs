@@ -1,4 +1,4 @@
-//! The bag writer: rosbag2-valid MCAP (SPEC 6), deterministic and crash-safe.
+//! The bag writer: rosbag2-valid MCAP (method §6), deterministic and crash-safe.
 //!
 //! Chunks are closed by this writer, not by the `mcap` crate: a chunk ends once it holds
 //! [`WriterOptions::chunk_size`] bytes of records or spans [`WriterOptions::chunk_duration_ns`]

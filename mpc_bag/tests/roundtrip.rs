@@ -1,4 +1,4 @@
-//! Write a bag, read it back: every record kind SPEC 6 asks for, values, order, determinism.
+//! Write a bag, read it back: every record kind method §6 asks for, values, order, determinism.
 
 mod common;
 

@@ -5,8 +5,8 @@
 //! [`Workspace`] of scratch vectors, both borrowed so that no allocation is needed.
 //!
 //! The QP is solved in scaled absolute moves `z` with `U = D z`, `U = [u(k); …; u(k+Nc−1)]`
-//! (SPEC 2.4), so the input bounds are an exact box. Its linear term is assembled from three
-//! precomputed gains (SPEC 2.3: nothing that does not depend on the measurement is recomputed):
+//! (method §2.4), so the input bounds are an exact box. Its linear term is assembled from three
+//! precomputed gains (method §2.3: nothing that does not depend on the measurement is recomputed):
 //!
 //! ```text
 //! f = F_Δx · Δx(k) + G · (yʳ − y(k)) + P · u(k−1)
@@ -236,7 +236,7 @@ impl<'a, R: Real> ControllerData<'a, R> {
         cold_start_moves(u_prev, self.scaling, self.nu, z);
     }
 
-    /// Shifts the previous solution by one move and repeats the last (SPEC 2.5 warm start).
+    /// Shifts the previous solution by one move and repeats the last (method §2.5 warm start).
     pub fn shift_warm_start(&self, z: &mut [R]) {
         shift_moves(self.scaling, self.nu, z);
     }
@@ -578,7 +578,7 @@ impl<'a, R: Real> Controller<'a, R> {
         let (gradient, rest) = rest.split_at_mut(n);
         let (error, rest) = rest.split_at_mut(d.ny);
         let (dx, polish) = rest.split_at_mut(d.nx);
-        // k = 0 "rest" convention (SPEC 3.1): the state one sample earlier equals x(0).
+        // k = 0 "rest" convention (method §3.1): the state one sample earlier equals x(0).
         if !started {
             x_prev.copy_from_slice(x);
         }

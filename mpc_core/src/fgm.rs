@@ -1,5 +1,5 @@
-//! The fast gradient method on a box-constrained QP (SPEC 2.5), and an optional exact finish on
-//! the active set the iterations identified (SPEC 2.7).
+//! The fast gradient method on a box-constrained QP (method §2.5), and an optional exact finish on
+//! the active set the iterations identified (method §2.7).
 //!
 //! Problem: minimise ½ zᵀ H z + fᵀ z subject to lb ≤ z ≤ ub, H symmetric positive definite
 //! (n × n, row-major). Constant-step Nesterov scheme for strongly convex functions:
@@ -221,7 +221,7 @@ pub fn solve<R: Real>(
     project(z, lb, ub);
     work.w.copy_from_slice(z);
     // Sizes met in practice get a constant-size kernel: the compiler unrolls and vectorises the
-    // axpy loop (SPEC 7: 1.9× in f64, 2.6× in f32 over a runtime-size row-dot loop).
+    // axpy loop (method §7: 1.9× in f64, 2.6× in f32 over a runtime-size row-dot loop).
     macro_rules! dispatch {
         ($($size:literal),*) => {
             match n {

@@ -1,8 +1,8 @@
 //! Takagi–Sugeno multi-model ("fuzzy") MPC, runtime part (paper Section VI, eqs 38–40 and 46–47;
-//! SPEC 3.3). no_std, no allocation, f32 or f64.
+//! method §3.3). no_std, no allocation, f32 or f64.
 //!
 //! `m` local linear models `(Aʲ, Bʲ, Cʲ)` each get their own condensed QP in absolute moves
-//! (SPEC 2.4) and their own FGM solve per sample. A scheduling variable `φ = (1 − α)·y + α·yʳ` of one output (for
+//! (method §2.4) and their own FGM solve per sample. A scheduling variable `φ = (1 − α)·y + α·yʳ` of one output (for
 //! the pH reactor the pH, α = ½) gives the validities `ωʲ(φ)` from triangular
 //! membership functions normalised so that `Σ ωʲ = 1` (eq 39); the applied move is the blend
 //! (eq 38)

@@ -42,7 +42,7 @@ pub trait Real:
     /// Clamp to `[lo, hi]` with plain comparisons.
     ///
     /// Deliberately not `f32::max`/`min`: those lower to calls to `fmaxf`/`fminf` on the
-    /// Cortex-M4 (SPEC 4: +33 % instructions in the FGM loop). Assumes `lo <= hi`.
+    /// Cortex-M4 (method §4: +33 % instructions in the FGM loop). Assumes `lo <= hi`.
     #[inline(always)]
     fn clamp_to(self, lo: Self, hi: Self) -> Self {
         if self < lo {

@@ -1,4 +1,4 @@
-//! The pH closed loop of paper Fig. 9 (SPEC 3.3): fuzzy multi-model MPC against a single linear
+//! The pH closed loop of paper Fig. 9 (method §3.3): fuzzy multi-model MPC against a single linear
 //! MPC designed at pH 7, on the exact plant. Deterministic (no noise), so the tolerances are
 //! about the controller, not about luck.
 

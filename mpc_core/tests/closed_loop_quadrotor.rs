@@ -1,4 +1,4 @@
-//! The quadrotor closed loop of paper Fig. 3 (SPEC 3.1) on the nonlinear plant: the paper's plain
+//! The quadrotor closed loop of paper Fig. 3 (method §3.1) on the nonlinear plant: the paper's plain
 //! FGM at 30 iterations against the exact QP solution per step (checked against Clarabel), and
 //! the optional steady-state Kalman filter on noisy measurements (seeded).
 
@@ -102,7 +102,7 @@ fn fgm30_against_the_exact_closed_loop() {
             final_error(&t)
         );
         // Measured: 0.301 (z), 0.134 (φ), 0.110 (φ; transient roll only, settles in 1.8 s); the cold plain FGM's altitude loop is
-        // poorly damped (κ = 7.9e4: 30 iterations barely move the thrust direction, SPEC 2.7)
+        // poorly damped (κ = 7.9e4: 30 iterations barely move the thrust direction, method §2.7)
         // and over 20 s its oscillation grows, so it must not be claimed to settle.
         assert!(deviation < bound, "{name}: deviation {deviation}");
         assert_eq!(ts.is_some(), settles, "{name}: settling {ts:?}");

@@ -1,4 +1,4 @@
-//! The quadrotor QP of the paper (SPEC 3.1): the reference numbers, the oracle, and the solver
+//! The quadrotor QP of the paper (method §3.1): the reference numbers, the oracle, and the solver
 //! variants to convergence.
 
 use mpc_core::oracle;
@@ -29,7 +29,7 @@ fn cost_at_zero_moves_is_about_20_8() {
     let s = paper_scenario(&QuadrotorParams::default());
     let u0 = DVector::from_fn(12, |i, _| s.u_prev[i % 4]);
     let j0 = qp.cost(&u0);
-    // SPEC 3.1: "about 20.8".
+    // method §3.1: "about 20.8".
     assert!((j0 - 20.8).abs() < 0.05, "J(ΔU = 0) = {j0}");
     // The QP form and the direct predictor form agree (both are the full J).
     let (dx, y, r, up) = s.initial_qp_data();
@@ -44,14 +44,14 @@ fn unconstrained_and_bounded_optima_match_spec() {
     let chol = qp.hessian.clone().cholesky().unwrap();
     let z_free = -chol.solve(&qp.linear);
     let j_free = qp.cost(&z_free);
-    // SPEC 3.1: J* = 8.27736 without bounds (5 digits given).
+    // method §3.1: J* = 8.27736 without bounds (5 digits given).
     assert!(
         (j_free - 8.27736).abs() < 5e-6,
         "J* unbounded = {j_free:.10}"
     );
     let z = oracle::box_qp(&qp.hessian, &qp.linear, &qp.lower, &qp.upper).unwrap();
     let j = qp.cost(&z);
-    // SPEC 3.1 / 7: 8.492770479498 with the bounds (two independent computations agree to 1e-12).
+    // method §3.1 / 7: 8.492770479498 with the bounds (two independent computations agree to 1e-12).
     assert!((j - 8.492770479498).abs() < 1e-9, "J* bounded = {j:.12}");
     // Active set: u3 at its upper bound in move 1, u4 at its lower bound in moves 1 and 2.
     let tol = 1e-7;
@@ -123,7 +123,7 @@ fn every_variant_converges_to_the_oracle_optimum() {
 
 #[test]
 fn hessian_conditioning_matches_spec() {
-    // SPEC 2.7: κ(H) 7.9e4 in U, 4.3e3 after Jacobi scaling; 4.4e5 in ΔU.
+    // method §2.7: κ(H) 7.9e4 in U, 4.3e3 after Jacobi scaling; 4.4e5 in ΔU.
     let plain = design(Preconditioner::None).condition_number();
     let jacobi = design(Preconditioner::Jacobi).condition_number();
     assert!((plain / 7.9e4 - 1.0).abs() < 0.01, "κ plain {plain:e}");

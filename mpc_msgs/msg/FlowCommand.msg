@@ -1,4 +1,4 @@
-# Base flow command for the pH neutralisation CSTR (SPEC 3.2).
+# Base flow command for the pH neutralisation CSTR (method §3.2).
 # header.stamp equals the stamp of the state the command was computed from.
 std_msgs/Header header
 

@@ -1,4 +1,4 @@
-# State of the pH neutralisation CSTR (SPEC 3.2), one sample.
+# State of the pH neutralisation CSTR (method §3.2), one sample.
 # header.stamp is the simulated time of the sample; header.frame_id is unused.
 std_msgs/Header header
 

@@ -32,10 +32,10 @@ uint32 iterations
 # Wall-clock time of the solve, microseconds.
 float64 solve_time_us
 
-# Full cost J of the applied solution, including the constant term (SPEC 2.3).
+# Full cost J of the applied solution, including the constant term (method §2.3).
 float64 cost
 
-# A priori bound on J - J* for the iterations run (SPEC 2.6); infinity if unknown.
+# A priori bound on J - J* for the iterations run (method §2.6); infinity if unknown.
 float64 suboptimality_bound
 
 # Normalised membership weights of the local models (fuzzy MPC, sum 1); one entry [1] otherwise.

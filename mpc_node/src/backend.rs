@@ -23,9 +23,9 @@ pub struct BackendOutput {
     pub status: Status,
     /// FGM iterations (summed over local models for a multi-model controller).
     pub iterations: u32,
-    /// The full cost J of SPEC 2.3 of the planned moves.
+    /// The full cost J of method §2.3 of the planned moves.
     pub cost: f64,
-    /// An a priori bound on J − J* (SPEC 2.6; 0 when the exact finish proved optimality).
+    /// An a priori bound on J − J* (method §2.6; 0 when the exact finish proved optimality).
     pub suboptimality_bound: f64,
     /// Model validities ωʲ (empty for a single linear model).
     pub model_weights: Vec<f64>,
@@ -217,7 +217,7 @@ impl CoreBackend {
         let (lh, mu) = (self.design.lipschitz, self.design.convexity);
         let linear = (1.0 - (mu / lh).sqrt()).powi(iterations.min(i32::MAX as u32) as i32);
         let sublinear = 4.0 / (f64::from(iterations) + 2.0).powi(2);
-        // The FGM bound is on ½UᵀHU + fᵀU; J of SPEC 2.3 is twice that (plus a constant).
+        // The FGM bound is on ½UᵀHU + fᵀU; J of method §2.3 is twice that (plus a constant).
         2.0 * linear.min(sublinear) * self.cold_start_gap
     }
 }
@@ -315,7 +315,7 @@ mod tests {
         let mut b = CoreBackend::new(&config, &s.u_prev).unwrap();
         let y = QuadrotorParams::output(&s.x0);
         let out = b.step(&s.x0, &y, &s.reference).unwrap();
-        // SPEC 3.1: bounded optimum J* = 8.4927705; the default solver finishes exactly.
+        // method §3.1: bounded optimum J* = 8.4927705; the default solver finishes exactly.
         assert!((out.cost - 8.4927705).abs() < 1e-6, "{}", out.cost);
         assert!(out.suboptimality_bound >= 0.0);
         let (lo, hi) = b.input_bounds();

@@ -1,7 +1,7 @@
 //! The controller node's decisions, without DDS: what to command for each received state,
 //! reference and clock tick, and why (SolverStats status and a rosout line).
 //!
-//! Rules (SPEC 5 safety):
+//! Rules (method §5 safety):
 //! - Every command is finite and inside the input bounds, whatever the backend returned.
 //! - A state with a NaN/∞ field (`NON_FINITE_INPUT`) or an invalid one — a non-unit
 //!   quaternion, a negative concentration, a pH outside 0 … 14 (`INVALID_STATE`) — is not

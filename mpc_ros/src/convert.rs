@@ -1,4 +1,4 @@
-//! Translation between the SPEC 5 messages and the core's plant vectors, without DDS.
+//! Translation between the method §5 messages and the core's plant vectors, without DDS.
 //!
 //! - Quadrotor state `[x, ẋ, y, ẏ, z, ż, θ, θ̇, φ, φ̇, ψ, ψ̇]` ↔ `nav_msgs/Odometry`:
 //!   `pose.position = (x, y, z)`, `pose.orientation` = the quaternion of roll φ, pitch θ, yaw ψ

@@ -5,7 +5,7 @@
 //! - [`msgdef`]: a `.msg` parser, used to check the mirrors against their definitions.
 //! - [`args`]: ROS 2 command-line conventions (`--ros-args`, remaps, parameters, params files)
 //!   and the DDS environment variables.
-//! - [`qos`]: the QoS profiles of SPEC 5's table and their rosbag2 YAML form.
+//! - [`qos`]: the QoS profiles of method §5's table and their rosbag2 YAML form.
 //! - [`node`]: a thin wrapper over `ros2-client`: a loopback-restricted context, a node with
 //!   rosout and `ros_discovery_info`, typed publishers and subscriptions, `/clock`.
 //! - [`convert`]: messages ↔ plant vectors, with the checks a controller needs, without DDS.

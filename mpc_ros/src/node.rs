@@ -1,6 +1,6 @@
 //! A thin wrapper over `ros2-client`: a DDS participant restricted to loopback, a node that
 //! `ros2 node list` sees (ros_discovery_info) and that logs to `/rosout`, and typed publishers
-//! and subscriptions whose topic names and QoS follow SPEC 5.
+//! and subscriptions whose topic names and QoS follow method §5.
 //!
 //! ```no_run
 //! use mpc_ros::{args::{DdsEnv, RosArgs}, msg::Odometry, node::{NodeConfig, RosNode}, qos};
@@ -258,7 +258,7 @@ impl RosNode {
 
     /// A subscription to `/clock` as `rosgraph_msgs/msg/Clock` with [`qos::clock`].
     /// (ros2-client's own `use_sim_time` reads `/clock` as `builtin_interfaces/msg/Time`, which
-    /// no standard `/clock` publisher on another DDS vendor matches; SPEC 5.)
+    /// no standard `/clock` publisher on another DDS vendor matches; method §5.)
     ///
     /// # Errors
     /// DDS cannot create the reader.

@@ -1,4 +1,4 @@
-//! The QoS profiles of SPEC 5's table, set explicitly (ros2-client's defaults are not ROS's),
+//! The QoS profiles of method §5's table, set explicitly (ros2-client's defaults are not ROS's),
 //! and their rosbag2 `offered_qos_profiles` YAML form.
 //!
 //! A reader and a writer of one topic must use the same profile: a best-effort writer does not

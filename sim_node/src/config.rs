@@ -10,7 +10,7 @@
 //! | `lockstep_timeout` | 1.0 | wall seconds to wait for a command before holding the last one |
 //! | `startup_timeout` | 30.0 | wall seconds to wait for subscribers and the first command |
 //! | `wait_for_subscribers` | 1 | state subscribers (controller, recorder) to wait for |
-//! | `initial_state` | SPEC 3.1 scenario / steady state | 12 or 3 numbers |
+//! | `initial_state` | method §3.1 scenario / steady state | 12 or 3 numbers |
 //! | `initial_input` | hover / the flow of `initial_ph` | 4 or 1 numbers (ZOH before the first command) |
 //! | `initial_ph` | 7.0 | pH: start at the steady state of this pH |
 //! | `reference_times` | none | simulated times (s) at which the scenario publishes a reference |

@@ -1,4 +1,4 @@
-//! The ROS 2 simulator node (SPEC 5): one nonlinear plant (quadrotor or pH reactor) stepped with
+//! The ROS 2 simulator node (method §5): one nonlinear plant (quadrotor or pH reactor) stepped with
 //! a zero-order-hold command, publishing its state and `/clock` in simulated time, in lockstep
 //! with the controller or paced against the wall clock.
 //!

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Check that an MCAP file is a ROS 2 bag that third-party readers open and decode (SPEC 6).
+"""Check that an MCAP file is a ROS 2 bag that third-party readers open and decode (method §6).
 
 Usage:
     python3 tests/interop/bag_check.py FILE.mcap [--expect TOPIC=COUNT ...]

@@ -1,6 +1,6 @@
 """A CycloneDDS peer for the interop tests (run only inside a loopback-only network namespace).
 
-  cyclone_peer.py receive COUNT TIMEOUT   print every sample of the SPEC 5 topics as a JSON line
+  cyclone_peer.py receive COUNT TIMEOUT   print every sample of the method §5 topics as a JSON line
                                           until each topic has COUNT samples; exit 1 on timeout
   cyclone_peer.py graph NS NAME TIMEOUT  wait until ros_discovery_info lists node NS/NAME with
                                           at least one reader and one writer (`ros2 node list`)
@@ -38,7 +38,7 @@ LATCHED = Qos(
     CDR_V1,
 )
 
-# (DDS topic, type, QoS) as in SPEC 5.
+# (DDS topic, type, QoS) as in method §5.
 RECEIVED = [
     ("rt/quadrotor/state", t.Odometry, BEST_EFFORT_5),
     ("rt/quadrotor/cmd", t.WrenchStamped, RELIABLE_10),

@@ -1,6 +1,6 @@
 """A CycloneDDS peer for the interop tests against the real sim_node and mpc_node binaries
 (tests/tests/interop_nodes.rs). Run only inside a loopback-only network namespace, with Cyclone
-configured for 127.0.0.1 without multicast through CYCLONEDDS_URI (SPEC 5).
+configured for 127.0.0.1 without multicast through CYCLONEDDS_URI (method §5).
 
   nodes_peer.py watch PLANT TIMEOUT [X Y Z YAW AFTER]
       Subscribe to /PLANT/state, /PLANT/cmd, /PLANT/mpc/stats, /PLANT/reference and /clock;
@@ -51,7 +51,7 @@ LATCHED_READER = Qos(
     DEEP,
     CDR_V1,
 )
-# Writers as SPEC 5's table.
+# Writers as method §5's table.
 CLOCK_WRITER = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(1), CDR_V1)
 STATE_WRITER = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(5), CDR_V1)
 LATCHED_WRITER = Qos(

@@ -1,5 +1,5 @@
 //! The golden bags in `bags/` and the bag tools of `fgmpc`: third-party readers decode every
-//! message, SPEC 6 holds, `fgmpc replay` reproduces every recorded command and fails on a
+//! message, method §6 holds, `fgmpc replay` reproduces every recorded command and fails on a
 //! controller changed on purpose, a lockstep `fgmpc run` writes identical bytes twice, bad files
 //! get clear errors, and a recorder killed with SIGKILL leaves its closed chunks readable.
 //!
@@ -22,7 +22,7 @@ use mpc_ros::node::{NodeConfig, RosNode};
 use mpc_ros::qos;
 
 const CDR_LE: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
-/// SPEC / issue 5: each golden bag stays small.
+/// Method §6: each golden bag stays small.
 const MAX_BAG_BYTES: u64 = 5 * 1024 * 1024;
 
 fn root() -> PathBuf {

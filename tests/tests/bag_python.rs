@@ -1,4 +1,4 @@
-//! Interop: a bag written by `mpc_bag` opens and decodes in the Python readers SPEC 6 names
+//! Interop: a bag written by `mpc_bag` opens and decodes in the Python readers method §6 names
 //! (`rosbags` and `mcap-ros2-support`), via `tests/interop/bag_check.py`.
 //!
 //! Schemas and CDR are built by hand here (std_msgs/Float64, rosgraph_msgs/Clock and the nested

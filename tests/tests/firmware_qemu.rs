@@ -62,7 +62,7 @@ fn selftest_calibration_and_bench_pass_under_qemu() {
     println!("{text}");
     assert_eq!(out.status.code(), Some(0), "qemu run failed:\n{text}");
     assert!(text.contains("qemu all: ok"));
-    // SPEC 4: one SysTick tick per 40 instructions under -icount shift=0, DWT does not count.
+    // method §4: one SysTick tick per 40 instructions under -icount shift=0, DWT does not count.
     // The reading may straddle one tick boundary, so 5000 ± 1.
     let ticks: u32 = text
         .split("200000 instructions -> ")

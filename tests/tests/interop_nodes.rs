@@ -1,4 +1,4 @@
-//! Interop of our real nodes with a DDS implementation we did not write (issue 4): the
+//! Interop of our real nodes with a DDS implementation we did not write: the
 //! `sim_node` and `mpc_node` binaries, started as separate processes, against a Python
 //! CycloneDDS peer with static IDL types under the ROS 2 type names
 //! (tests/interop/nodes_peer.py, types in ros_types.py).
@@ -11,7 +11,7 @@
 //!
 //! Every test runs in its own network namespace with only loopback (fgmpc_tests::netns); the
 //! nodes also get `ROS_LOCALHOST_ONLY=1` (RustDDS on 127.0.0.1) and Cyclone is configured for
-//! 127.0.0.1 without multicast (SPEC 5). The binaries are built (outside the namespace) with the
+//! 127.0.0.1 without multicast (method §5). The binaries are built (outside the namespace) with the
 //! profile of this test, into its target directory.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -454,7 +454,7 @@ fn cyclone_decodes_the_quadrotor_closed_loop_of_our_nodes() {
             println!("final position error to the default hover (0, 0, 1): {miss:?}");
             assert!(miss.iter().all(|e| e.abs() < 0.01));
 
-            // Commands: frame, finite, inside the SPEC 3.1 box, stamped with a state's stamp.
+            // Commands: frame, finite, inside the method §3.1 box, stamped with a state's stamp.
             let (lo, hi) = (p.input_lower(), p.input_upper());
             let mut command_stamps = vec![];
             for v in &w.commands {

@@ -1,4 +1,4 @@
-//! Spectral constants and the FGM iteration bound (SPEC 2.6; Richter, Jones, Morari 2012).
+//! Spectral constants and the FGM iteration bound (method §2.6; Richter, Jones, Morari 2012).
 
 use nalgebra::DMatrix;
 

@@ -1,7 +1,7 @@
-//! The condensed QP in absolute moves U (SPEC 2.3–2.4), its preconditioning, and the constant
+//! The condensed QP in absolute moves U (method §2.3–2.4), its preconditioning, and the constant
 //! data handed to the runtime.
 //!
-//! With Q̄ = I_Np ⊗ Q_y and R̄ = I_Nc ⊗ R_Δu, the full cost (SPEC 2.3)
+//! With Q̄ = I_Np ⊗ Q_y and R̄ = I_Nc ⊗ R_Δu, the full cost (method §2.3)
 //! J = ‖K x̃ + L ΔU − Yr‖²_Q̄ + ‖ΔU‖²_R̄, rewritten in U = 1⊗u(k−1) + T ΔU, is
 //! J(U) = ½ Uᵀ H_U U + f_Uᵀ U + c₀ with
 //!
@@ -117,7 +117,7 @@ pub struct QpInstance {
     pub hessian: DMatrix<f64>,
     /// f_U.
     pub linear: DVector<f64>,
-    /// c₀, so that the cost equals the full J of SPEC 2.3.
+    /// c₀, so that the cost equals the full J of method §2.3.
     pub constant: f64,
     /// Lower bounds (1 ⊗ u_min).
     pub lower: DVector<f64>,
@@ -265,7 +265,7 @@ impl Design {
         self.lipschitz / self.convexity
     }
 
-    /// The full cost J of SPEC 2.3 of absolute moves `u_moves` (n), evaluated directly from the
+    /// The full cost J of method §2.3 of absolute moves `u_moves` (n), evaluated directly from the
     /// predictor (independent of the QP form): ΔU = T⁻¹ (U − 1⊗u(k−1)), Y = K x̃ + L ΔU.
     pub fn full_cost(
         &self,
@@ -320,7 +320,7 @@ impl Design {
     }
 
     /// Radius-based cold-start bound Δ ≤ (Lh/2)·r² with r the diameter of the scaled box
-    /// (SPEC 2.6); `None` for an unbounded box.
+    /// (method §2.6); `None` for an unbounded box.
     pub fn cold_start_gap(&self) -> Option<f64> {
         let nu = self.problem.model.nu();
         let r2: f64 = (0..self.n())
@@ -332,7 +332,7 @@ impl Design {
         r2.is_finite().then_some(0.5 * self.lipschitz * r2)
     }
 
-    /// Iterations that certify suboptimality `epsilon` from a cold start (SPEC 2.6), if the box
+    /// Iterations that certify suboptimality `epsilon` from a cold start (method §2.6), if the box
     /// is bounded.
     pub fn certified_iterations(&self, epsilon: f64) -> Option<u64> {
         self.cold_start_gap()

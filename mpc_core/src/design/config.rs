@@ -60,7 +60,7 @@ pub struct ControllerConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ModelConfig {
-    /// The paper's quadrotor linearised at hover (SPEC 3.1 parameters).
+    /// The paper's quadrotor linearised at hover (method §3.1 parameters).
     Quadrotor,
     /// A given linear model.
     Linear {

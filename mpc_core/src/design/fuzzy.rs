@@ -1,9 +1,9 @@
-//! Offline design of the fuzzy multi-model MPC (paper Section VI, SPEC 3.3): fuzzy c-means
+//! Offline design of the fuzzy multi-model MPC (paper Section VI, method §3.3): fuzzy c-means
 //! centres, local linearisations, triangular memberships, one condensed QP per local model
 //! split into its tracking and move-penalty parts, and the plain runtime data
 //! ([`FuzzyBuffers`] → [`crate::fuzzy::FuzzyData`]).
 //!
-//! **The pH design (SPEC 3.2–3.3).**
+//! **The pH design (method §3.2–3.3).**
 //! - *Operating data*: the steady-state titration curve over the whole input range
 //!   `0 ≤ qB ≤ 0.5`, in the plane (qB, pH) normalised to the unit square and resampled at equal
 //!   arc length ([`ph_operating_data`]). Uniform samples in qB would give the steep part of the
@@ -12,7 +12,7 @@
 //! - *Centres*: [`fuzzy_c_means`] with fuzzifier 2 and a deterministic start (data points at
 //!   evenly spaced indices); the centres' qB coordinates are the operating points.
 //! - *Local models*: the Jacobians of eqs 42–45 at each centre's steady state, discretised by ZOH
-//!   at Ts = 0.5 min (the ODE's time unit is the minute). In the velocity form (SPEC 2.1) the
+//!   at Ts = 0.5 min (the ODE's time unit is the minute). In the velocity form (method §2.1) the
 //!   operating point's offsets cancel, so every local model takes the same measured Δx and y.
 //! - *Scheduling variable*: the pH, taken as `φ = (1 − α)·pH(k) + α·pHʳ` with α = ½, the
 //!   midpoint of the move about to be made. The plant's nonlinearity sits almost entirely in the
@@ -23,7 +23,7 @@
 //!   but with twice the IAE on the large steps (measured with [`crate::sim::closed_loop`]).
 //! - *Memberships*: triangles peaking at each centre's steady-state pH, feet at the neighbouring
 //!   peaks, shoulders beyond the outer ones: a partition of unity (eq 39), normalised anyway.
-//! - *Move weight (eqs 46–47)*: `λʲ = ωʲ · gainⱼ²` exactly as SPEC 3.3, `gainⱼ = Cⱼ(I − Aⱼ)⁻¹Bⱼ`.
+//! - *Move weight (eqs 46–47)*: `λʲ = ωʲ · gainⱼ²` exactly as method §3.3, `gainⱼ = Cⱼ(I − Aⱼ)⁻¹Bⱼ`.
 //!   The paper gives no output weight; only its ratio to λ matters, and we use Q_y = 10 (with
 //!   Q_y = 1 both the fuzzy and a single linear MPC are so cautious that the plant's
 //!   nonlinearity hardly shows). [`FuzzyConfig::rate_weight_scale`] ρ (λ = ωʲ ρ gainⱼ², default
@@ -395,7 +395,7 @@ impl LocalDesign {
         )
     }
 
-    /// Certified cold-start iterations for suboptimality `epsilon` at validity `omega` (SPEC 2.6
+    /// Certified cold-start iterations for suboptimality `epsilon` at validity `omega` (method §2.6
     /// with the bounds of [`Self::bounds_at`]), if the box is bounded.
     pub fn certified_iterations(&self, omega: f64, epsilon: f64) -> Option<u64> {
         let (l, mu) = self.bounds_at(omega);
@@ -511,7 +511,7 @@ impl FuzzyDesign {
             let nominal = Design::new(problem, preconditioner)
                 .map_err(|error| FuzzyDesignError::Design { model: j, error })?;
             let t_inv = move_difference_matrix(nu, config.control_horizon);
-            // The unit move penalty in U: M = T⁻ᵀ · 2 I · T⁻¹ (cost ½ Uᵀ H U, SPEC 2.3).
+            // The unit move penalty in U: M = T⁻ᵀ · 2 I · T⁻¹ (cost ½ Uᵀ H U, method §2.3).
             let rate_u = t_inv.transpose() * &t_inv * 2.0;
             let base_u = &nominal.hessian_u - &rate_u * rate_weight;
             let d = DMatrix::from_diagonal(&nominal.scaling);
@@ -896,7 +896,7 @@ pub fn ph_reference_envelope(params: &PhParams) -> Result<(f64, f64), FuzzyDesig
     Ok((t(params.base_flow_min)?, t(params.base_flow_max)?))
 }
 
-/// The fuzzy pH controller of SPEC 3.3: centres (given or from fuzzy c-means), local models,
+/// The fuzzy pH controller of method §3.3: centres (given or from fuzzy c-means), local models,
 /// memberships on the measured pH, local QPs.
 ///
 /// # Errors

@@ -1,4 +1,4 @@
-//! The condensed predictor Y = K x̃ + L ΔU (eqs. 8–12, corrected in SPEC 2.2).
+//! The condensed predictor Y = K x̃ + L ΔU (eqs. 8–12, corrected in method §2.2).
 
 use super::model::DiscreteModel;
 use nalgebra::DMatrix;
@@ -58,7 +58,7 @@ pub fn paper_input_matrix(model: &DiscreteModel, np: usize, nc: usize) -> DMatri
     l
 }
 
-/// T of SPEC 2.4: U = 1⊗u(k−1) + T ΔU, block lower-triangular of NU × NU identities.
+/// T of method §2.4: U = 1⊗u(k−1) + T ΔU, block lower-triangular of NU × NU identities.
 pub fn move_sum_matrix(nu: usize, nc: usize) -> DMatrix<f64> {
     let mut t = DMatrix::zeros(nc * nu, nc * nu);
     for i in 0..nc {

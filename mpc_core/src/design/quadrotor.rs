@@ -1,4 +1,4 @@
-//! The paper's quadrotor controller (Section V, SPEC 3.1): hover linearisation, weights,
+//! The paper's quadrotor controller (Section V, method §3.1): hover linearisation, weights,
 //! horizons, bounds, and the Table I / Fig. 3 scenario.
 
 use super::condense::Problem;
@@ -10,7 +10,7 @@ use nalgebra::{DMatrix, DVector};
 pub const PREDICTION_HORIZON: usize = 20;
 /// Control horizon Nc (12 decision variables with 4 inputs).
 pub const CONTROL_HORIZON: usize = 3;
-/// Output weight diag(10, 10, 10, 1, 1, 3) on (x, y, z, θ, φ, ψ) (SPEC 3.1: the paper swaps the
+/// Output weight diag(10, 10, 10, 1, 1, 3) on (x, y, z, θ, φ, ψ) (method §3.1: the paper swaps the
 /// names Q and R).
 pub const OUTPUT_WEIGHTS: [f64; NY] = [10.0, 10.0, 10.0, 1.0, 1.0, 3.0];
 /// Input-rate weight I₄.
@@ -39,7 +39,7 @@ pub fn reference_envelope() -> (DVector<f64>, DVector<f64>) {
     )
 }
 
-/// The paper's MPC problem for `params` (SPEC 3.1).
+/// The paper's MPC problem for `params` (method §3.1).
 pub fn paper_problem(params: &QuadrotorParams) -> Problem {
     let (reference_min, reference_max) = reference_envelope();
     Problem {

@@ -69,7 +69,7 @@ pub enum CountKind {
     None = 0,
     /// Core clock cycles from the DWT cycle counter (the real board).
     Cycles = 1,
-    /// Retired instructions: SysTick under QEMU `-icount shift=0` times 40 (SPEC 4). Not cycles.
+    /// Retired instructions: SysTick under QEMU `-icount shift=0` times 40 (method §4). Not cycles.
     Instructions = 2,
 }
 
@@ -234,7 +234,7 @@ pub struct Command {
     pub count: u32,
     /// Cost of the returned solution as the sender computes it. The firmware sends the QP
     /// objective `½ zᵀ H z + fᵀ z` in its scaled variables, without the measurement-dependent
-    /// constant of SPEC 2.3's full J (the host adds that constant if it wants J).
+    /// constant of method §2.3's full J (the host adds that constant if it wants J).
     pub cost: f32,
     /// The input u(k) to apply.
     pub input: Vector<MAX_INPUT>,

@@ -1,4 +1,4 @@
-//! pH neutralisation CSTR of the paper's Section VI (eqs 41–45, Table 1; SPEC 3.2).
+//! pH neutralisation CSTR of the paper's Section VI (eqs 41–45, Table 1; method §3.2).
 //!
 //! States `x = [x1, x2, x3] = [[A⁻], [B⁺], [X⁻]]` in mol/L (eq 41); input `u = qB`, the base flow
 //! in L/min; output pH. Dynamics (eqs 42–44):
@@ -31,7 +31,7 @@ const MAX_SOLVE_ITERATIONS: usize = 200;
 /// Convergence tolerance of the solve in ln h: a relative error of 1e-14 in h, i.e. ~4e-15 in pH.
 const LN_H_TOL: f64 = 1e-14;
 
-/// Parameters of the pH CSTR (Table 1 and SPEC 3.2).
+/// Parameters of the pH CSTR (Table 1 and method §3.2).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PhParams {
     /// Acid inlet concentration x1i, mol/L.
@@ -46,7 +46,7 @@ pub struct PhParams {
     pub kw: f64,
     /// Reactor volume V, L.
     pub volume: f64,
-    /// Acid flow qA, L/min (omitted by the paper; SPEC 3.2 fixes 1 L/min).
+    /// Acid flow qA, L/min (omitted by the paper; method §3.2 fixes 1 L/min).
     pub acid_flow: f64,
     /// Lower bound of the base flow qB, L/min.
     pub base_flow_min: f64,
@@ -57,7 +57,7 @@ pub struct PhParams {
 }
 
 impl Default for PhParams {
-    /// The values of Table 1 and SPEC 3.2.
+    /// The values of Table 1 and method §3.2.
     fn default() -> Self {
         Self {
             acid_inlet: 1.2e-3,
@@ -233,7 +233,7 @@ impl PhParams {
         ])
     }
 
-    /// Titration curve: steady-state pH for a held qB (L/min). SPEC 3.2 values: qB = 0 → 2.921,
+    /// Titration curve: steady-state pH for a held qB (L/min). method §3.2 values: qB = 0 → 2.921,
     /// 0.25 → 4.216, 0.5 → 7.718.
     pub fn titration(&self, qb: f64) -> Option<f64> {
         self.ph(&self.steady_state(qb)?)
@@ -241,7 +241,7 @@ impl PhParams {
 
     /// Steady-state gain dpH/dqB of the titration curve (pH per L/min), analytic:
     /// `∂pH/∂x · dx_ss/dqB` with `dx_ss/dqB = [−qA x1i, qA x2i, qA x3i]/(qA + qB)²`.
-    /// SPEC 3.2: peak ≈ 107 near qB = 0.267.
+    /// method §3.2: peak ≈ 107 near qB = 0.267.
     pub fn steady_state_gain(&self, qb: f64) -> Option<f64> {
         let x = self.steady_state(qb)?;
         let (_, grad) = self.ph_and_gradient(&x)?;
@@ -312,7 +312,7 @@ mod tests {
         ];
         for (qb, expected) in table {
             let ph = p.titration(qb).unwrap();
-            // SPEC prints 3 decimals: agreement to 3 decimals means rounding gives the same value.
+            // method §3.2 prints 3 decimals: agreement to 3 decimals means rounding gives the same value.
             assert!(
                 (ph - expected).abs() <= 5e-4,
                 "qB={qb}: pH {ph} vs {expected}"
@@ -332,7 +332,7 @@ mod tests {
                 best_q = qb;
             }
         }
-        // SPEC gives "≈ 107 near 0.267" (3 digits): grid step 1e-4 L/min resolves the peak.
+        // method §3.2 gives "≈ 107 near 0.267" (3 digits): grid step 1e-4 L/min resolves the peak.
         assert!((best - 107.0).abs() < 0.5, "peak gain {best}");
         assert!((best_q - 0.267).abs() < 1e-3, "peak at {best_q}");
         let q7 = p.base_flow_for_ph(7.0).unwrap();

@@ -1,4 +1,4 @@
-//! Nonlinear quadrotor of the paper's Section V (eqs 18–29, as corrected in SPEC 3.1).
+//! Nonlinear quadrotor of the paper's Section V (eqs 18–29, as corrected in method §3.1).
 //!
 //! State (eqs 28–29), SI units: `x = [x, ẋ, y, ẏ, z, ż, θ, θ̇, φ, φ̇, ψ, ψ̇]` with positions in m,
 //! velocities in m/s, angles in rad and angle rates in rad/s; θ is pitch (about body y), φ roll
@@ -58,10 +58,10 @@ pub const OUTPUT_STATES: [usize; NY] = [X, Y, Z, THETA, PHI, PSI];
 /// Hover altitude of the equilibrium (eq 26), m.
 pub const HOVER_ALTITUDE: f64 = 1.0;
 
-/// Sample time of the quadrotor controller (SPEC 3.1), s.
+/// Sample time of the quadrotor controller (method §3.1), s.
 pub const SAMPLE_TIME_S: f64 = 0.05;
 
-/// Physical parameters of the quadrotor (SPEC 3.1; Luukkonen 2011).
+/// Physical parameters of the quadrotor (method §3.1; Luukkonen 2011).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct QuadrotorParams {
     /// Mass m, kg.
@@ -83,7 +83,7 @@ pub struct QuadrotorParams {
 }
 
 impl Default for QuadrotorParams {
-    /// The SPEC 3.1 values; c is the exact ratio 1.140e-7 / 2.980e-6 (not rounded).
+    /// The method §3.1 values; c is the exact ratio 1.140e-7 / 2.980e-6 (not rounded).
     fn default() -> Self {
         Self {
             mass: 0.468,
@@ -116,7 +116,7 @@ impl QuadrotorParams {
         x
     }
 
-    /// Lower input bounds (SPEC 3.1): `[0.5 m g, −l m g/8, −l m g/8, −c m g/4]`.
+    /// Lower input bounds (method §3.1): `[0.5 m g, −l m g/8, −l m g/8, −c m g/4]`.
     ///
     /// Together with [`Self::input_upper`] this is the largest box that keeps every rotor force
     /// of eqs 24–25 inside `[0, m g/2]`.
@@ -125,7 +125,7 @@ impl QuadrotorParams {
         [0.5 * self.hover_thrust(), -u[1], -u[2], -u[3]]
     }
 
-    /// Upper input bounds (SPEC 3.1): `[1.5 m g, l m g/8, l m g/8, c m g/4]`.
+    /// Upper input bounds (method §3.1): `[1.5 m g, l m g/8, l m g/8, c m g/4]`.
     pub fn input_upper(&self) -> [f64; NU] {
         let mg = self.hover_thrust();
         [
@@ -155,7 +155,7 @@ impl QuadrotorParams {
     }
 
     /// Inputs from the four rotor forces `f = [f1, f2, f3, f4]` in N (eqs 24–25 as corrected in
-    /// SPEC 3.1): `u1 = Σ fi`, `u2 = (f2 − f4) l`, `u3 = (f3 − f1) l`,
+    /// method §3.1): `u1 = Σ fi`, `u2 = (f2 − f4) l`, `u3 = (f3 − f1) l`,
     /// `u4 = c (−f1 + f2 − f3 + f4)`.
     pub fn inputs_from_rotor_forces(&self, f: &[f64; 4]) -> [f64; NU] {
         let l = self.arm_length;
@@ -207,7 +207,7 @@ impl QuadrotorParams {
 
     /// Analytic state Jacobian `∂f/∂x` of eqs 18–23 at `(x, u)`, row i = ∂ẋᵢ/∂x.
     ///
-    /// At hover it gives the linearisation of SPEC 3.1: `ẍ = −g θ − (β/m) ẋ`,
+    /// At hover it gives the linearisation of method §3.1: `ẍ = −g θ − (β/m) ẋ`,
     /// `ÿ = +g φ − (β/m) ẏ`, `z̈ = −(β/m) ż`.
     pub fn jacobian_state(&self, x: &[f64; NX], u: &[f64; NU]) -> [[f64; NX]; NX] {
         let m = self.mass;
@@ -398,7 +398,7 @@ mod tests {
                 assert!((-1e-12..=mg / 2.0 + 1e-12).contains(&fi), "{corner}: {fi}");
             }
         }
-        // The printed, rounded SPEC values.
+        // The printed, rounded values of method §3.2.
         assert!((hi[0] - 6.887).abs() < 5e-4 && (lo[0] - 2.296).abs() < 5e-4);
         assert!((hi[1] - 0.129).abs() < 5e-4 && (hi[3] - 0.0439).abs() < 5e-5);
     }

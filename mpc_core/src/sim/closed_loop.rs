@@ -7,8 +7,8 @@
 //! deterministic: timing is only measured when [`LoopOptions::measure_time`] asks for it, and
 //! then kept in separate fields.
 //!
-//! Scenario builders (feature `design`): [`quadrotor_fig3`] (SPEC 3.1, paper Fig. 3) and
-//! [`ph_fig9`] (SPEC 3.3, paper Fig. 9), with the metrics the reports print.
+//! Scenario builders (feature `design`): [`quadrotor_fig3`] (method §3.1, paper Fig. 3) and
+//! [`ph_fig9`] (method §3.3, paper Fig. 9), with the metrics the reports print.
 
 use super::{Plant, SimError};
 use crate::controller::Status;
@@ -111,7 +111,7 @@ impl<'a> KalmanObserver<'a> {
 
 /// Where the controller's `x(k)` and `y(k)` come from.
 pub enum Observer<'a> {
-    /// The plant's measured state and output (the pH reactor: states measured, SPEC 3.2).
+    /// The plant's measured state and output (the pH reactor: states measured, method §3.2).
     FullState,
     /// A Kalman filter on the measured output; the controller gets `x̂` and `C x̂`.
     Kalman(KalmanObserver<'a>),
@@ -446,7 +446,7 @@ mod scenarios {
         pub seed: u64,
     }
 
-    /// The quadrotor closed loop of paper Fig. 3 (SPEC 3.1): nonlinear plant from the scenario's
+    /// The quadrotor closed loop of paper Fig. 3 (method §3.1): nonlinear plant from the scenario's
     /// x0, previous input hover, reference hover at (0, 0, 1); k = 0 uses the rest convention
     /// (the controller's own), afterwards Δx from the (measured or estimated) states.
     /// `preconditioner` and `settings` select the solver (the paper's: `None` and
@@ -530,7 +530,7 @@ mod scenarios {
     /// Which pH controller [`ph_fig9`] runs.
     #[derive(Clone, Copy, Debug, PartialEq)]
     pub enum PhController {
-        /// The fuzzy multi-model MPC of SPEC 3.3.
+        /// The fuzzy multi-model MPC of method §3.3.
         Fuzzy,
         /// One linear MPC designed at the steady state of this pH (the baseline).
         Linear(f64),

@@ -375,7 +375,7 @@ mod tests {
     use crate::plant::quadrotor::{self, NU, NX};
     use crate::plant::{PhParams, QuadrotorParams};
 
-    /// Acceptance bound of issue 3: one sample within 1e-9 relative of the reference.
+    /// Acceptance bound: one sample within 1e-9 relative of the reference.
     const SAMPLE_REL_TOL: f64 = 1e-9;
 
     /// Largest componentwise error relative to max(|reference|, floor): the floor keeps
@@ -515,7 +515,7 @@ mod tests {
     fn quadrotor_general_sample_matches_fine_rk4() {
         let p = QuadrotorParams::default();
         let mut x0 = [0.0; NX];
-        // The SPEC 3.1 scenario's start with non-zero rates and an off-hover input.
+        // The method §3.1 scenario's start with non-zero rates and an off-hover input.
         x0[quadrotor::X] = 0.1;
         x0[quadrotor::Y] = -0.2;
         x0[quadrotor::Z] = 1.2;

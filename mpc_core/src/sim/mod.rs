@@ -11,7 +11,7 @@
 //! - a non-finite input component (NaN, ±∞) is replaced by the last applied value of that
 //!   component and reported in [`StepInfo::non_finite_input`];
 //! - the input is saturated to the plant's physical bounds (rotor forces within `[0, m g/2]`
-//!   for the quadrotor, SPEC 3.1; `0 ≤ qB ≤ 0.5` L/min for the pump, SPEC 3.2) and this is
+//!   for the quadrotor, method §3.1; `0 ≤ qB ≤ 0.5` L/min for the pump, method §3.2) and this is
 //!   reported in [`StepInfo::saturated`].
 
 pub mod closed_loop;
@@ -160,7 +160,7 @@ fn condition_input(u: &mut [f64], previous: &[f64], lo: &[f64], hi: &[f64]) -> (
     (non_finite, saturated)
 }
 
-/// The nonlinear quadrotor of SPEC 3.1 integrated by Dormand–Prince 5(4).
+/// The nonlinear quadrotor of method §3.1 integrated by Dormand–Prince 5(4).
 #[derive(Debug, Clone)]
 pub struct QuadrotorPlant {
     /// Physical parameters.
@@ -253,7 +253,7 @@ impl Plant for QuadrotorPlant {
     }
 }
 
-/// The pH CSTR of SPEC 3.2, advanced by the exact solution for a held base flow.
+/// The pH CSTR of method §3.2, advanced by the exact solution for a held base flow.
 ///
 /// State in mol/L, input qB in L/min, output pH; [`Plant::step`] takes seconds and converts to
 /// the ODE's minutes.

@@ -705,7 +705,7 @@ pub struct DdsEnv {
     ///
     /// True for `ROS_LOCALHOST_ONLY=1` or `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` (or `OFF`),
     /// and — unlike stock ROS 2 — also when neither is set: these machines must never send DDS
-    /// traffic off loopback (SPEC 5), so leaving loopback needs an explicit
+    /// traffic off loopback (method §5), so leaving loopback needs an explicit
     /// `ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET` (or `ROS_LOCALHOST_ONLY=0`).
     pub localhost_only: bool,
 }

@@ -4,7 +4,7 @@
 //! derived (de)serialisation through RustDDS's CDR codec yields the bytes every other ROS 2
 //! implementation puts on the wire. [`RosMessage::info`] carries the ROS name (`pkg/msg/Type`),
 //! the DDS type name (`pkg::msg::dds_::Type_`), the `.msg` text and the dependencies, from which
-//! [`TypeInfo::schema`] builds the `ros2msg` schema of a rosbag2 MCAP file (SPEC 6). The field
+//! [`TypeInfo::schema`] builds the `ros2msg` schema of a rosbag2 MCAP file (method §6). The field
 //! list in [`TypeInfo::fields`] is derived from the Rust field types themselves; a test parses
 //! every `.msg` text and compares, so the mirrors cannot drift.
 
@@ -54,7 +54,7 @@ impl TypeInfo {
         ros2_client::MessageTypeName::new(self.package, self.name)
     }
 
-    /// The rosbag2 `ros2msg` schema text (SPEC 6): this type's `.msg` text, then for each
+    /// The rosbag2 `ros2msg` schema text (method §6): this type's `.msg` text, then for each
     /// dependency, depth first and each once, `"\n"` + 80 `=` + `"\nMSG: pkg/Type\n"` + its text.
     /// Dependencies of one type are visited sorted by name, as rosbag2 does.
     pub fn schema(&'static self) -> String {

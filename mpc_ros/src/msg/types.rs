@@ -1,4 +1,4 @@
-//! The message types of SPEC 5, field by field in `.msg` order.
+//! The message types of method §5, field by field in `.msg` order.
 
 use std::fmt;
 
