@@ -152,7 +152,7 @@ proptest! {
         let (z, _) = run(&q, 20_000, 0);
         prop_assert!(in_box(&q, &z));
         let gap = (cost(&q, &z) - j_star) / j_star.abs().max(1.0);
-        // ≤ 1e-8 relative cost (issue acceptance); Clarabel itself is accurate to ~1e-10.
+        // ≤ 1e-8 relative cost (the oracle acceptance bound); Clarabel itself is accurate to ~1e-10.
         prop_assert!(gap <= 1e-8, "gap {gap:e}");
         // KKT at the FGM solution: the gradient vanishes on free variables and points into the
         // box at active bounds. Scale: |H|·|z| + |f|.

@@ -1,4 +1,4 @@
-//! mpc_node over DDS against bad input (issue 4): NaN fields, a non-unit quaternion, a reference
+//! mpc_node over DDS against bad input: NaN fields, a non-unit quaternion, a reference
 //! outside the envelope, a stale state, and time jumping back. The node runs as its own RustDDS
 //! participant (a thread, through its library entry point) with `use_sim_time`; this test
 //! drives `/clock`, the state and the reference by hand. It must never panic, every command must
