@@ -36,7 +36,10 @@ pub fn python_path() -> PathBuf {
         );
         return path;
     }
-    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python");
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("repository root");
+    let venv = repo.join(".venv/bin/python");
     assert!(
         venv.is_file(),
         "no Python for the interop tests: {PYTHON_VAR} is not set and {} does not exist; {setup}",
