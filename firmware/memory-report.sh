@@ -5,7 +5,7 @@
 #   RAM   = every allocated writable section (.data, .bss, .uninit) + the stack reserve
 # The stack reserve is a budget (STACK_RESERVE bytes, default 16384), not a measurement: the QEMU
 # binary's `bench` mode prints the measured stack high-water mark of the link application with
-# both controllers (11 856 B), which must stay below it. The controllers' RAM (state and
+# both controllers (figure in firmware/README.md), which must stay below it. The controllers' RAM (state and
 # workspace) lives in that stack frame; their constants are `static`s in .rodata (flash), listed
 # per controller from the ELF symbol table next to the paper's eq. 30–32 (quadrotor H, K, L) and
 # eq. 48 (fuzzy pH) figures for the same dimensions.

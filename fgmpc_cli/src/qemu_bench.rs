@@ -52,11 +52,37 @@ pub fn parse_bench(text: &str) -> Vec<BenchLine> {
         .collect()
 }
 
+/// The stack high-water mark of the link application serving both controllers, bytes, from the
+/// bench output's `stack high-water of the link app with both controllers: N bytes` line.
+pub fn parse_link_stack_high_water(text: &str) -> Option<u64> {
+    text.lines().find_map(|l| {
+        l.strip_prefix("stack high-water of the link app with both controllers: ")?
+            .split_whitespace()
+            .next()?
+            .parse()
+            .ok()
+    })
+}
+
 /// Runs the firmware's `bench` mode under QEMU (`-icount shift=0`, 120 s at most) and parses it.
 ///
 /// # Errors
 /// No image or QEMU, a failing run, or no benchmark lines.
 pub fn run_qemu_bench(image: &Path) -> Result<Vec<BenchLine>> {
+    let text = qemu_bench_output(image)?;
+    let lines = parse_bench(&text);
+    if lines.is_empty() {
+        return Err(anyhow!("no benchmark lines in:\n{text}"));
+    }
+    Ok(lines)
+}
+
+/// Runs the firmware's `bench` mode under QEMU (`-icount shift=0`, 120 s at most) and returns
+/// its output.
+///
+/// # Errors
+/// No image or QEMU, or a failing run.
+pub fn qemu_bench_output(image: &Path) -> Result<String> {
     if !image.is_file() {
         bail!(
             "no firmware image at {} (build it: cd firmware && cargo build --release)",
@@ -78,15 +104,11 @@ pub fn run_qemu_bench(image: &Path) -> Result<Vec<BenchLine>> {
         .stdin(Stdio::null())
         .output()
         .context("starting qemu-system-arm (apt-get install qemu-system-arm)")?;
-    let text = String::from_utf8_lossy(&out.stdout);
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
     if !out.status.success() {
         bail!("firmware bench under QEMU failed ({}):\n{text}", out.status);
     }
-    let lines = parse_bench(&text);
-    if lines.is_empty() {
-        return Err(anyhow!("no benchmark lines in:\n{text}"));
-    }
-    Ok(lines)
+    Ok(text)
 }
 
 /// `fgmpc table1 --target qemu`: the QEMU instruction counts of one whole control step and
@@ -96,7 +118,11 @@ pub fn run_qemu_bench(image: &Path) -> Result<Vec<BenchLine>> {
 /// As [`run_qemu_bench`].
 pub fn table1_qemu(image: &Path, paper: &[(u32, f64, f64)]) -> Result<String> {
     use std::fmt::Write as _;
-    let lines = run_qemu_bench(image)?;
+    let text = qemu_bench_output(image)?;
+    let lines = parse_bench(&text);
+    if lines.is_empty() {
+        return Err(anyhow!("no benchmark lines in:\n{text}"));
+    }
     let cpi = lines.first().map_or(1.5, |l| l.cpi);
     let find = |name: &str| lines.iter().find(|l| l.name == name);
     let mut out = String::new();
@@ -148,6 +174,13 @@ pub fn table1_qemu(image: &Path, paper: &[(u32, f64, f64)]) -> Result<String> {
             l.estimated_ms()
         );
     }
+    if let Some(bytes) = parse_link_stack_high_water(&text) {
+        let _ = writeln!(
+            out,
+            "Stack high-water of the link application serving both controllers (painted stack, \
+             QEMU): {bytes} B"
+        );
+    }
     Ok(out)
 }
 
@@ -172,5 +205,13 @@ mod tests {
             }]
         );
         assert!((l[0].estimated_ms() - 0.47625).abs() < 1e-12);
+    }
+
+    #[test]
+    fn stack_high_water_parses() {
+        let text = "stack high-water of the link app with both controllers: 11808 bytes (20 \
+                    commands, 0 faults, 21 replies)\nstack high-water: 11900 bytes (mode bench)\n";
+        assert_eq!(parse_link_stack_high_water(text), Some(11808));
+        assert_eq!(parse_link_stack_high_water("bench x\n"), None);
     }
 }

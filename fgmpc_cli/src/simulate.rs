@@ -33,6 +33,9 @@ pub struct SimulateOptions {
 /// Quadrotor flight of Fig. 3: 6 s at Ts = 50 ms.
 pub const QUADROTOR_STEPS: usize = 120;
 
+/// FGM iterations per solve of `fgmpc simulate` without `--iterations` (the README's figures).
+pub const DEFAULT_ITERATIONS: u32 = 30;
+
 /// The "exact QP per step" solver: Jacobi-scaled FGM, 400 iterations, active-set finish
 /// (optimality proved at every step of the scenario; checked against Clarabel in the tests).
 pub fn exact_settings() -> Settings<f64> {
@@ -56,7 +59,9 @@ pub fn kalman_noise() -> QuadrotorNoise {
     noise
 }
 
-fn hover_settled(s: &Sample) -> bool {
+/// The settling criterion of the quadrotor summary: within 1 cm of (0, 0, 1) and 0.01 rad of
+/// level flight with zero yaw.
+pub fn hover_settled(s: &Sample) -> bool {
     let e = [s.output[0], s.output[1], s.output[2] - 1.0];
     e.iter().all(|v| v.abs() <= 0.01) && s.output[3..].iter().all(|v| v.abs() <= 0.01)
 }
@@ -108,6 +113,56 @@ fn series(
     }
 }
 
+/// The closed loops behind `fgmpc simulate quadrotor` (and the README's figures).
+#[derive(Clone, Debug)]
+pub struct QuadrotorRuns {
+    /// The exact QP per step ([`exact_settings`], Jacobi scaling).
+    pub exact: Trajectory,
+    /// The paper's plain FGM, cold start.
+    pub plain_cold: Trajectory,
+    /// Plain FGM, warm start.
+    pub plain_warm: Trajectory,
+    /// Jacobi-scaled FGM, cold start.
+    pub jacobi_cold: Trajectory,
+    /// The exact QP on noisy measurements through the Kalman filter (seed 7), if asked for.
+    pub kalman: Option<Trajectory>,
+}
+
+/// Runs the quadrotor closed loops of Fig. 3 ([`QUADROTOR_STEPS`] samples) with `iterations`
+/// FGM iterations per solve for the FGM variants.
+///
+/// # Errors
+/// Design or simulation errors.
+pub fn quadrotor_runs(iterations: u32, kalman: bool, measure_time: bool) -> Result<QuadrotorRuns> {
+    let n = iterations;
+    let run = |pre, settings, kalman| {
+        quadrotor_fig3(pre, settings, QUADROTOR_STEPS, kalman, measure_time)
+            .map_err(|e| anyhow!("{e}"))
+    };
+    Ok(QuadrotorRuns {
+        exact: run(Preconditioner::Jacobi, exact_settings(), None)?,
+        plain_cold: run(Preconditioner::None, Settings::plain(n), None)?,
+        plain_warm: run(
+            Preconditioner::None,
+            Settings {
+                warm_start: true,
+                ..Settings::plain(n)
+            },
+            None,
+        )?,
+        jacobi_cold: run(Preconditioner::Jacobi, Settings::plain(n), None)?,
+        kalman: if kalman {
+            let option = KalmanOption {
+                noise: kalman_noise(),
+                seed: 7,
+            };
+            Some(run(Preconditioner::Jacobi, exact_settings(), Some(option))?)
+        } else {
+            None
+        },
+    })
+}
+
 /// Runs the quadrotor closed loops, writes `quadrotor.csv` and `quadrotor.png`, returns the
 /// summary table.
 ///
@@ -115,40 +170,20 @@ fn series(
 /// Design, simulation or file errors.
 pub fn quadrotor(options: &SimulateOptions) -> Result<String> {
     let n = options.iterations;
-    let run = |pre, settings, kalman| {
-        quadrotor_fig3(pre, settings, QUADROTOR_STEPS, kalman, true).map_err(|e| anyhow!("{e}"))
-    };
-    let exact = run(Preconditioner::Jacobi, exact_settings(), None)?;
+    let QuadrotorRuns {
+        exact,
+        plain_cold,
+        plain_warm,
+        jacobi_cold,
+        kalman,
+    } = quadrotor_runs(n, options.kalman, true)?;
     let mut runs = vec![
-        (
-            format!("paper: plain FGM-{n}, cold"),
-            run(Preconditioner::None, Settings::plain(n), None)?,
-        ),
-        (
-            format!("plain FGM-{n}, warm start"),
-            run(
-                Preconditioner::None,
-                Settings {
-                    warm_start: true,
-                    ..Settings::plain(n)
-                },
-                None,
-            )?,
-        ),
-        (
-            format!("Jacobi FGM-{n}, cold"),
-            run(Preconditioner::Jacobi, Settings::plain(n), None)?,
-        ),
+        (format!("paper: plain FGM-{n}, cold"), plain_cold),
+        (format!("plain FGM-{n}, warm start"), plain_warm),
+        (format!("Jacobi FGM-{n}, cold"), jacobi_cold),
     ];
-    if options.kalman {
-        let option = KalmanOption {
-            noise: kalman_noise(),
-            seed: 7,
-        };
-        runs.push((
-            "exact QP + Kalman filter (noisy y, seed 7)".into(),
-            run(Preconditioner::Jacobi, exact_settings(), Some(option))?,
-        ));
+    if let Some(t) = kalman {
+        runs.push(("exact QP + Kalman filter (noisy y, seed 7)".into(), t));
     }
     let params = QuadrotorParams::default();
     let (lo, hi) = (params.input_lower(), params.input_upper());
@@ -306,25 +341,47 @@ pub fn quadrotor(options: &SimulateOptions) -> Result<String> {
     Ok(out)
 }
 
+/// The closed loops behind `fgmpc simulate ph` (and the README's figures).
+#[derive(Clone, Debug)]
+pub struct PhRuns {
+    /// The six-model fuzzy MPC.
+    pub fuzzy: Trajectory,
+    /// One linear MPC designed at pH 7.
+    pub linear: Trajectory,
+    /// The fuzzy design's settings (the default controller's).
+    pub config: FuzzyConfig,
+}
+
+/// Runs the fuzzy pH controller and the single-model baseline on the Fig. 9 programme, cold
+/// start, `iterations` FGM iterations per local model, the default controller's settings.
+///
+/// # Errors
+/// Design or simulation errors.
+pub fn ph_runs(iterations: u32, measure_time: bool) -> Result<PhRuns> {
+    let settings = Settings::plain(iterations);
+    let spec = PhFuzzyConfig::default();
+    let (config, pre) = (spec.fuzzy.clone(), spec.preconditioner());
+    let run = |controller| {
+        ph_fig9(controller, config.clone(), pre, settings, measure_time).map_err(|e| anyhow!("{e}"))
+    };
+    Ok(PhRuns {
+        fuzzy: run(PhController::Fuzzy)?,
+        linear: run(PhController::Linear(7.0))?,
+        config,
+    })
+}
+
 /// Runs the fuzzy pH controller and the single-model baseline (designed at pH 7) on the Fig. 9
 /// programme, writes `ph.csv` and `ph.png`, returns the per-step table.
 ///
 /// # Errors
 /// Design, simulation or file errors.
 pub fn ph(options: &SimulateOptions) -> Result<String> {
-    let settings = Settings::plain(options.iterations);
-    let spec = PhFuzzyConfig::default();
-    let (config, pre) = (spec.fuzzy.clone(), spec.preconditioner());
-    let fuzzy = ph_fig9(PhController::Fuzzy, config.clone(), pre, settings, true)
-        .map_err(|e| anyhow!("{e}"))?;
-    let linear = ph_fig9(
-        PhController::Linear(7.0),
-        config.clone(),
-        pre,
-        settings,
-        true,
-    )
-    .map_err(|e| anyhow!("{e}"))?;
+    let PhRuns {
+        fuzzy,
+        linear,
+        config,
+    } = ph_runs(options.iterations, true)?;
     let p = PhParams::default();
     let mut out = String::new();
     writeln!(
