@@ -55,10 +55,8 @@ enum Command {
         /// Write every topic of the loop to this bag.
         #[arg(long)]
         record: Option<PathBuf>,
-        /// Lockstep time (the default): deterministic, as fast as the loop allows.
-        #[arg(long, conflicts_with = "realtime")]
-        lockstep: bool,
-        /// Paced time with this real-time factor instead of lockstep.
+        /// Paced time with this real-time factor. Without it the loop runs in lockstep
+        /// simulated time: deterministic, as fast as the loop allows.
         #[arg(long)]
         realtime: Option<f64>,
         /// Controller configuration file (default: the plant's default controller).
@@ -88,8 +86,9 @@ enum Command {
         #[arg(long)]
         no_timing: bool,
         /// `qemu`: also run the firmware's bench under QEMU and add its instruction counts and
-        /// estimated ms at 80 MHz beside the paper's milliseconds.
-        #[arg(long, value_parser = ["host", "qemu"])]
+        /// estimated ms at 80 MHz beside the paper's milliseconds (the host table is always
+        /// printed).
+        #[arg(long, value_parser = ["qemu"])]
         target: Option<String>,
     },
     /// Dimensions, spectra, iteration bounds and memory of a controller.
@@ -117,12 +116,12 @@ enum Command {
         /// Which plant.
         plant: SimPlant,
         /// FGM iterations per solve (per local model for pH).
-        #[arg(long, default_value_t = 30)]
+        #[arg(long, default_value_t = simulate::DEFAULT_ITERATIONS)]
         iterations: u32,
         /// Directory for the CSV and PNG.
         #[arg(long, default_value = "fgmpc-out")]
         out: PathBuf,
-        /// Quadrotor: add a run with noisy measurements and the steady-state Kalman filter.
+        /// Quadrotor only: add a run with noisy measurements and the steady-state Kalman filter.
         #[arg(long)]
         kalman: bool,
     },
@@ -153,7 +152,6 @@ fn main() -> Result<()> {
             plant,
             duration,
             record,
-            lockstep: _,
             realtime,
             config,
             backend,
@@ -224,6 +222,9 @@ fn main() -> Result<()> {
         } => {
             if iterations == 0 {
                 bail!("--iterations: must be ≥ 1, got 0");
+            }
+            if kalman && matches!(plant, SimPlant::Ph) {
+                bail!("--kalman: only the quadrotor has a Kalman filter run");
             }
             let options = simulate::SimulateOptions {
                 iterations,

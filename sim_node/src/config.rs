@@ -18,6 +18,10 @@
 //! | `input_step_time`, `input_step` | none | actuator offset from that time on |
 //! | `output_step_time`, `output_step` | none | measurement offset (NY numbers) |
 //! | `output_noise_std`, `state_noise_std`, `noise_seed` | none, none, 0 | Gaussian noise |
+//!
+//! A parameter that the configuration would not use is an error rather than ignored:
+//! `real_time_factor` without `mode:=paced`, `lockstep_timeout` with it, `initial_ph` for the
+//! quadrotor (or with both `initial_state` and `initial_input`), `noise_seed` without noise.
 
 use anyhow::{bail, Context, Result};
 use mpc_core::plant::{quadrotor, PhParams, QuadrotorParams};
@@ -119,6 +123,16 @@ impl SimConfig {
             },
             other => bail!("parameter mode: expected lockstep or paced, got {other:?}"),
         };
+        // A parameter that the chosen mode or plant would not use is refused, not ignored.
+        match mode {
+            Mode::Lockstep if p.get("real_time_factor").is_some() => {
+                bail!("parameter real_time_factor: only used with mode:=paced (mode is lockstep)")
+            }
+            Mode::Paced { .. } if p.get("lockstep_timeout").is_some() => {
+                bail!("parameter lockstep_timeout: only used with mode:=lockstep (mode is paced)")
+            }
+            _ => {}
+        }
         let (nx, nu, ny, ts) = match plant {
             PlantKind::Quadrotor => (
                 quadrotor::NX,
@@ -137,11 +151,23 @@ impl SimConfig {
         };
         let (default_state, default_input) = match plant {
             PlantKind::Quadrotor => {
+                if p.get("initial_ph").is_some() {
+                    bail!("parameter initial_ph: only used with plant:=ph");
+                }
                 let q = QuadrotorParams::default();
                 let s = mpc_core::design::quadrotor::paper_scenario(&q);
                 (s.x0.to_vec(), s.u_prev.to_vec())
             }
             PlantKind::Ph => {
+                if p.get("initial_ph").is_some()
+                    && p.get("initial_state").is_some()
+                    && p.get("initial_input").is_some()
+                {
+                    bail!(
+                        "parameter initial_ph: unused when initial_state and initial_input are \
+                         both given"
+                    );
+                }
                 let params = PhParams::default();
                 let ph = p.f64("initial_ph")?.unwrap_or(7.0);
                 let qb = params
@@ -180,6 +206,12 @@ impl SimConfig {
                 value: v.to_vec(),
             })
             .collect();
+        if p.get("noise_seed").is_some()
+            && p.get("output_noise_std").is_none()
+            && p.get("state_noise_std").is_none()
+        {
+            bail!("parameter noise_seed: unused without output_noise_std or state_noise_std");
+        }
         let seed = p.i64("noise_seed")?.unwrap_or(0) as u64;
         let noise = |name: &str, len| -> Result<Option<NoiseSpec>> {
             Ok(array(p, name, len)?.map(|std_dev| NoiseSpec { std_dev, seed }))
@@ -286,5 +318,50 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("4 numbers per entry"), "{e}");
+    }
+
+    #[test]
+    fn parameters_the_configuration_would_not_use_are_refused() {
+        for (args, named) in [
+            (&["-p", "real_time_factor:=10.0"][..], "real_time_factor"),
+            (
+                &["-p", "mode:=paced", "-p", "lockstep_timeout:=5.0"][..],
+                "lockstep_timeout",
+            ),
+            (&["-p", "initial_ph:=6.5"][..], "initial_ph"),
+            (
+                &[
+                    "-p",
+                    "plant:=ph",
+                    "-p",
+                    "initial_ph:=6.5",
+                    "-p",
+                    "initial_state:=[0.001, 0.001, 0.001]",
+                    "-p",
+                    "initial_input:=[0.3]",
+                ][..],
+                "initial_ph",
+            ),
+            (&["-p", "noise_seed:=3"][..], "noise_seed"),
+        ] {
+            let e = SimConfig::from_parameters(&params(args))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(&format!("parameter {named}")), "{args:?}: {e}");
+        }
+        // The same parameters where they are used.
+        for args in [
+            &["-p", "mode:=paced", "-p", "real_time_factor:=10.0"][..],
+            &["-p", "lockstep_timeout:=5.0"][..],
+            &["-p", "plant:=ph", "-p", "initial_ph:=6.5"][..],
+            &[
+                "-p",
+                "noise_seed:=3",
+                "-p",
+                "output_noise_std:=[0.01, 0.01, 0.01, 0.0, 0.0, 0.0]",
+            ][..],
+        ] {
+            SimConfig::from_parameters(&params(args)).unwrap();
+        }
     }
 }
