@@ -224,15 +224,25 @@ pub struct RunReport {
     pub recorded: u64,
 }
 
+/// The last `TAG {json}` line of an exited node's stdout (read to its end: the reader thread
+/// may still be forwarding the last lines when the process has exited).
 fn summary_line<T: serde::de::DeserializeOwned>(
     rx: &mpsc::Receiver<String>,
     tag: &str,
 ) -> Option<T> {
-    rx.try_iter()
-        .filter_map(|l| l.strip_prefix(tag).map(|s| s.trim().to_string()))
-        .last()
-        .and_then(|s| serde_json::from_str(&s).ok())
+    let mut last = None;
+    while let Ok(line) = rx.recv_timeout(Duration::from_secs(10)) {
+        if let Some(s) = line.strip_prefix(tag) {
+            last = Some(s.trim().to_string());
+        }
+    }
+    last.and_then(|s| serde_json::from_str(&s).ok())
 }
+
+/// How long a lockstep simulator waits for a command before holding the last one. A lockstep
+/// run is deterministic only if no step is held, so this is generous (a debug build on a loaded
+/// machine); a controller that dies ends the run at once instead (see [`run`]).
+const LOCKSTEP_TIMEOUT_S: f64 = 30.0;
 
 fn spawn(binary: &Path, args: &[String], log: &Path) -> Result<(Child, mpsc::Receiver<String>)> {
     let log_file =
@@ -372,7 +382,12 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
         format!("reference_values:={}", list(&ref_values)),
     ];
     match options.mode {
-        TimeMode::Lockstep => sim_args.extend(["-p".into(), "mode:=lockstep".into()]),
+        TimeMode::Lockstep => sim_args.extend([
+            "-p".into(),
+            "mode:=lockstep".into(),
+            "-p".into(),
+            format!("lockstep_timeout:={LOCKSTEP_TIMEOUT_S:?}"),
+        ]),
         TimeMode::Realtime(f) => sim_args.extend([
             "-p".into(),
             "mode:=paced".into(),
@@ -391,14 +406,44 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
         if stop.load(Ordering::SeqCst) {
             interrupt(&sim);
         }
+        if let Some(s) = mpc.try_wait()? {
+            // The simulator would wait out its lockstep timeout at every remaining step.
+            interrupt(&sim);
+            let _ = wait_with_timeout(&mut sim, Duration::from_secs(10));
+            bail!(
+                "mpc_node exited during the run ({s}); its log:\n{}",
+                std::fs::read_to_string(dir.join("mpc_node.log")).unwrap_or_default()
+            );
+        }
         if n == 0 {
             std::thread::sleep(Duration::from_micros(200));
         }
     };
-    // The last command and stats may still be on their way.
+    let sim_summary: Option<SimSummary> = summary_line(&sim_out, "SIM_SUMMARY");
+    // The last command and stats may still be on their way. In lockstep the simulator received
+    // that command, so both were published (reliably): wait until the recorder has them. Paced,
+    // the last state may have gone unanswered: allow a moment.
+    let last_stamp = sim_summary
+        .as_ref()
+        .map(|s| mpc_ros::msg::Time::from_secs_f64(s.final_time_s).to_nanos());
+    let (mut last_cmd, mut last_stats) = (false, false);
     let settle = Instant::now();
-    while settle.elapsed() < Duration::from_millis(300) {
-        if recorder.poll_with(&mut observe)? == 0 {
+    loop {
+        let n = recorder.poll_with(|topic: &str, t: i64, cdr: &[u8]| {
+            if Some(t) == last_stamp {
+                last_cmd |= topic.ends_with("/cmd");
+                last_stats |= topic.ends_with("/mpc/stats");
+            }
+            observe(topic, t, cdr)
+        })?;
+        let patience = match options.mode {
+            TimeMode::Lockstep if last_stamp.is_some() => Duration::from_secs(30),
+            _ => Duration::from_millis(300),
+        };
+        if (last_cmd && last_stats) || settle.elapsed() > patience || mpc.try_wait()?.is_some() {
+            break;
+        }
+        if n == 0 {
             std::thread::sleep(Duration::from_millis(5));
         }
     }
@@ -406,7 +451,6 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
     let mpc_status = wait_with_timeout(&mut mpc, Duration::from_secs(10))?;
     recorder.poll_with(&mut observe)?;
     let (recorded, _) = recorder.finish()?;
-    let sim_summary: Option<SimSummary> = summary_line(&sim_out, "SIM_SUMMARY");
     let node_summary: Option<NodeSummary> = summary_line(&mpc_out, "MPC_SUMMARY");
     if !sim_status.success() || sim_summary.is_none() {
         bail!(
@@ -612,7 +656,7 @@ fn summarise(
     out
 }
 
-/// `fgmpc run PLANT [--duration S] [--record FILE] [--lockstep|--realtime F] [--config FILE]`:
+/// `fgmpc run PLANT [--duration S] [--record FILE] [--realtime F] [--config FILE]`:
 /// isolates DDS (re-running itself in a loopback-only namespace when needed), runs, prints the
 /// report. Returns the process exit code.
 ///

@@ -358,6 +358,8 @@ fn fgmpc_binary() -> PathBuf {
         .args([
             "build",
             "-p",
+            "fgmpc",
+            "-p",
             "mpc_node",
             "-p",
             "sim_node",
@@ -444,13 +446,13 @@ fn ph_state(k: u64) -> PhState {
 
 /// Starts `fgmpc record` on /clock and /ph/state, publishes `steps` samples (30 s apart in
 /// simulated time) once it listens, then waits until the file holds at least `flushed`
-/// messages. Returns the recorder process.
+/// messages. Returns the recorder process (its stdout piped).
 fn record_some(fgmpc: &Path, bag: &Path, steps: u64, flushed: u64) -> std::process::Child {
     let child = Command::new(fgmpc)
         .args(["record", "-o"])
         .arg(bag)
         .args(["/clock", "/ph/state"])
-        .stdout(Stdio::null())
+        .stdout(Stdio::piped())
         .spawn()
         .unwrap();
     let mut node = RosNode::new(NodeConfig::new("bag_test_publisher", "/").unwrap()).unwrap();
@@ -493,7 +495,10 @@ fn record_some(fgmpc: &Path, bag: &Path, steps: u64, flushed: u64) -> std::proce
     child
 }
 
-fn check_prefix(bag: &Bag) {
+/// The recorded states are published ones, in order, each once, with at most 5 % of those up
+/// to the last one missing (/ph/state is best effort: a loaded machine may lose a sample, and the
+/// recorder cannot know; in practice none is lost).
+fn check_in_order(bag: &Bag, steps: u64) {
     let stamps: Vec<i64> = bag
         .messages_on("/ph/state")
         .map(|m| {
@@ -504,13 +509,33 @@ fn check_prefix(bag: &Bag) {
                 .to_nanos()
         })
         .collect();
-    let expected: Vec<i64> = (0..stamps.len() as u64)
+    let published: Vec<i64> = (0..steps)
         .map(|k| ph_state(k).header.stamp.to_nanos())
         .collect();
-    assert_eq!(
-        stamps, expected,
-        "recorded states are not the published prefix"
+    assert!(
+        stamps.iter().all(|s| published.contains(s)) && stamps.windows(2).all(|w| w[0] < w[1]),
+        "recorded states are not published ones in order: {stamps:?}"
     );
+    let span = stamps.last().map_or(0, |last| {
+        published.iter().position(|p| p == last).unwrap() + 1
+    });
+    assert!(
+        stamps.len() * 20 >= span * 19,
+        "{} of the first {span} published states recorded",
+        stamps.len()
+    );
+}
+
+/// The message count `fgmpc record` says it wrote.
+fn reported_count(child: std::process::Child) -> u64 {
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    text.split("fgmpc record: ")
+        .nth(1)
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no message count in {text:?}"))
 }
 
 #[test]
@@ -523,19 +548,23 @@ fn record_finishes_on_sigint_and_sigkill_leaves_its_chunks_readable() {
             let topics = recorder::known_topics();
             assert!(topics.iter().any(|(t, _, _)| *t == "/ph/state"));
 
-            // SIGINT: a complete bag with every message.
+            // SIGINT: a complete bag with every message the recorder received (it says how
+            // many; both topics are best effort, so "every published one" is up to DDS).
             let clean = dir.join("clean.mcap");
-            let mut child = record_some(&fgmpc, &clean, 30, 1);
+            let child = record_some(&fgmpc, &clean, 30, 1);
+            // Time for the last samples to arrive; a sample still in flight would only be one
+            // the bag does not claim to have.
             std::thread::sleep(Duration::from_millis(300));
             let sent = Command::new("kill")
                 .args(["-INT", &child.id().to_string()])
                 .status()
                 .unwrap();
             assert!(sent.success());
-            assert!(child.wait().unwrap().success());
+            let written = reported_count(child);
             let bag = Bag::open(&clean).unwrap();
-            assert_eq!(bag.message_count(), 60);
-            check_prefix(&bag);
+            assert_eq!(bag.message_count(), written);
+            assert!(written * 20 >= 60 * 19, "{written} of 60 messages recorded");
+            check_in_order(&bag, 30);
 
             // SIGKILL mid-recording: the strict reader refuses the file, info shows and repair
             // restores everything up to the last closed chunk.
@@ -553,11 +582,11 @@ fn record_finishes_on_sigint_and_sigkill_leaves_its_chunks_readable() {
             );
             let recovered = Bag::recover(&killed).unwrap();
             assert!(recovered.message_count() >= 20);
-            check_prefix(&recovered);
+            check_in_order(&recovered, 30);
             let fixed = dir.join("fixed.mcap");
             let r = bagcli::repair(&killed, &fixed).unwrap();
             assert_eq!(r.messages, recovered.message_count());
-            check_prefix(&Bag::open(&fixed).unwrap());
+            check_in_order(&Bag::open(&fixed).unwrap(), 30);
             let _ = std::fs::remove_dir_all(&dir);
         },
     );
@@ -572,12 +601,16 @@ fn play_republishes_a_golden_bag_that_record_captures_unchanged() {
             let dir = temp_dir("play");
             let copy = dir.join("copy.mcap");
             let golden = root().join("bags/quadrotor_hover.mcap");
+            // The recorder runs until play has finished (SIGINT), not for a fixed wall time: on
+            // a loaded machine play may take longer than planned.
             let mut rec = Command::new(&fgmpc)
-                .args(["record", "--duration", "8", "-o"])
+                .args(["record", "-o"])
                 .arg(&copy)
                 .stdout(Stdio::null())
                 .spawn()
                 .unwrap();
+            // Discovery margins (the recorder starts first; play waits --delay after creating
+            // its writers).
             std::thread::sleep(Duration::from_secs(1));
             let play = Command::new(&fgmpc)
                 .args(["play", "--rate", "10", "--delay", "1.5"])
@@ -589,6 +622,14 @@ fn play_republishes_a_golden_bag_that_record_captures_unchanged() {
                 "{}",
                 String::from_utf8_lossy(&play.stderr)
             );
+            // play lets its reliable writers deliver before it exits; the recorder takes what
+            // has arrived when it is interrupted.
+            std::thread::sleep(Duration::from_millis(300));
+            let sent = Command::new("kill")
+                .args(["-INT", &rec.id().to_string()])
+                .status()
+                .unwrap();
+            assert!(sent.success());
             assert!(rec.wait().unwrap().success());
             // Same topics, log times (the recorder logs simulated time) and CDR bytes. Reliable
             // topics arrive whole; a best-effort one (/clock, state) may lose a sample on a

@@ -390,7 +390,15 @@ const VETH_SETUP: &str = "ip link add veth0 type veth peer name veth1 \
        || echo 1 > /proc/sys/net/ipv6/conf/$i/disable_ipv6; done \
     && ip addr add 192.0.2.1/24 dev veth0 && ip link set veth0 up && ip link set veth1 up";
 
-fn exchange(localhost_only: bool, topic: &str) -> usize {
+/// Samples the exchange must deliver before it ends.
+const EXCHANGED: usize = 20;
+/// The exchange lasts at least this long (a window for periodic discovery traffic to leak in).
+const MIN_WINDOW: Duration = Duration::from_secs(4);
+
+/// Two participants exchange samples on `topic` for at least [`MIN_WINDOW`] and until
+/// [`EXCHANGED`] have arrived and `done()` holds (at most 60 s, for a loaded machine); returns
+/// how many arrived.
+fn exchange(localhost_only: bool, topic: &str, mut done: impl FnMut() -> bool) -> usize {
     let config = |name: &str| NodeConfig {
         localhost_only,
         ..NodeConfig::new(name, "/").unwrap()
@@ -402,7 +410,9 @@ fn exchange(localhost_only: bool, topic: &str) -> usize {
     let mut received = 0;
     let start = Instant::now();
     let mut i = 0.0;
-    while start.elapsed() < Duration::from_secs(4) {
+    while !(received >= EXCHANGED && start.elapsed() >= MIN_WINDOW && done())
+        && start.elapsed() < Duration::from_secs(60)
+    {
         publisher.publish(Float64 { data: i }).unwrap();
         i += 1.0;
         while subscription.take().unwrap().is_some() {
@@ -420,16 +430,23 @@ fn localhost_only_mode_sends_nothing_on_other_interfaces() {
         VETH_SETUP,
         &["lo", "veth0", "veth1"],
         || {
+            // Participants announce themselves on every interface they use from the start, and
+            // the exchange runs past discovery and data: a leak would have happened by its end.
             let before = netns::tx_packets("veth0").unwrap();
-            let received = exchange(true, "/loopback_only");
+            let received = exchange(true, "/loopback_only", || true);
             let after = netns::tx_packets("veth0").unwrap();
             println!("localhost-only: received {received}; veth0 tx {before} -> {after}");
-            assert!(received > 0, "nothing received over loopback");
+            assert!(
+                received >= EXCHANGED,
+                "only {received} received over loopback"
+            );
             assert_eq!(after, before, "localhost-only DDS sent packets on veth0");
 
             // Control, still inside the isolated namespace: unrestricted RustDDS does use veth0,
             // so the counter above would have seen leaks.
-            let received = exchange(false, "/unrestricted");
+            let received = exchange(false, "/unrestricted", || {
+                netns::tx_packets("veth0").unwrap() > after
+            });
             let control = netns::tx_packets("veth0").unwrap();
             println!("unrestricted: received {received}; veth0 tx {after} -> {control}");
             assert!(

@@ -6,7 +6,7 @@
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use fgmpc_tests::netns;
 use mpc_core::controller::Settings;
@@ -27,8 +27,41 @@ use sim_node::config::SimConfig;
 /// States and commands by stamp (ns), as seen on the wire.
 type Recorded = (BTreeMap<i64, Vec<f64>>, BTreeMap<i64, Vec<f64>>);
 
+/// Upper bound of every wait: generous for a loaded 2-core machine running debug builds, and
+/// reached only when the awaited event never comes.
+const PATIENCE: Duration = Duration::from_secs(60);
+
+/// Polls `done` until it holds (panics after [`PATIENCE`]).
+fn until(mut done: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !done() {
+        assert!(start.elapsed() < PATIENCE, "not done within {PATIENCE:?}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Lockstep, and every step's command in time (the timeout below is generous), so the loop over
+/// DDS is the offline loop.
+fn check_summary(summary: &sim_node::run::SimSummary) {
+    assert_eq!(summary.missed_deadlines, 0, "{summary:?}");
+}
+
+/// States are best effort (the observer may lose one on a loaded machine; at most 5 % here):
+/// those received must match, and every command (reliable) must.
+fn check_received_states(ros: &Recorded, steps: usize) {
+    assert!(ros.0.len() <= steps, "{} states of {steps}", ros.0.len());
+    assert!(
+        ros.0.len() * 20 >= steps * 19,
+        "only {} states of {steps} received",
+        ros.0.len()
+    );
+    assert_eq!(ros.1.len(), steps, "commands");
+}
+
 fn ros_loop(plant: PlantKind, sim_params: &[&str]) -> Recorded {
-    let mut args = vec!["--ros-args"];
+    // A command later than the simulator's lockstep timeout is held (a missed deadline): in a
+    // debug build on a loaded machine one step can take longer than the default 1 s.
+    let mut args = vec!["--ros-args", "-p", "lockstep_timeout:=60.0"];
     args.extend_from_slice(sim_params);
     let (_, ros) = RosArgs::parse(args).unwrap();
     let ns = format!("/{}", plant.name());
@@ -65,19 +98,23 @@ fn ros_loop(plant: PlantKind, sim_params: &[&str]) -> Recorded {
                     .subscription::<WrenchStamped>("cmd", deep(qos::command()))
                     .unwrap();
                 let summary = sim_node::run::run(&mut sim, &sim_config, &AtomicBool::new(false));
-                std::thread::sleep(Duration::from_millis(300));
                 if summary.is_err() {
                     stop.store(true, Ordering::SeqCst);
                 }
-                summary.unwrap();
-                while let Some((m, _)) = s.take().unwrap() {
-                    let x = convert::state_from_odometry(&m).unwrap();
-                    states.insert(m.header.stamp.to_nanos(), x.to_vec());
-                }
-                while let Some((m, _)) = c.take().unwrap() {
-                    let u = convert::input_from_wrench(&m);
-                    commands.insert(m.header.stamp.to_nanos(), u.to_vec());
-                }
+                let summary = summary.unwrap();
+                check_summary(&summary);
+                // Commands are reliable: wait for every one (the last may still be on its way).
+                until(|| {
+                    while let Some((m, _)) = s.take().unwrap() {
+                        let x = convert::state_from_odometry(&m).unwrap();
+                        states.insert(m.header.stamp.to_nanos(), x.to_vec());
+                    }
+                    while let Some((m, _)) = c.take().unwrap() {
+                        let u = convert::input_from_wrench(&m);
+                        commands.insert(m.header.stamp.to_nanos(), u.to_vec());
+                    }
+                    commands.len() as u64 >= summary.steps
+                });
             }
             PlantKind::Ph => {
                 let s = observer
@@ -87,17 +124,20 @@ fn ros_loop(plant: PlantKind, sim_params: &[&str]) -> Recorded {
                     .subscription::<FlowCommand>("cmd", deep(qos::command()))
                     .unwrap();
                 let summary = sim_node::run::run(&mut sim, &sim_config, &AtomicBool::new(false));
-                std::thread::sleep(Duration::from_millis(300));
                 if summary.is_err() {
                     stop.store(true, Ordering::SeqCst);
                 }
-                summary.unwrap();
-                while let Some((m, _)) = s.take().unwrap() {
-                    states.insert(m.header.stamp.to_nanos(), vec![m.acid, m.base, m.buffer]);
-                }
-                while let Some((m, _)) = c.take().unwrap() {
-                    commands.insert(m.header.stamp.to_nanos(), vec![m.base_flow]);
-                }
+                let summary = summary.unwrap();
+                check_summary(&summary);
+                until(|| {
+                    while let Some((m, _)) = s.take().unwrap() {
+                        states.insert(m.header.stamp.to_nanos(), vec![m.acid, m.base, m.buffer]);
+                    }
+                    while let Some((m, _)) = c.take().unwrap() {
+                        commands.insert(m.header.stamp.to_nanos(), vec![m.base_flow]);
+                    }
+                    commands.len() as u64 >= summary.steps
+                });
             }
         }
         stop.store(true, Ordering::SeqCst);
@@ -117,15 +157,12 @@ fn deviation(ros: &Recorded, offline: &Trajectory) -> (f64, f64) {
     let (mut dx, mut du) = (0.0f64, 0.0f64);
     for s in &offline.samples {
         let t = (s.time_s * 1e9).round() as i64;
-        let x = ros
-            .0
-            .get(&t)
-            .unwrap_or_else(|| panic!("no ROS state at {t} ns"));
         let u = ros
             .1
             .get(&t)
             .unwrap_or_else(|| panic!("no ROS command at {t} ns"));
-        for (a, b) in x.iter().zip(&s.state) {
+        // A best-effort state the observer lost is not compared (check_received_states).
+        for (a, b) in ros.0.get(&t).into_iter().flatten().zip(&s.state) {
             dx = dx.max((a - b).abs());
         }
         for (a, b) in u.iter().zip(&s.input) {
@@ -144,8 +181,7 @@ fn quadrotor_lockstep_over_dds_matches_the_offline_loop() {
                 PlantKind::Quadrotor,
                 &["-p", "duration:=10.0", "-p", "wait_for_subscribers:=2"],
             );
-            assert_eq!(ros.0.len(), 201);
-            assert_eq!(ros.1.len(), 201);
+            check_received_states(&ros, 201);
             // The offline loop: the same plant from the same state, the node's default controller.
             let p = QuadrotorParams::default();
             let scenario = mpc_core::design::quadrotor::paper_scenario(&p);
@@ -201,7 +237,7 @@ fn ph_lockstep_over_dds_matches_the_offline_fuzzy_loop_exactly() {
                     values,
                 ],
             );
-            assert_eq!(ros.0.len(), 360);
+            check_received_states(&ros, 360);
             // ph_fig9: exact plant from the steady state of pH 7, the Fig. 9 programme, the fuzzy
             // controller with the node's default (50 cold-started FGM iterations per model).
             let offline = closed_loop::ph_fig9(

@@ -18,6 +18,11 @@ use mpc_ros::qos;
 use mpc_ros::ros2_client::qos::History;
 
 const TS_NS: i64 = 50_000_000;
+/// Upper bound for anything the test waits for: generous for a loaded 2-core machine, and only
+/// reached when the event does not come at all.
+const PATIENCE: Duration = Duration::from_secs(30);
+/// Best-effort messages (state, /clock) are sent again after this long without an answer.
+const RESEND: Duration = Duration::from_millis(250);
 
 fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
     let start = Instant::now();
@@ -57,7 +62,7 @@ fn mpc_node_over_dds_holds_safe_commands_and_says_why() {
                 t.subscription("cmd", deep(qos::command())).unwrap();
             let stats: Subscription<SolverStats> =
                 t.subscription("mpc/stats", deep(qos::stats())).unwrap();
-            let matched = wait_for(Duration::from_secs(20), || {
+            let matched = wait_for(PATIENCE, || {
                 let n = t.ros2();
                 (state.inner().get_subscription_count(n) == 1
                     && stats.inner().get_publisher_count(n) == 1
@@ -65,9 +70,10 @@ fn mpc_node_over_dds_holds_safe_commands_and_says_why() {
                     .then_some(())
             });
             assert!(matched.is_some(), "mpc_node not discovered");
-            std::thread::sleep(Duration::from_millis(300));
 
             let mut commands = vec![];
+            // Stats (stamp, status) in order of receipt: one reliable writer, so in the order
+            // the node published them.
             let mut seen: Vec<(i64, u8)> = vec![];
             let drain = |commands: &mut Vec<[f64; 4]>, seen: &mut Vec<(i64, u8)>| {
                 while let Some((m, _)) = cmd.take().unwrap() {
@@ -77,25 +83,52 @@ fn mpc_node_over_dds_holds_safe_commands_and_says_why() {
                     seen.push((m.header.stamp.to_nanos(), m.status));
                 }
             };
-            let x0 = mpc_core::design::quadrotor::paper_scenario(&p).x0;
-            let step = |k: i64,
-                        m: Odometry,
-                        commands: &mut Vec<[f64; 4]>,
-                        seen: &mut Vec<(i64, u8)>|
-             -> u8 {
+            let tick = |k: i64| {
                 clock
                     .publish(Clock {
                         clock: Time::from_nanos(k * TS_NS),
                     })
                     .unwrap();
-                state.publish(m).unwrap();
-                wait_for(Duration::from_secs(3), || {
+            };
+            let x0 = mpc_core::design::quadrotor::paper_scenario(&p).x0;
+            // /clock and the state of step k, then the status reported for that stamp. Both
+            // topics are best effort: until the report comes, they are sent again every
+            // 250 ms (the node answers a repeated state with the same decision).
+            let step = |k: i64,
+                        m: Odometry,
+                        commands: &mut Vec<[f64; 4]>,
+                        seen: &mut Vec<(i64, u8)>|
+             -> u8 {
+                let mut sent: Option<Instant> = None;
+                wait_for(PATIENCE, || {
+                    if sent.is_none_or(|t| t.elapsed() > RESEND) {
+                        tick(k);
+                        state.publish(m.clone()).unwrap();
+                        sent = Some(Instant::now());
+                    }
                     drain(commands, seen);
                     seen.iter()
                         .find(|(s, _)| *s == k * TS_NS)
                         .map(|(_, st)| *st)
                 })
-                .unwrap_or_else(|| panic!("no stats for step {k}"))
+                .unwrap_or_else(|| panic!("no stats for step {k}: {seen:?}"))
+            };
+            // Node time at clock tick k (sent again every 250 ms) until a report says `status`.
+            let until_reported = |k: i64,
+                                  status: u8,
+                                  commands: &mut Vec<[f64; 4]>,
+                                  seen: &mut Vec<(i64, u8)>|
+             -> usize {
+                let mut sent: Option<Instant> = None;
+                wait_for(PATIENCE, || {
+                    if sent.is_none_or(|t| t.elapsed() > RESEND) {
+                        tick(k);
+                        sent = Some(Instant::now());
+                    }
+                    drain(commands, seen);
+                    seen.iter().position(|(_, s)| *s == status)
+                })
+                .unwrap_or_else(|| panic!("no report with status {status}: {seen:?}"))
             };
             let good = |k: i64| convert::odometry_from_state(&x0, Time::from_nanos(k * TS_NS));
 
@@ -120,6 +153,8 @@ fn mpc_node_over_dds_holds_safe_commands_and_says_why() {
                 step(3, inf, &mut commands, &mut seen),
                 SolverStats::STATUS_NON_FINITE_INPUT
             );
+            // A reference outside the envelope: good states are still controlled (towards the
+            // last good reference) until it arrives, then every report names it.
             reference
                 .publish(convert::pose_reference(
                     [0.0, 0.0, -5.0],
@@ -127,41 +162,34 @@ fn mpc_node_over_dds_holds_safe_commands_and_says_why() {
                     Time::default(),
                 ))
                 .unwrap();
-            std::thread::sleep(Duration::from_millis(100));
-            assert_eq!(
-                step(4, good(4), &mut commands, &mut seen),
-                SolverStats::STATUS_INVALID_REFERENCE
-            );
-            // Stale: /clock runs on, no state.
-            for k in 5..12 {
-                clock
-                    .publish(Clock {
-                        clock: Time::from_nanos(k * TS_NS),
-                    })
-                    .unwrap();
-                std::thread::sleep(Duration::from_millis(30));
+            let mut k = 4;
+            loop {
+                let status = step(k, good(k), &mut commands, &mut seen);
+                if status == SolverStats::STATUS_INVALID_REFERENCE {
+                    break;
+                }
+                assert!(
+                    status <= SolverStats::STATUS_MAX_ITERATIONS,
+                    "step {k}: {status}"
+                );
+                k += 1;
             }
-            let stale = wait_for(Duration::from_secs(3), || {
-                drain(&mut commands, &mut seen);
-                seen.iter()
-                    .any(|(_, s)| *s == SolverStats::STATUS_STALE_STATE)
-                    .then_some(())
-            });
-            assert!(stale.is_some(), "no STALE_STATE report: {seen:?}");
+            // Stale: /clock runs on past `stale_periods` (3) samples, no state.
+            for j in k + 1..k + 8 {
+                tick(j);
+            }
+            until_reported(
+                k + 7,
+                SolverStats::STATUS_STALE_STATE,
+                &mut commands,
+                &mut seen,
+            );
             // A simulator restart: time jumps back to 0.
-            clock
-                .publish(Clock {
-                    clock: Time::default(),
-                })
-                .unwrap();
-            let jump = wait_for(Duration::from_secs(3), || {
-                drain(&mut commands, &mut seen);
-                seen.iter()
-                    .any(|(_, s)| *s == SolverStats::STATUS_TIME_JUMP)
-                    .then_some(())
-            });
-            assert!(jump.is_some(), "no TIME_JUMP report: {seen:?}");
-            // A good reference again, and the restarted run is controlled.
+            let jump = until_reported(0, SolverStats::STATUS_TIME_JUMP, &mut commands, &mut seen);
+            // Everything reported before the jump is older (in order, one reliable writer):
+            // forget it, so that the restarted run's stamps are not confused with the first's.
+            seen.drain(..=jump);
+            // A good reference again: the restarted run is controlled once it arrives.
             reference
                 .publish(convert::pose_reference(
                     [0.0, 0.0, 1.0],
@@ -169,11 +197,19 @@ fn mpc_node_over_dds_holds_safe_commands_and_says_why() {
                     Time::default(),
                 ))
                 .unwrap();
-            std::thread::sleep(Duration::from_millis(100));
-            seen.retain(|(s, _)| *s != 0);
-            assert!(
-                step(0, good(0), &mut commands, &mut seen) <= SolverStats::STATUS_MAX_ITERATIONS
-            );
+            let mut k = 0;
+            loop {
+                let status = step(k, good(k), &mut commands, &mut seen);
+                if status <= SolverStats::STATUS_MAX_ITERATIONS {
+                    break;
+                }
+                assert_eq!(
+                    status,
+                    SolverStats::STATUS_INVALID_REFERENCE,
+                    "restarted step {k}"
+                );
+                k += 1;
+            }
 
             stop.store(true, Ordering::SeqCst);
             let summary = controller.join().expect("mpc_node must not panic").unwrap();
