@@ -13,11 +13,15 @@ configured for 127.0.0.1 without multicast through CYCLONEDDS_URI (method §5).
   nodes_peer.py clock TIMEOUT
       Drive a lone mpc_node (use_sim_time) with a /clock and a /quadrotor/state of our own,
       starting at 1000 s of simulated time: (1) 20 steps, each /clock then a state with the
-      same stamp, waiting for the command of that stamp; (2) /clock runs on 20 more samples
-      without a state (the node must report STALE_STATE at clock times); (3) /clock stops for
-      1 s of wall time (node time stops with it); (4) one more clock + state (control
-      resumes). Prints every received command and SolverStats as JSON lines tagged with the
-      phase, and the published clock stamps as {"event": "clock", ...}.
+      same stamp, waiting for the command and the SolverStats of that stamp; (2) /clock runs on
+      20 more samples without a state, and from the first sample more than stale_periods (3)
+      after the last state on, waits at each for its STALE_STATE report; (3) /clock stops for
+      1 s of wall time (node time stops with it: it must not report); (4) one more clock +
+      state, waiting for its command and SolverStats (control resumes). Best-effort messages
+      (/clock, state) are sent again every 250 ms until the answer comes. Prints every received
+      command and SolverStats as JSON lines tagged with the phase in which they arrived (for
+      information: the test judges them by their stamps), and the published clock stamps as
+      {"event": "clock", ...}.
 
 Exit status 0 on success, 1 on a timeout (with a line on stderr saying what was missing).
 """
@@ -63,6 +67,12 @@ LATCHED_WRITER = Qos(
 
 SAMPLE_S = 0.05
 CLOCK_BASE_S = 1000
+# mpc_msgs/msg/SolverStats.msg
+STATUS_STALE_STATE = 4
+# mpc_node's default stale_periods: the first STALE_STATE report is at the first clock tick more
+# than this many samples after the last state.
+STALE_PERIODS = 3
+RESEND_S = 0.25
 
 
 def participant():
@@ -212,27 +222,50 @@ def clock(timeout):
                     continue
                 msg = dataclasses.asdict(sample)
                 emit({"topic": topic, "phase": phase, "msg": msg})
-                got.append((topic, sample.header.stamp))
+                got.append((topic, sample))
         return got
 
     def publish_clock(k):
         clk.write(t.Clock(clock=sim_time(k)))
         emit({"event": "clock", "phase": phase, "stamp": dataclasses.asdict(sim_time(k))})
 
-    def step(k):
+    def until(k, what, resend):
+        """Waits until drain() returns a message stamped sim_time(k) for which what(topic, sample)
+        holds, for each predicate in `what`; calls resend() now and every RESEND_S until then."""
         stamp = sim_time(k)
+        missing = list(what)
         sent = 0.0
         while time.monotonic() < deadline:
-            if time.monotonic() - sent > 0.25:
-                # The first state can be lost while the peers finish matching: repeat it (the
-                # node answers a repeated stamp with the same command).
-                publish_clock(k)
-                state.write(odometry(stamp))
+            if time.monotonic() - sent > RESEND_S:
+                resend()
                 sent = time.monotonic()
-            if any(topic == "cmd" and s == stamp for topic, s in drain()):
+            for topic, sample in drain():
+                if sample.header.stamp == stamp:
+                    missing = [p for p in missing if not p(topic, sample)]
+            if not missing:
                 return True
             time.sleep(0.002)
-        print(f"timeout: no command for step {k}", file=sys.stderr)
+        return False
+
+    def is_cmd(topic, _):
+        return topic == "cmd"
+
+    def is_stats(topic, _):
+        return topic == "stats"
+
+    def is_stale(topic, sample):
+        return topic == "stats" and sample.status == STATUS_STALE_STATE
+
+    def step(k):
+        def resend():
+            # The first state can be lost while the peers finish matching (the node answers a
+            # repeated stamp with the same command).
+            publish_clock(k)
+            state.write(odometry(sim_time(k)))
+
+        if until(k, [is_cmd, is_stats], resend):
+            return True
+        print(f"timeout: no command and stats for step {k}", file=sys.stderr)
         return False
 
     drain()
@@ -242,11 +275,13 @@ def clock(timeout):
             return 1
     phase = "stale"
     for k in range(20, 40):
-        publish_clock(k)
-        time.sleep(0.03)
-        drain()
-    time.sleep(0.3)
-    drain()
+        if k <= 19 + STALE_PERIODS:
+            publish_clock(k)
+            time.sleep(0.03)
+            drain()
+        elif not until(k, [is_stale], lambda k=k: publish_clock(k)):
+            print(f"timeout: no STALE_STATE report at clock step {k}", file=sys.stderr)
+            return 1
     phase = "paused"
     paused_until = time.monotonic() + 1.0
     while time.monotonic() < paused_until:
@@ -255,7 +290,6 @@ def clock(timeout):
     phase = "resumed"
     if not step(40):
         return 1
-    time.sleep(0.2)
     drain()
     return 0
 
