@@ -242,7 +242,7 @@ fn summary_line<T: serde::de::DeserializeOwned>(
 /// How long a lockstep simulator waits for a command before holding the last one. A lockstep
 /// run is deterministic only if no step is held, so this is generous (a debug build on a loaded
 /// machine); a controller that dies ends the run at once instead (see [`run`]).
-const LOCKSTEP_TIMEOUT_S: f64 = 30.0;
+pub const LOCKSTEP_TIMEOUT_S: f64 = 30.0;
 
 fn spawn(binary: &Path, args: &[String], log: &Path) -> Result<(Child, mpsc::Receiver<String>)> {
     let log_file =

@@ -1,0 +1,185 @@
+#!/usr/bin/env python3
+"""Python peers of `cargo bench -p fgmpc --bench qp_solvers`: DAQP, PIQP (dense) and ProxQP
+(dense) on the bench's QPs, each timed by the solver's own internal clock.
+
+    qp_peers.py JOBS.json OUT.json    the bench's protocol (below)
+    qp_peers.py qp.json               one QP as written by `./fgmpc export-qp quadrotor -o qp.json`:
+                                      every peer cold at its default tolerances, a short table
+
+JOBS.json: {"H": n×n, "lb": n, "ub": n, "sequences": {name: [f, …]}, "jobs": [job, …]} with
+job = {"solver": "daqp"|"piqp"|"proxqp", "eps": tolerance, "sequence": name,
+       "mode": "cold"|"warm", "passes": P}.
+  cold: every QP of the sequence set up from scratch and solved (P times each).
+  warm: P passes along the sequence; a pass sets the solver up on QP 0 (cold), then for each
+        next QP updates the linear term only and solves again, warm-started through the
+        solver's own API where it has one:
+          daqp    Model.update(f=…): the working set of the previous solve is kept
+          proxqp  update(g=…) + InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+          piqp    update(c=…); PIQP's API has no warm start (interior point): each solve
+                  starts from its own initial point, only the setup is reused.
+OUT.json: {"versions": {…}, "results": [{…job, "z": [z per QP, last pass], "solve_us": [[per QP]
+per pass], "setup_us": [per setup], "iterations": [per QP, last pass], "ok": [status per QP]}]}.
+The referee (cost gap, box feasibility) is the Rust bench's, on the returned z; the times are
+the solvers' own: DAQP info["solve_time"] (s), PIQP info.solve_time (s), ProxQP
+info.solve_time (µs); setup times likewise (DAQP Model.setup's, PIQP's and ProxQP's setup_time).
+"""
+
+import json
+import sys
+from importlib.metadata import version
+
+import numpy as np
+
+
+def versions():
+    return {p: version(p) for p in ("daqp", "piqp", "proxsuite", "numpy")}
+
+
+class Daqp:
+    def __init__(self, H, lb, ub, eps):
+        import daqp
+
+        self.daqp, self.H, self.lb, self.ub = daqp, H, lb, ub
+        self.A = np.zeros((0, H.shape[0]))
+        self.eps = eps
+        self.model = None
+
+    def setup(self, f):
+        self.model = self.daqp.Model()
+        # Settings before setup: DAQP's setup already uses them.
+        self.model.settings = {"primal_tol": self.eps, "dual_tol": self.eps}
+        flag, setup_s = self.model.setup(self.H, f, self.A, self.ub, self.lb)
+        if flag < 0:
+            raise RuntimeError(f"daqp setup failed: {flag}")
+        return setup_s * 1e6
+
+    def update(self, f):
+        self.model.update(f=f)
+
+    def solve(self):
+        x, _, flag, info = self.model.solve()
+        return np.array(x), info["solve_time"] * 1e6, int(info["iterations"]), flag > 0
+
+
+class Piqp:
+    def __init__(self, H, lb, ub, eps):
+        import piqp
+
+        self.piqp, self.H, self.lb, self.ub, self.eps = piqp, np.asfortranarray(H), lb, ub, eps
+
+    def setup(self, f):
+        s = self.piqp.DenseSolver()
+        s.settings.compute_timings = True
+        s.settings.eps_abs = self.eps
+        s.settings.eps_rel = self.eps
+        s.settings.eps_duality_gap_abs = self.eps
+        s.settings.eps_duality_gap_rel = self.eps
+        s.setup(self.H, f, x_l=self.lb, x_u=self.ub)
+        self.solver = s
+        return s.result.info.setup_time * 1e6
+
+    def update(self, f):
+        self.solver.update(c=f)
+
+    def solve(self):
+        status = self.solver.solve()
+        r = self.solver.result
+        ok = status == self.piqp.PIQP_SOLVED
+        return np.array(r.x), r.info.solve_time * 1e6, int(r.info.iter), ok
+
+
+class ProxQp:
+    def __init__(self, H, lb, ub, eps):
+        from proxsuite import proxqp
+
+        self.proxqp, self.H, self.lb, self.ub, self.eps = proxqp, H, lb, ub, eps
+
+    def setup(self, f):
+        n = self.H.shape[0]
+        qp = self.proxqp.dense.QP(n, 0, 0, True)
+        qp.settings.compute_timings = True
+        qp.settings.eps_abs = self.eps
+        qp.settings.eps_rel = 0.0
+        qp.settings.verbose = False
+        qp.init(self.H, f, None, None, None, None, None, self.lb, self.ub)
+        self.qp = qp
+        return qp.results.info.setup_time
+
+    def update(self, f):
+        self.qp.settings.initial_guess = self.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        self.qp.update(g=f)
+
+    def solve(self):
+        self.qp.solve()
+        i = self.qp.results.info
+        ok = i.status == self.proxqp.QPSolverOutput.PROXQP_SOLVED
+        # ProxQP reports µs.
+        return np.array(self.qp.results.x), i.solve_time, int(i.iter), ok
+
+
+SOLVERS = {"daqp": Daqp, "piqp": Piqp, "proxqp": ProxQp}
+
+
+def run_job(job, H, lb, ub, sequences):
+    fs = [np.asarray(f, dtype=float) for f in sequences[job["sequence"]]]
+    solver = SOLVERS[job["solver"]](H, lb, ub, float(job["eps"]))
+    passes = int(job["passes"])
+    solve_us, setup_us = [], []
+    z, iters, ok = [], [], []
+    for p in range(passes):
+        last = p == passes - 1
+        times = []
+        for k, f in enumerate(fs):
+            if job["mode"] == "cold" or k == 0:
+                setup_us.append(solver.setup(f))
+            else:
+                solver.update(f)
+            x, t, it, good = solver.solve()
+            times.append(t)
+            if last:
+                z.append(x.tolist())
+                iters.append(it)
+                ok.append(bool(good))
+        solve_us.append(times)
+    return dict(job, z=z, solve_us=solve_us, setup_us=setup_us, iterations=iters, ok=ok)
+
+
+def export_qp_table(path):
+    q = json.load(open(path))
+    H, f = np.array(q["H"]), np.array(q["f"])
+    lb, ub = np.array(q["lb"]), np.array(q["ub"])
+    j_star = q["z_exact_cost"]
+    print(f"{path}: n = {len(f)}, J* = {j_star:.12f} (the file's reference solver)")
+    print(f"{'solver':<10} {'setup µs':>9} {'solve µs':>9} {'iter':>5} {'gap':>10}  (median of 201)")
+    for name, cls in SOLVERS.items():
+        eps = {"daqp": 1e-6, "piqp": 1e-8, "proxqp": 1e-5}[name]  # the solvers' defaults
+        r = run_job(
+            {"solver": name, "eps": eps, "sequence": "k0", "mode": "cold", "passes": 201},
+            H, lb, ub, {"k0": [f]},
+        )
+        z = np.array(r["z"][0])
+        j = 0.5 * z @ H @ z + f @ z + q["const"]
+        print(
+            f"{name:<10} {np.median(r['setup_us']):9.2f} "
+            f"{np.median([t[0] for t in r['solve_us']]):9.2f} {r['iterations'][0]:5d} "
+            f"{(j - j_star) / abs(j_star):10.2e}"
+        )
+
+
+def main():
+    if len(sys.argv) == 2:
+        export_qp_table(sys.argv[1])
+        return
+    if len(sys.argv) != 3:
+        sys.exit(__doc__)
+    spec = json.load(open(sys.argv[1]))
+    H = np.array(spec["H"], dtype=float)
+    lb = np.array(spec["lb"], dtype=float)
+    ub = np.array(spec["ub"], dtype=float)
+    results = [run_job(job, H, lb, ub, spec["sequences"]) for job in spec["jobs"]]
+    with open(sys.argv[2], "w") as out:
+        json.dump({"versions": versions(), "results": results}, out)
+
+
+if __name__ == "__main__":
+    main()
