@@ -1372,7 +1372,10 @@ fn main() {
             );
         }
         println!(
-            "  f32 misses the relative goal once J* is small (the hover is reached: J* falls to {:.1e}); see the rows above.",
+            "  No f32 setting passes along the loop; the rows above say where each fails (mostly near the hover, where J*"
+        );
+        println!(
+            "  falls to {:.1e} and a 1e-6 relative gap is below f32 resolution).",
             j_range.0
         );
         if let Some(t) = finish_alone {
