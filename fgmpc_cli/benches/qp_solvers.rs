@@ -421,6 +421,46 @@ fn loop_iterations<R: Real>(design: &Design, seq: &Sequence, v: Variant) -> Opti
     })
 }
 
+/// A Rust solver's timed passes along the sequence at one tolerance.
+struct LoopTiming {
+    eps: f64,
+    /// The worst over every step of every timed pass.
+    verdict: Verdict,
+    setup: f64,
+    times: StepTimes,
+}
+
+/// The loosest tolerance of [`LADDER`] at which every one of [`LOOP_PASSES`] timed passes of
+/// `pass(eps, times)` passes the referee at every step, with those passes' times.
+fn timed_loop_at_loosest(
+    seq: &Sequence,
+    overhead: f64,
+    mut pass: impl FnMut(f64, Option<(&mut Vec<f64>, &mut Vec<f64>)>) -> Vec<DVector<f64>>,
+) -> Option<LoopTiming> {
+    for eps in LADDER {
+        if !judge_all(&seq.referees, &pass(eps, None)).pass() {
+            continue;
+        }
+        let (mut setups, mut samples) = (vec![], vec![]);
+        let mut verdict = Verdict::worst_of([]);
+        for _ in 0..LOOP_PASSES {
+            let mut t = vec![];
+            let zs = pass(eps, Some((&mut setups, &mut t)));
+            verdict = verdict.worst(judge_all(&seq.referees, &zs));
+            samples.push(t);
+        }
+        if verdict.pass() {
+            return Some(LoopTiming {
+                eps,
+                verdict,
+                setup: median(&setups),
+                times: step_times(&samples, overhead),
+            });
+        }
+    }
+    None
+}
+
 // ---------------------------------------------------------------------------------------------
 // OSQP (Rust crate, C library)
 
@@ -440,6 +480,9 @@ fn osqp_problem(qp: &QpInstance, eps: f64, warm: bool) -> osqp::Problem {
         .verbose(false)
         .warm_start(warm)
         .polish(true)
+        // A fixed interval: the default adapts rho after a fraction of the measured setup time,
+        // so the iterates (and whether the polish succeeds) would depend on the machine's load.
+        .adaptive_rho_interval(Some(25))
         .check_termination(Some(1))
         .max_iter(100_000);
     osqp::Problem::new(
@@ -910,7 +953,8 @@ fn main() {
             setup: Some(median(&setups)),
             time: t,
             worst: None,
-            note: "cold: warm_start off, termination checked every iteration".into(),
+            note: "cold: warm_start off; termination checked every iteration, rho adapted every 25"
+                .into(),
         });
     } else {
         println!("OSQP 0.6: no tolerance in {LADDER:?} passes the referee");
@@ -1239,61 +1283,39 @@ fn main() {
             }
         ),
     }];
-    let osqp_loop_eps = LADDER
-        .iter()
-        .copied()
-        .find(|&eps| judge_all(&seq.referees, &osqp_loop(&seq, eps, None)).pass());
-    match osqp_loop_eps {
-        Some(eps) => {
-            let (mut setups, mut samples) = (vec![], vec![]);
-            let mut zs = vec![];
-            for _ in 0..LOOP_PASSES {
-                let mut t = vec![];
-                zs = osqp_loop(&seq, eps, Some((&mut setups, &mut t)));
-                samples.push(t);
-            }
-            let st = step_times(&samples, overhead);
-            loop_rows.push(Row {
-                name: "OSQP 0.6 (ADMM; Rust crate)".into(),
-                setting: format!("eps {eps:.0e}, polish"),
-                verdict: judge_all(&seq.referees, &zs),
-                setup: Some(median(&setups)),
-                time: st.median,
-                worst: Some((st.worst, st.worst_step)),
-                note: "warm start: previous x, y (warm_start on); q updated".into(),
-            });
-        }
+    let osqp_timing =
+        timed_loop_at_loosest(&seq, overhead, |eps, times| osqp_loop(&seq, eps, times));
+    match &osqp_timing {
+        Some(t) => loop_rows.push(Row {
+            name: "OSQP 0.6 (ADMM; Rust crate)".into(),
+            setting: format!("eps {:.0e}, polish", t.eps),
+            verdict: t.verdict,
+            setup: Some(t.setup),
+            time: t.times.median,
+            worst: Some((t.times.worst, t.times.worst_step)),
+            note: "warm start: previous x, y (warm_start on); q updated; rho adapted every 25 iterations".into(),
+        }),
         None => println!("OSQP 0.6: no tolerance in {LADDER:?} passes the referee along the loop"),
     }
-    let clarabel_loop_eps = LADDER
-        .iter()
-        .copied()
-        .find(|&eps| judge_all(&seq.referees, &clarabel_loop(&cd, &seq, eps, None)).pass());
-    match clarabel_loop_eps {
-        Some(eps) => {
-            let (mut setups, mut samples) = (vec![], vec![]);
-            let mut zs = vec![];
-            for _ in 0..LOOP_PASSES {
-                let mut t = vec![];
-                zs = clarabel_loop(&cd, &seq, eps, Some((&mut setups, &mut t)));
-                samples.push(t);
-            }
-            let st = step_times(&samples, overhead);
-            loop_rows.push(Row {
-                name: "Clarabel 0.11 (interior point; Rust crate)".into(),
-                setting: format!("tol {eps:.0e}"),
-                verdict: judge_all(&seq.referees, &zs),
-                setup: Some(median(&setups)),
-                time: st.median,
-                worst: Some((st.worst, st.worst_step)),
-                note: "no warm start (interior point, not in its API): set up once, q updated"
-                    .into(),
-            });
-        }
+    let clarabel_timing = timed_loop_at_loosest(&seq, overhead, |eps, times| {
+        clarabel_loop(&cd, &seq, eps, times)
+    });
+    match &clarabel_timing {
+        Some(t) => loop_rows.push(Row {
+            name: "Clarabel 0.11 (interior point; Rust crate)".into(),
+            setting: format!("tol {:.0e}", t.eps),
+            verdict: t.verdict,
+            setup: Some(t.setup),
+            time: t.times.median,
+            worst: Some((t.times.worst, t.times.worst_step)),
+            note: "no warm start (interior point, not in its API): set up once, q updated".into(),
+        }),
         None => {
             println!("Clarabel 0.11: no tolerance in {LADDER:?} passes the referee along the loop")
         }
     }
+    let osqp_loop_eps = osqp_timing.as_ref().map(|t| t.eps);
+    let clarabel_loop_eps = clarabel_timing.as_ref().map(|t| t.eps);
     for (solver, label, how) in PEERS {
         let pkg = if solver == "proxqp" {
             "proxsuite"
