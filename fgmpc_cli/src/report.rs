@@ -158,8 +158,8 @@ pub fn time_k0<R: Real>(
     );
     let mut c = HostController::new(&buffers, settings, &u).expect("consistent buffers");
     median_us(rounds, batch, || {
-        c.state.restart();
-        c.state.set_input(&c.controller.data, &u);
+        c.restart();
+        c.set_input(&u);
         std::hint::black_box(c.step(std::hint::black_box(&x), &y, &r));
     })
 }
@@ -314,7 +314,7 @@ pub fn solve_k1(
     let mut x1a = [0.0; mpc_core::plant::quadrotor::NX];
     x1a.copy_from_slice(&x1);
     let y1 = QuadrotorParams::output(&x1a);
-    c.controller.settings = settings;
+    c.law.settings = settings;
     c.step(&x1, &y1, &scenario.reference);
     let moves = DVector::from_vec(c.planned_moves());
     let dx = DVector::from_iterator(x1.len(), x1.iter().zip(&scenario.x0).map(|(a, b)| a - b));

@@ -9,6 +9,7 @@ use mpc_core::link::{
     encode, Command, Decoder, Endpoint, Fault, FaultCode, FrameError, Hello, LinkCounters,
     Measurement, Message, MessageType, Stats, Vector, MAX_ENCODED, MAX_INPUT,
 };
+use mpc_core::status::Status;
 
 /// Dimensions and identity of a control law, as announced in a Hello.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -29,20 +30,26 @@ pub struct LawInfo {
     pub controller_hash: u32,
 }
 
-/// Outcome of one control step.
+/// Outcome of one control step, as a Command carries it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepSummary {
-    /// Solver status byte.
-    pub status: u8,
+    /// How the step ended (the Command's status byte).
+    pub status: Status,
     /// Iterations run.
     pub iterations: u16,
     /// Cost J of the returned solution.
     pub cost: f32,
 }
 
-/// A controller the application can run: one step from a measured state and a reference to an
-/// input.
-pub trait ControlLaw {
+/// What the link application needs of a controller: its identity for the Hello, one step from a
+/// Measurement's layout (`state`, `reference`) to an input, a restart, and the host's choice
+/// among several laws.
+///
+/// The control itself is the core's [`mpc_core::law::ControlLaw`] in a
+/// [`mpc_core::law::Runner`]; the firmware's laws ([`crate::control::QuadrotorMpc`],
+/// [`crate::ph::PhFuzzyMpc`]) only adapt it to the Measurement layout and the generated
+/// constants.
+pub trait LinkLaw {
     /// Dimensions and identity.
     fn info(&self) -> LawInfo;
 
@@ -73,7 +80,7 @@ pub trait ControlLaw {
 #[derive(Clone, Copy, Debug, Default)]
 pub struct NotConfigured;
 
-impl ControlLaw for NotConfigured {
+impl LinkLaw for NotConfigured {
     fn info(&self) -> LawInfo {
         LawInfo {
             n_state: 0,
@@ -106,7 +113,7 @@ pub struct App<L, K> {
     out: [u8; MAX_ENCODED],
 }
 
-impl<L: ControlLaw, K: Counter> App<L, K> {
+impl<L: LinkLaw, K: Counter> App<L, K> {
     /// An application that runs `law`, timed with `counter`, announcing itself as `endpoint`.
     pub fn new(endpoint: Endpoint, law: L, counter: K) -> Self {
         Self {
@@ -260,7 +267,7 @@ impl<L: ControlLaw, K: Counter> App<L, K> {
         self.last_input = input;
         Message::Command(Command {
             seq: m.seq,
-            status: summary.status,
+            status: summary.status.code(),
             iterations: summary.iterations,
             count_kind: K::KIND,
             count,

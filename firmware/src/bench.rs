@@ -131,7 +131,7 @@ pub const PAPER_STATE: [f32; 12] = [0.1, 0.0, -0.2, 0.0, 1.2, 0.0, 0.1, 0.0, -0.
 /// Hover reference at (0, 0, 1) with zero angles.
 pub const PAPER_REFERENCE: [f32; 6] = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
 
-/// One quadrotor control step (measurement → input, the whole `ControlLaw::step`: y = C x,
+/// One quadrotor control step (measurement → input, the whole `LinkLaw::step`: y = C x,
 /// linear term, cold start, plain FGM with Jacobi scaling) at the paper's k = 0 scenario, for
 /// each of [`QUADROTOR_ITERATIONS`] (the paper's method), then once with the generated settings
 /// (FGM + exact active-set finish). Each timed call starts from the same cold state; the reset
@@ -165,7 +165,7 @@ fn quadrotor_bench<K: Counter>(
     name: &str,
     settings: mpc_core::controller::Settings<f32>,
 ) -> core::fmt::Result {
-    use crate::app::ControlLaw;
+    use crate::app::LinkLaw;
     use crate::control::QuadrotorMpc;
 
     const REPS: u32 = 10;
@@ -195,7 +195,7 @@ fn quadrotor_bench<K: Counter>(
         writeln!(
             out,
             "  status={} iterations={} objective={:.6} u=[{:.6}, {:.6}, {:.6}, {:.6}]",
-            s.status,
+            s.status.code(),
             s.iterations,
             mpc.objective(),
             input[0],
@@ -299,7 +299,7 @@ fn ph_bench<K: Counter>(
     state: &[f32; 4],
     reference: f32,
 ) -> core::fmt::Result {
-    use crate::app::ControlLaw;
+    use crate::app::LinkLaw;
     use crate::generated::ph::U_INITIAL;
     use crate::ph::{ph_settings, PhFuzzyMpc};
 
@@ -331,7 +331,7 @@ fn ph_bench<K: Counter>(
         writeln!(
             out,
             "  status={} models_solved={} iterations={} u=[{:.6}] w=[{:.3}, {:.3}, {:.3}, {:.3}, {:.3}, {:.3}]",
-            s.status,
+            s.status.code(),
             solved,
             s.iterations,
             input[0],

@@ -1,26 +1,28 @@
-//! The MPC control law of `mpc_core::controller` over the generated constants, for the link.
+//! The quadrotor MPC (method §3.1) over the generated constants: the core's
+//! [`LinearMpc`] in a [`Runner`] with fixed-size storage, adapted to the link (the Measurement
+//! carries x(k); the board forms y = C x).
 
-use crate::app::{ControlLaw, LawInfo, StepSummary};
+use crate::app::{LawInfo, LinkLaw, StepSummary};
 use crate::generated::quadrotor as q;
-use mpc_core::controller::{
-    state_len, workspace_len, Controller, ControllerData, ControllerParts, ControllerState,
-    Settings, Workspace,
-};
+use mpc_core::controller::{state_len, workspace_len, ControllerData, ControllerParts};
+use mpc_core::controller::{LinearMpc, Settings};
 use mpc_core::fgm::{FgmSettings, SetupError};
+use mpc_core::law::Runner;
 
 const STATE_LEN: usize = state_len(q::NX, q::NU, q::N);
 const WORK_LEN: usize = workspace_len(q::NX, q::NY, q::N);
 const _: () = assert!(q::N == q::NC * q::NU);
 
-/// The quadrotor MPC (method §3.1) with its generated f32 data.
+/// The quadrotor's law, data, state and workspace: flash constants, f32 arrays in RAM.
+pub type QuadrotorRunner = Runner<'static, LinearMpc<f32>, [f32; STATE_LEN], [f32; WORK_LEN]>;
+
+/// The quadrotor MPC with its generated f32 data, for the link.
 ///
 /// # Memory
 /// Constants in flash (see `generated::quadrotor`); in RAM `STATE_LEN + WORK_LEN` f32
-/// (28 + 246 for the quadrotor: 1096 bytes) plus the controller's slice headers.
+/// (28 + 246 for the quadrotor: 1096 bytes), the output y, plus the data's slice headers.
 pub struct QuadrotorMpc {
-    controller: Controller<'static, f32>,
-    state: ControllerState<f32, [f32; STATE_LEN]>,
-    work: Workspace<f32, [f32; WORK_LEN]>,
+    runner: QuadrotorRunner,
     output: [f32; q::NY],
 }
 
@@ -75,13 +77,14 @@ impl QuadrotorMpc {
     /// # Errors
     /// [`SetupError`] from the data checks.
     pub fn new(settings: Settings<f32>) -> Result<Self, SetupError> {
-        let data = quadrotor_data()?;
-        let state = ControllerState::new(&data, [0.0; STATE_LEN], &q::U_INITIAL)?;
-        let work = Workspace::new(&data, [0.0; WORK_LEN])?;
         Ok(Self {
-            controller: Controller::new(data, settings),
-            state,
-            work,
+            runner: Runner::with_storage(
+                LinearMpc::new(settings),
+                quadrotor_data()?,
+                [0.0; STATE_LEN],
+                [0.0; WORK_LEN],
+                &q::U_INITIAL,
+            )?,
             output: [0.0; q::NY],
         })
     }
@@ -89,26 +92,33 @@ impl QuadrotorMpc {
     /// Forgets the previous state and warm start and sets the previous input back to hover:
     /// the next step is a k = 0 step.
     pub fn reset(&mut self) {
-        self.state.restart();
-        self.state.set_input(&self.controller.data, &q::U_INITIAL);
+        self.runner.restart();
+        self.runner.set_input(&q::U_INITIAL);
+    }
+
+    /// The law, its data, state and workspace.
+    pub fn runner(&self) -> &QuadrotorRunner {
+        &self.runner
     }
 
     /// QP objective `½ zᵀ H z + fᵀ z` of the last solution in scaled variables (without the
     /// measurement-dependent constant of method §2.3's full J, which the host can add).
     pub fn objective(&self) -> f32 {
-        let qp = self.controller.data.qp();
-        qp.cost(self.state.solution(), self.work.linear_term(q::N))
+        let r = &self.runner;
+        r.data
+            .qp()
+            .cost(r.state.solution(), r.work.linear_term(q::N))
     }
 }
 
-impl ControlLaw for QuadrotorMpc {
+impl LinkLaw for QuadrotorMpc {
     fn info(&self) -> LawInfo {
         LawInfo {
             n_state: q::NX as u8,
             n_reference: q::NY as u8,
             n_input: q::NU as u8,
             n_models: 1,
-            max_iterations: self.controller.settings.fgm.max_iterations.min(65_535) as u16,
+            max_iterations: self.runner.law.settings.fgm.max_iterations.min(65_535) as u16,
             sample_period_us: q::SAMPLE_PERIOD_US,
             controller_hash: q::CONTROLLER_HASH,
         }
@@ -126,18 +136,12 @@ impl ControlLaw for QuadrotorMpc {
                 .unwrap_or(&[0.0; q::NX]);
             *y = row.iter().zip(x).map(|(c, x)| c * x).sum();
         }
-        let report = self.controller.step(
-            &mut self.state,
-            &mut self.work,
-            state,
-            &self.output,
-            reference,
-        );
-        for (u, v) in input.iter_mut().zip(self.state.input()) {
+        let report = self.runner.step(state, &self.output, reference);
+        for (u, v) in input.iter_mut().zip(self.runner.input()) {
             *u = *v;
         }
         Some(StepSummary {
-            status: report.status as u8,
+            status: report.status,
             iterations: report.iterations.min(65_535) as u16,
             cost: 0.0,
         })
@@ -151,8 +155,8 @@ impl ControlLaw for QuadrotorMpc {
         if input.len() != q::NU || !input.iter().all(|u| u.is_finite()) {
             return false;
         }
-        self.state.restart();
-        self.state.set_input(&self.controller.data, input);
+        self.runner.restart();
+        self.runner.set_input(input);
         true
     }
 }

@@ -5,7 +5,7 @@
 //! active, restarted from its initial input, and the board's Hello answer names it. A Hello that
 //! matches neither (e.g. all zeros, a plain probe) changes nothing.
 
-use crate::app::{ControlLaw, LawInfo, StepSummary};
+use crate::app::{LawInfo, LinkLaw, StepSummary};
 use crate::control::{quadrotor_settings, QuadrotorMpc};
 use crate::generated::{ph, quadrotor};
 use crate::ph::{ph_settings, PhFuzzyMpc};
@@ -50,14 +50,14 @@ impl BoardLaws {
         self.active
     }
 
-    fn law(&self) -> &dyn ControlLaw {
+    fn law(&self) -> &dyn LinkLaw {
         match self.active {
             Active::Quadrotor => &self.quadrotor,
             Active::Ph => &self.ph,
         }
     }
 
-    fn law_mut(&mut self) -> &mut dyn ControlLaw {
+    fn law_mut(&mut self) -> &mut dyn LinkLaw {
         match self.active {
             Active::Quadrotor => &mut self.quadrotor,
             Active::Ph => &mut self.ph,
@@ -75,7 +75,7 @@ fn matches(info: &LawInfo, wanted: &Hello) -> bool {
         ) == (info.n_state, info.n_reference, info.n_input, info.n_models)
 }
 
-impl ControlLaw for BoardLaws {
+impl LinkLaw for BoardLaws {
     fn info(&self) -> LawInfo {
         self.law().info()
     }

@@ -2,7 +2,7 @@
 //!
 //! Board setup (clocks, UART, timers) lives in each binary's `board` module; everything here is
 //! plain logic over the [`mpc_core::link`] protocol, a [`counter::Counter`] and a
-//! [`app::ControlLaw`], so the two binaries run the same code.
+//! [`app::LinkLaw`] (the core's control law in its generic owner, adapted to the link), so the two binaries run the same code.
 #![no_std]
 #![warn(missing_docs)]
 

@@ -1,18 +1,16 @@
-//! The six-model fuzzy pH MPC of `mpc_core::fuzzy` (method §3.3) over the generated constants, for
-//! the link.
+//! The six-model fuzzy pH MPC (method §3.3) over the generated constants: the core's
+//! [`FuzzyMpc`] in a [`Runner`] with fixed-size storage, adapted to the link.
 //!
 //! The pH is not a state: it is the root of the charge balance (method §3.2), which the plant's
 //! sensor measures. So this law's Measurement carries the measured state and output together,
 //! `state = [x1, x2, x3, pH]` (`n_state = NX + NY = 4`), and the reference is the target pH.
 
-use crate::app::{ControlLaw, LawInfo, StepSummary};
+use crate::app::{LawInfo, LinkLaw, StepSummary};
 use crate::generated::ph as g;
 use mpc_core::controller::Settings;
 use mpc_core::fgm::{FgmSettings, SetupError};
-use mpc_core::fuzzy::{
-    fuzzy_state_len, fuzzy_workspace_len, FuzzyController, FuzzyData, FuzzyParts, FuzzyState,
-    FuzzyWorkspace,
-};
+use mpc_core::fuzzy::{fuzzy_state_len, fuzzy_workspace_len, FuzzyData, FuzzyMpc, FuzzyParts};
+use mpc_core::law::Runner;
 
 const STATE_LEN: usize = fuzzy_state_len(g::NX, g::NU, g::MODELS, g::N);
 const WORK_LEN: usize = fuzzy_workspace_len(g::NX, g::NU, g::NY, g::N);
@@ -96,15 +94,16 @@ pub fn ph_settings() -> Settings<f32> {
     }
 }
 
-/// The fuzzy pH MPC with its generated f32 data.
+/// The pH law, its data, state and workspace: flash constants, f32 arrays in RAM.
+pub type PhRunner = Runner<'static, FuzzyMpc<f32>, [f32; STATE_LEN], [f32; WORK_LEN]>;
+
+/// The fuzzy pH MPC with its generated f32 data, for the link.
 ///
 /// # Memory
 /// Constants in flash (`generated::ph`: 6 models × 298 + 8 f32, 7.2 KB); in RAM
 /// `STATE_LEN + WORK_LEN` f32 (70 + 144 for Nc = 10: 856 bytes) plus slice headers.
 pub struct PhFuzzyMpc {
-    controller: FuzzyController<'static, f32>,
-    state: FuzzyState<f32, [f32; STATE_LEN]>,
-    work: FuzzyWorkspace<f32, [f32; WORK_LEN]>,
+    runner: PhRunner,
     models_solved: u32,
 }
 
@@ -117,12 +116,14 @@ impl PhFuzzyMpc {
         data: FuzzyData<'static, f32>,
         settings: Settings<f32>,
     ) -> Result<Self, SetupError> {
-        let state = FuzzyState::new(&data, [0.0; STATE_LEN], &g::U_INITIAL)?;
-        let work = FuzzyWorkspace::new(&data, [0.0; WORK_LEN])?;
         Ok(Self {
-            controller: FuzzyController::new(data, settings),
-            state,
-            work,
+            runner: Runner::with_storage(
+                FuzzyMpc::new(settings),
+                data,
+                [0.0; STATE_LEN],
+                [0.0; WORK_LEN],
+                &g::U_INITIAL,
+            )?,
             models_solved: 0,
         })
     }
@@ -135,22 +136,20 @@ impl PhFuzzyMpc {
         Self::with_data(ph_data()?, settings)
     }
 
-    /// Forgets Δx history and warm starts; the previous input becomes `input` (clamped), or the
-    /// generated initial input if `input` does not fit.
+    /// Forgets Δx history and warm starts and takes `input` (clamped) as the previous input;
+    /// returns `false` and changes nothing unless `input` has NU finite entries.
     pub fn reset_to(&mut self, input: &[f32]) -> bool {
-        let data = self.controller.data;
-        match FuzzyState::new(&data, [0.0; STATE_LEN], input) {
-            Ok(s) => {
-                self.state = s;
-                true
-            }
-            Err(_) => {
-                if let Ok(s) = FuzzyState::new(&data, [0.0; STATE_LEN], &g::U_INITIAL) {
-                    self.state = s;
-                }
-                false
-            }
+        if input.len() != g::NU || !input.iter().all(|u| u.is_finite()) {
+            return false;
         }
+        self.runner.restart();
+        self.runner.set_input(input);
+        true
+    }
+
+    /// The law, its data, state and workspace.
+    pub fn runner(&self) -> &PhRunner {
+        &self.runner
     }
 
     /// Local models solved in the last step.
@@ -160,18 +159,18 @@ impl PhFuzzyMpc {
 
     /// Validities ωʲ of the last step.
     pub fn validities(&self) -> &[f32] {
-        self.state.validities()
+        self.runner.model_weights()
     }
 }
 
-impl ControlLaw for PhFuzzyMpc {
+impl LinkLaw for PhFuzzyMpc {
     fn info(&self) -> LawInfo {
         LawInfo {
             n_state: MEASURED as u8,
             n_reference: g::NY as u8,
             n_input: g::NU as u8,
             n_models: g::MODELS as u8,
-            max_iterations: self.controller.settings.fgm.max_iterations.min(65_535) as u16,
+            max_iterations: self.runner.law.settings.fgm.max_iterations.min(65_535) as u16,
             sample_period_us: g::SAMPLE_PERIOD_US,
             controller_hash: g::CONTROLLER_HASH,
         }
@@ -179,15 +178,13 @@ impl ControlLaw for PhFuzzyMpc {
 
     fn step(&mut self, state: &[f32], reference: &[f32], input: &mut [f32]) -> Option<StepSummary> {
         let (x, y) = state.split_at(g::NX.min(state.len()));
-        let report = self
-            .controller
-            .step(&mut self.state, &mut self.work, x, y, reference);
+        let report = self.runner.step(x, y, reference);
         self.models_solved = report.models_solved;
-        for (u, v) in input.iter_mut().zip(self.state.input()) {
+        for (u, v) in input.iter_mut().zip(self.runner.input()) {
             *u = *v;
         }
         Some(StepSummary {
-            status: report.status as u8,
+            status: report.status,
             iterations: report.iterations.min(65_535) as u16,
             // The blended move solves no single QP, so there is no objective to report.
             cost: 0.0,

@@ -3,7 +3,7 @@
 //! Runs on the QEMU binary (semihosting reports the result and sets the exit code); the board
 //! binary never runs it.
 
-use crate::app::{App, ControlLaw, LawInfo, StepSummary};
+use crate::app::{App, LawInfo, LinkLaw, StepSummary};
 use crate::counter::Counter;
 use core::fmt::Write;
 use mpc_core::link::{
@@ -20,7 +20,7 @@ pub struct ProbeLaw {
     pub calls: u32,
 }
 
-impl ControlLaw for ProbeLaw {
+impl LinkLaw for ProbeLaw {
     fn info(&self) -> LawInfo {
         LawInfo {
             n_state: 12,
@@ -39,7 +39,7 @@ impl ControlLaw for ProbeLaw {
             *u = state.get(i).copied().unwrap_or(0.0) + reference.get(i).copied().unwrap_or(0.0);
         }
         Some(StepSummary {
-            status: 0,
+            status: mpc_core::status::Status::Converged,
             iterations: 0,
             cost: 0.0,
         })

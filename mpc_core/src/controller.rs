@@ -1,8 +1,10 @@
-//! The online MPC controller: measurement + reference → applied input `u(k) = u(k−1) + Δu(k)`.
+//! The online linear MPC: measurement + reference → applied input `u(k) = u(k−1) + Δu(k)`,
+//! as the [`ControlLaw`] [`LinearMpc`].
 //!
 //! The constant data ([`ControllerData`]) is immutable and can live in flash; the mutable part
 //! is a small [`ControllerState`] (previous input, previous plant state, warm start) and a
-//! [`Workspace`] of scratch vectors, both borrowed so that no allocation is needed.
+//! [`Workspace`] of scratch vectors, both over the caller's storage so that no allocation is
+//! needed ([`crate::law::Runner`] holds the three).
 //!
 //! The QP is solved in scaled absolute moves `z` with `U = D z`, `U = [u(k); …; u(k+Nc−1)]`
 //! (method §2.4), so the input bounds are an exact box. Its linear term is assembled from three
@@ -17,6 +19,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::fgm::{self, BoxQp, FgmSettings, FgmWork, PolishOutcome, PolishWork, SetupError};
+use crate::law::{Buffer, ControlLaw, Dims, Report};
 use crate::real::{all_finite, Real};
 use core::marker::PhantomData;
 
@@ -352,48 +355,14 @@ impl<R: Real> Settings<R> {
     }
 }
 
-/// Outcome of one control step. The applied input is always feasible.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(u8)]
-pub enum Status {
-    /// The early-exit criterion was met, or the active-set finish proved optimality.
-    Converged = 0,
-    /// The iteration budget ran out (the usual case for a fixed count); the input is feasible.
-    MaxIterations = 1,
-    /// A measurement or reference was NaN/∞: the solver was not run and `u(k−1)` is held.
-    NonFiniteInput = 2,
-    /// A slice had the wrong length: nothing was computed and `u(k−1)` is held.
-    InvalidDimension = 3,
-    /// The reference lies outside the safe envelope: `u(k−1)` is held.
-    ReferenceOutOfRange = 4,
-}
+pub use crate::status::Status;
 
-impl Status {
-    /// `true` when the solver ran (the input is the solver's, not a held one).
-    pub fn solved(self) -> bool {
-        matches!(self, Status::Converged | Status::MaxIterations)
-    }
-}
-
-/// What one [`Controller::step`] did.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StepReport<R> {
-    /// How the step ended.
-    pub status: Status,
-    /// FGM iterations performed.
-    pub iterations: u32,
-    /// Active-set finish rounds (0 if off or not run).
-    pub polish_rounds: u32,
-    /// Gradient-map norm of the last FGM iteration (scaled variables).
-    pub gradient_map_norm: R,
-}
-
-/// The controller's mutable state: previous input, previous plant state and warm start.
+/// The linear MPC's mutable state: previous input, previous plant state and warm start.
 ///
 /// Generic over its storage `B` (`&mut [R]`, an array, or a `Vec` on the host).
 ///
 /// # Memory
-/// `NU + NX + n` scalars (see [`state_len`]) plus two flags.
+/// [`state_len`]`(NX, NU, n) = NU + NX + n` floats (28 for the quadrotor) plus two flags.
 pub struct ControllerState<R, B> {
     buffer: B,
     scalar: PhantomData<R>,
@@ -404,12 +373,13 @@ pub struct ControllerState<R, B> {
     solution_valid: bool,
 }
 
-/// Scalars a [`ControllerState`] needs for NX states, NU inputs and n decision variables.
+/// Floats a [`ControllerState`] needs for NX states, NU inputs and n decision variables.
 pub const fn state_len(nx: usize, nu: usize, n: usize) -> usize {
     nu + nx + n
 }
 
-/// Scalars a [`Workspace`] needs for NX states, NY outputs and n decision variables.
+/// Floats a [`Workspace`] needs for NX states, NY outputs and n decision variables:
+/// `n² + 7n + NX + NY`.
 pub const fn workspace_len(nx: usize, ny: usize, n: usize) -> usize {
     3 * n + nx + ny + n * n + 4 * n
 }
@@ -424,7 +394,7 @@ impl<R, B> ControllerState<R, B> {
 }
 
 impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> ControllerState<R, B> {
-    /// Takes `buffer` (at least [`state_len`] scalars) as the state and sets the
+    /// Takes `buffer` (at least [`state_len`] floats) as the state and sets the
     /// previous input to `u_initial` clamped into the bounds.
     ///
     /// # Errors
@@ -488,14 +458,16 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> ControllerState<R, B> {
 /// Scratch vectors of one step, generic over storage as [`ControllerState`].
 ///
 /// # Memory
-/// `n² + 7n + NX + NY` scalars (see [`workspace_len`]).
+/// [`workspace_len`]`(NX, NY, n) = n² + 7n + NX + NY` floats (246 for the quadrotor): the
+/// linear term, the FGM's two vectors, the error, Δx, and the active-set finish's factor and
+/// four vectors.
 pub struct Workspace<R, B> {
     buffer: B,
     scalar: PhantomData<R>,
 }
 
 impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> Workspace<R, B> {
-    /// Takes `buffer` (at least [`workspace_len`] scalars) as the work vectors.
+    /// Takes `buffer` (at least [`workspace_len`] floats) as the work vectors.
     ///
     /// # Errors
     /// [`SetupError::Dimension`] if `buffer` is too short.
@@ -509,65 +481,106 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> Workspace<R, B> {
         })
     }
 
-    /// The QP linear term `f` of the last step (first n scalars).
+    /// The QP linear term `f` of the last step (first n floats).
     pub fn linear_term(&self, n: usize) -> &[R] {
         &self.buffer.as_ref()[..n]
     }
 }
 
-/// A controller: constant data plus solver settings.
-#[derive(Clone, Copy, Debug)]
-pub struct Controller<'a, R> {
-    /// Constant data.
-    pub data: ControllerData<'a, R>,
+/// The linear MPC (method §2) as a [`ControlLaw`]: its tuning is the solver [`Settings`], its
+/// data a [`ControllerData`], its state a [`ControllerState`] and its workspace a
+/// [`Workspace`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinearMpc<R> {
     /// Solver options.
     pub settings: Settings<R>,
 }
 
-impl<'a, R: Real> Controller<'a, R> {
-    /// Pairs data with settings.
-    pub fn new(data: ControllerData<'a, R>, settings: Settings<R>) -> Self {
-        Self { data, settings }
+impl<R: Real> LinearMpc<R> {
+    /// The law with `settings`.
+    pub fn new(settings: Settings<R>) -> Self {
+        Self { settings }
+    }
+}
+
+impl<R: Real> ControlLaw for LinearMpc<R> {
+    type Real = R;
+    type Data<'d> = ControllerData<'d, R>;
+    type State<B> = ControllerState<R, B>;
+    type Workspace<B> = Workspace<R, B>;
+
+    fn dims(data: &ControllerData<'_, R>) -> Dims {
+        Dims {
+            nx: data.nx,
+            nu: data.nu,
+            ny: data.ny,
+            models: 1,
+        }
     }
 
-    /// One control step from the measured plant state `x(k)`, the measured output `y(k)` and the
-    /// reference `yʳ` (constant over the horizon). On return `state.input()` is `u(k)`.
+    fn input_bounds<'d>(data: &Self::Data<'d>) -> (&'d [R], &'d [R]) {
+        (data.u_min, data.u_max)
+    }
+
+    fn reference_bounds<'d>(data: &Self::Data<'d>) -> (&'d [R], &'d [R]) {
+        (data.reference_min, data.reference_max)
+    }
+
+    fn state_len(data: &ControllerData<'_, R>) -> usize {
+        state_len(data.nx, data.nu, data.n())
+    }
+
+    fn workspace_len(data: &ControllerData<'_, R>) -> usize {
+        workspace_len(data.nx, data.ny, data.n())
+    }
+
+    fn new_state<B: Buffer<R>>(
+        data: &ControllerData<'_, R>,
+        buffer: B,
+        u_initial: &[R],
+    ) -> Result<ControllerState<R, B>, SetupError> {
+        ControllerState::new(data, buffer, u_initial)
+    }
+
+    fn new_workspace<B: Buffer<R>>(
+        data: &ControllerData<'_, R>,
+        buffer: B,
+    ) -> Result<Workspace<R, B>, SetupError> {
+        Workspace::new(data, buffer)
+    }
+
+    /// One control step (see [`ControlLaw::step`]): Δx and the error, the linear term, the
+    /// cold or warm start, the FGM, optionally the exact finish, and `u(k)` from the first move.
     ///
-    /// Never fails: invalid measurements leave `u(k−1)` applied and say why in the status, and
-    /// the next good sample restarts Δx with the k = 0 convention.
-    pub fn step<S, W>(
+    /// Invalid measurements leave `u(k−1)` applied and say why in the status, and the next good
+    /// sample restarts Δx with the k = 0 convention.
+    fn step<S: Buffer<R>, W: Buffer<R>>(
         &self,
+        d: &ControllerData<'_, R>,
         state: &mut ControllerState<R, S>,
         work: &mut Workspace<R, W>,
         x: &[R],
         y: &[R],
         reference: &[R],
-    ) -> StepReport<R>
-    where
-        S: AsRef<[R]> + AsMut<[R]>,
-        W: AsRef<[R]> + AsMut<[R]>,
-    {
-        let d = &self.data;
-        let held = |status| StepReport {
-            status,
-            iterations: 0,
-            polish_rounds: 0,
-            gradient_map_norm: R::ZERO,
-        };
-        if x.len() != d.nx || y.len() != d.ny || reference.len() != d.ny {
+    ) -> Report<R> {
+        if x.len() != d.nx || y.len() != d.ny {
             state.restart();
-            return held(Status::InvalidDimension);
+            return Report::held(Status::InvalidState);
+        }
+        if reference.len() != d.ny {
+            state.restart();
+            return Report::held(Status::InvalidReference);
         }
         if !(all_finite(x) && all_finite(y) && all_finite(reference)) {
             state.restart();
-            return held(Status::NonFiniteInput);
+            return Report::held(Status::NonFiniteInput);
         }
         let in_envelope = reference
             .iter()
             .zip(d.reference_min.iter().zip(d.reference_max))
             .all(|(r, (lo, hi))| r >= lo && r <= hi);
         if !in_envelope {
-            return held(Status::ReferenceOutOfRange);
+            return Report::held(Status::InvalidReference);
         }
         let n = d.n();
         let started = state.started;
@@ -641,11 +654,33 @@ impl<'a, R: Real> Controller<'a, R> {
         x_prev.copy_from_slice(x);
         state.started = true;
         state.solution_valid = true;
-        StepReport {
+        Report {
             status,
             iterations: stats.iterations,
             polish_rounds,
+            models_solved: 1,
             gradient_map_norm: stats.gradient_map_norm,
         }
+    }
+
+    fn restart<S>(&self, state: &mut ControllerState<R, S>) {
+        state.restart();
+    }
+
+    fn set_input<S: Buffer<R>>(
+        &self,
+        data: &ControllerData<'_, R>,
+        state: &mut ControllerState<R, S>,
+        u: &[R],
+    ) {
+        state.set_input(data, u);
+    }
+
+    fn input<'s, S: Buffer<R>>(&self, state: &'s ControllerState<R, S>) -> &'s [R] {
+        state.input()
+    }
+
+    fn model_weights<'s, S: Buffer<R>>(&self, _state: &'s ControllerState<R, S>) -> &'s [R] {
+        &[]
     }
 }

@@ -1,5 +1,6 @@
 //! Takagi–Sugeno multi-model ("fuzzy") MPC, runtime part (paper Section VI, eqs 38–40 and 46–47;
-//! method §3.3). no_std, no allocation, f32 or f64.
+//! method §3.3): the [`ControlLaw`] [`FuzzyMpc`] over [`FuzzyData`], [`FuzzyState`] and
+//! [`FuzzyWorkspace`]. no_std, no allocation, f32 or f64.
 //!
 //! `m` local linear models `(Aʲ, Bʲ, Cʲ)` each get their own condensed QP in absolute moves
 //! (method §2.4) and their own FGM solve per sample. A scheduling variable `φ = (1 − α)·y + α·yʳ` of one output (for
@@ -37,10 +38,12 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::controller::{
-    assemble_linear_term, cold_start_moves, shift_moves, LinearGains, Settings, Status,
+    assemble_linear_term, cold_start_moves, shift_moves, LinearGains, Settings,
 };
 use crate::fgm::{self, BoxQp, FgmWork, SetupError};
+use crate::law::{Buffer, ControlLaw, Dims, Report};
 use crate::real::{all_finite, Real};
+use crate::status::Status;
 use core::marker::PhantomData;
 
 /// Largest number of local models (warm-start validity is kept in a 64-bit mask).
@@ -359,12 +362,12 @@ impl<'a, R: Real> FuzzyData<'a, R> {
     }
 }
 
-/// Scalars a [`FuzzyState`] needs: `NU + NX + m + m·n`.
+/// Floats a [`FuzzyState`] needs: `NU + NX + m + m·n`.
 pub const fn fuzzy_state_len(nx: usize, nu: usize, models: usize, n: usize) -> usize {
     nu + nx + models + models * n
 }
 
-/// Scalars a [`FuzzyWorkspace`] needs: `n² + 3n + n·NU + NX + NY` (one model is solved at a
+/// Floats a [`FuzzyWorkspace`] needs: `n² + 3n + n·NU + NX + NY` (one model is solved at a
 /// time, so the workspace does not grow with m).
 pub const fn fuzzy_workspace_len(nx: usize, nu: usize, ny: usize, n: usize) -> usize {
     3 * n + n * n + n * nu + ny + nx
@@ -374,7 +377,8 @@ pub const fn fuzzy_workspace_len(nx: usize, nu: usize, ny: usize, n: usize) -> u
 /// solution (warm start), generic over its storage.
 ///
 /// # Memory
-/// [`fuzzy_state_len`] scalars plus a flag and a 64-bit mask.
+/// [`fuzzy_state_len`]`(NX, NU, m, n) = NU + NX + m + m·n` floats (70 for the six-model pH
+/// MPC with Nc = 10) plus a flag and a 64-bit mask.
 pub struct FuzzyState<R, B> {
     buffer: B,
     scalar: PhantomData<R>,
@@ -386,8 +390,17 @@ pub struct FuzzyState<R, B> {
     solution_valid: u64,
 }
 
+impl<R, B> FuzzyState<R, B> {
+    /// Forgets the previous state and warm starts (the next step uses Δx = 0); keeps the
+    /// previous input.
+    pub fn restart(&mut self) {
+        self.started = false;
+        self.solution_valid = 0;
+    }
+}
+
 impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> FuzzyState<R, B> {
-    /// Takes `buffer` (at least [`fuzzy_state_len`] scalars); the previous input is `u_initial`
+    /// Takes `buffer` (at least [`fuzzy_state_len`] floats); the previous input is `u_initial`
     /// clamped into the bounds.
     ///
     /// # Errors
@@ -440,21 +453,32 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> FuzzyState<R, B> {
         &self.buffer.as_ref()[start..start + self.n]
     }
 
-    /// Forgets the previous state and warm starts (the next step uses Δx = 0).
-    pub fn restart(&mut self) {
-        self.started = false;
-        self.solution_valid = 0;
+    /// Replaces the previous input (e.g. after a hold decided outside the controller), clamped
+    /// into the bounds; ignored unless it has NU finite entries.
+    pub fn set_input(&mut self, data: &FuzzyData<'_, R>, u: &[R]) {
+        let p = &data.p;
+        if u.len() == self.nu && all_finite(u) {
+            let b = self.buffer.as_mut();
+            for i in 0..self.nu {
+                b[i] = u[i].clamp_to(p.u_min[i], p.u_max[i]);
+            }
+        }
     }
 }
 
 /// Scratch vectors of one step (see [`fuzzy_workspace_len`]).
+///
+/// # Memory
+/// [`fuzzy_workspace_len`]`(NX, NU, NY, n) = n² + 3n + n·NU + NX + NY` floats (144 for the pH
+/// MPC with Nc = 10): the linear term, the FGM's two vectors, one model's `H(λ)` and `P(λ)`,
+/// the error and Δx.
 pub struct FuzzyWorkspace<R, B> {
     buffer: B,
     scalar: PhantomData<R>,
 }
 
 impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> FuzzyWorkspace<R, B> {
-    /// Takes `buffer` (at least [`fuzzy_workspace_len`] scalars).
+    /// Takes `buffer` (at least [`fuzzy_workspace_len`] floats).
     ///
     /// # Errors
     /// [`SetupError::Dimension`] for a short buffer.
@@ -470,76 +494,112 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> FuzzyWorkspace<R, B> {
     }
 }
 
-/// What one [`FuzzyController::step`] did. The applied input is always inside the box.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FuzzyReport {
-    /// `Converged` if every solved model met the early-exit tolerance, `MaxIterations`
-    /// otherwise; the hold statuses as for the linear controller.
-    pub status: Status,
-    /// FGM iterations summed over the solved models.
-    pub iterations: u32,
-    /// Local models solved (those with `ωʲ > 0`).
-    pub models_solved: u32,
-}
-
-/// A fuzzy controller: constant data plus solver settings (shared by all local models).
+/// The fuzzy multi-model MPC (method §3.3) as a [`ControlLaw`]: its tuning is the solver
+/// [`Settings`] shared by all local models, its data a [`FuzzyData`], its state a
+/// [`FuzzyState`] and its workspace a [`FuzzyWorkspace`].
 ///
 /// `settings.polish_rounds` is ignored: the exact active-set finish needs the Hessian's inverse
 /// computed offline, and `λʲ(ωʲ)` makes every local Hessian depend on the measurement.
-#[derive(Clone, Copy, Debug)]
-pub struct FuzzyController<'a, R> {
-    /// Constant data.
-    pub data: FuzzyData<'a, R>,
-    /// FGM budget, warm start, active-set finish.
+///
+/// Its [`Report`]: `Converged` if every solved model met the early-exit tolerance,
+/// `MaxIterations` otherwise, the hold statuses as for the linear MPC; `iterations` summed over
+/// the solved models, `models_solved` those with `ωʲ > 0`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FuzzyMpc<R> {
+    /// FGM budget, tolerance and warm start of every local solve.
     pub settings: Settings<R>,
 }
 
-impl<'a, R: Real> FuzzyController<'a, R> {
-    /// Pairs data with settings.
-    pub fn new(data: FuzzyData<'a, R>, settings: Settings<R>) -> Self {
-        Self { data, settings }
+impl<R: Real> FuzzyMpc<R> {
+    /// The law with `settings`.
+    pub fn new(settings: Settings<R>) -> Self {
+        Self { settings }
+    }
+}
+
+impl<R: Real> ControlLaw for FuzzyMpc<R> {
+    type Real = R;
+    type Data<'d> = FuzzyData<'d, R>;
+    type State<B> = FuzzyState<R, B>;
+    type Workspace<B> = FuzzyWorkspace<R, B>;
+
+    fn dims(data: &FuzzyData<'_, R>) -> Dims {
+        let p = &data.p;
+        Dims {
+            nx: p.nx,
+            nu: p.nu,
+            ny: p.ny,
+            models: p.models,
+        }
     }
 
-    /// One control step from the measured state `x(k)`, output `y(k)` and reference `yʳ`; on
-    /// return `state.input()` is `u(k)` and `state.validities()` the `ωʲ` used.
+    fn input_bounds<'d>(data: &Self::Data<'d>) -> (&'d [R], &'d [R]) {
+        (data.p.u_min, data.p.u_max)
+    }
+
+    fn reference_bounds<'d>(data: &Self::Data<'d>) -> (&'d [R], &'d [R]) {
+        (data.p.reference_min, data.p.reference_max)
+    }
+
+    fn state_len(data: &FuzzyData<'_, R>) -> usize {
+        let p = &data.p;
+        fuzzy_state_len(p.nx, p.nu, p.models, data.n())
+    }
+
+    fn workspace_len(data: &FuzzyData<'_, R>) -> usize {
+        let p = &data.p;
+        fuzzy_workspace_len(p.nx, p.nu, p.ny, data.n())
+    }
+
+    fn new_state<B: Buffer<R>>(
+        data: &FuzzyData<'_, R>,
+        buffer: B,
+        u_initial: &[R],
+    ) -> Result<FuzzyState<R, B>, SetupError> {
+        FuzzyState::new(data, buffer, u_initial)
+    }
+
+    fn new_workspace<B: Buffer<R>>(
+        data: &FuzzyData<'_, R>,
+        buffer: B,
+    ) -> Result<FuzzyWorkspace<R, B>, SetupError> {
+        FuzzyWorkspace::new(data, buffer)
+    }
+
+    /// One control step (see [`ControlLaw::step`]); afterwards the state's
+    /// [`FuzzyState::validities`] are the `ωʲ` used.
     ///
-    /// Never fails: wrong lengths, non-finite data or an out-of-envelope reference hold `u(k−1)`
-    /// and say so in the status (non-finite data is rejected before the memberships and the
-    /// solver see it).
-    pub fn step<S, W>(
+    /// Non-finite data is rejected before the memberships and the solver see it.
+    fn step<'d, S: Buffer<R>, W: Buffer<R>>(
         &self,
+        data: &FuzzyData<'d, R>,
         state: &mut FuzzyState<R, S>,
         work: &mut FuzzyWorkspace<R, W>,
         x: &[R],
         y: &[R],
         reference: &[R],
-    ) -> FuzzyReport
-    where
-        S: AsRef<[R]> + AsMut<[R]>,
-        W: AsRef<[R]> + AsMut<[R]>,
-    {
-        let p = &self.data.p;
-        let held = |status| FuzzyReport {
-            status,
-            iterations: 0,
-            models_solved: 0,
-        };
-        if x.len() != p.nx || y.len() != p.ny || reference.len() != p.ny {
+    ) -> Report<R> {
+        let p = &data.p;
+        if x.len() != p.nx || y.len() != p.ny {
             state.restart();
-            return held(Status::InvalidDimension);
+            return Report::held(Status::InvalidState);
+        }
+        if reference.len() != p.ny {
+            state.restart();
+            return Report::held(Status::InvalidReference);
         }
         if !(all_finite(x) && all_finite(y) && all_finite(reference)) {
             state.restart();
-            return held(Status::NonFiniteInput);
+            return Report::held(Status::NonFiniteInput);
         }
         let in_envelope = reference
             .iter()
             .zip(p.reference_min.iter().zip(p.reference_max))
             .all(|(r, (lo, hi))| r >= lo && r <= hi);
         if !in_envelope {
-            return held(Status::ReferenceOutOfRange);
+            return Report::held(Status::InvalidReference);
         }
-        let (m, n, nx, nu, ny) = (p.models, self.data.n(), p.nx, p.nu, p.ny);
+        let (m, n, nx, nu, ny) = (p.models, data.n(), p.nx, p.nu, p.ny);
         let started = state.started;
         let mut valid = state.solution_valid;
         let (u_prev, rest) = state.buffer.as_mut().split_at_mut(nu);
@@ -562,15 +622,11 @@ impl<'a, R: Real> FuzzyController<'a, R> {
             error[i] = reference[i] - y[i];
         }
         let (o, alpha) = (p.schedule_output, p.schedule_reference_weight);
-        self.data
-            .validities((R::ONE - alpha) * y[o] + alpha * reference[o], weights);
+        data.validities((R::ONE - alpha) * y[o] + alpha * reference[o], weights);
         // The blended move Δu (eq 38); NU ≤ n ≤ 64 is checked at construction.
         let mut blended = [R::ZERO; fgm::POLISH_MAX_VARIABLES];
-        let mut report = FuzzyReport {
-            status: Status::Converged,
-            iterations: 0,
-            models_solved: 0,
-        };
+        // Converged until a local solve runs out of iterations.
+        let mut report = Report::held(Status::Converged);
         for j in 0..m {
             let omega = weights[j];
             if omega <= R::ZERO {
@@ -578,7 +634,7 @@ impl<'a, R: Real> FuzzyController<'a, R> {
                 continue;
             }
             let lambda = omega * p.rate_weight[j];
-            let block = |s: &'a [R], size: usize| &s[j * size..(j + 1) * size];
+            let block = |s: &'d [R], size: usize| &s[j * size..(j + 1) * size];
             let (h0, hm) = (block(p.hessian_base, n * n), block(p.hessian_rate, n * n));
             for i in 0..n * n {
                 hessian[i] = h0[i] + lambda * hm[i];
@@ -649,6 +705,27 @@ impl<'a, R: Real> FuzzyController<'a, R> {
         state.started = true;
         state.solution_valid = valid;
         report
+    }
+
+    fn restart<S>(&self, state: &mut FuzzyState<R, S>) {
+        state.restart();
+    }
+
+    fn set_input<S: Buffer<R>>(
+        &self,
+        data: &FuzzyData<'_, R>,
+        state: &mut FuzzyState<R, S>,
+        u: &[R],
+    ) {
+        state.set_input(data, u);
+    }
+
+    fn input<'s, S: Buffer<R>>(&self, state: &'s FuzzyState<R, S>) -> &'s [R] {
+        state.input()
+    }
+
+    fn model_weights<'s, S: Buffer<R>>(&self, state: &'s FuzzyState<R, S>) -> &'s [R] {
+        state.validities()
     }
 }
 

@@ -49,7 +49,8 @@
 //! # Layers and features
 //!
 //! Without features the crate is `no_std` and allocates nothing: the FGM ([`fgm`]), the
-//! controller runtime ([`controller`], [`fuzzy`]), the Kalman filter ([`kalman`]), the plant
+//! control laws ([`law`]: one trait and one owner; the linear MPC in [`controller`], the fuzzy
+//! MPC in [`fuzzy`]) with their status numbering ([`status`]), the Kalman filter ([`kalman`]), the plant
 //! models ([`plant`]) and the board link ([`link`]) are what the firmware links. Feature `design`
 //! (std + nalgebra) adds the offline design, configuration files and code generation; `sim` the
 //! integrators, disturbances and closed loops; `oracle` an independent QP solver (Clarabel) for
@@ -112,6 +113,7 @@ pub mod fuzzy;
 pub mod kalman;
 #[cfg(feature = "design")]
 pub mod kalman_design;
+pub mod law;
 pub mod link;
 #[cfg(feature = "oracle")]
 pub mod oracle;
@@ -119,3 +121,4 @@ pub mod plant;
 pub mod real;
 #[cfg(feature = "sim")]
 pub mod sim;
+pub mod status;

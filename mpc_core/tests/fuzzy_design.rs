@@ -188,10 +188,11 @@ fn nan_measurements_never_reach_the_solver() {
         assert_eq!(c.validities(), &w[..]);
     }
     // Out-of-envelope reference and wrong lengths hold as well.
-    assert_eq!(c.step(&x, &[y], &[9.0]).status, Status::ReferenceOutOfRange);
+    assert_eq!(c.step(&x, &[y], &[9.0]).status, Status::InvalidReference);
+    assert_eq!(c.step(&x[..2], &[y], &[6.0]).status, Status::InvalidState);
     assert_eq!(
-        c.step(&x[..2], &[y], &[6.0]).status,
-        Status::InvalidDimension
+        c.step(&x, &[y], &[6.0, 6.0]).status,
+        Status::InvalidReference
     );
     let again = c.step(&x, &[y], &[6.0]);
     assert!(again.status.solved());

@@ -4,11 +4,12 @@
 use mpc_core::oracle;
 
 use mpc_core::controller::{
-    state_len, workspace_len, Controller, ControllerState, Settings, Workspace,
+    state_len, workspace_len, ControllerState, LinearMpc, Settings, Workspace,
 };
 use mpc_core::design::quadrotor::{paper_problem, paper_scenario};
 use mpc_core::design::{Design, Preconditioner};
 use mpc_core::fgm::FgmSettings;
+use mpc_core::law::ControlLaw;
 use mpc_core::plant::quadrotor::{QuadrotorParams, NX};
 use nalgebra::{DMatrix, DVector};
 
@@ -90,9 +91,9 @@ fn runtime_cost(p: Preconditioner, settings: Settings<f64>) -> (f64, u32) {
     let work_buf = vec![0.0; workspace_len(data.nx(), data.ny(), data.n())];
     let mut state = ControllerState::new(&data, state_buf, &s.u_prev).unwrap();
     let mut work = Workspace::new(&data, work_buf).unwrap();
-    let c = Controller::new(data, settings);
+    let law = LinearMpc::new(settings);
     let y = QuadrotorParams::output(&s.x0);
-    let rep = c.step(&mut state, &mut work, &s.x0, &y, &s.reference);
+    let rep = law.step(&data, &mut state, &mut work, &s.x0, &y, &s.reference);
     let u = DVector::from_fn(12, |i, _| d.scaling[i] * state.solution()[i]);
     let (dx, yv, r, up) = s.initial_qp_data();
     (

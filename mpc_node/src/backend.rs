@@ -6,12 +6,12 @@
 //! the envelope it reports; it returns the input to apply and the solver's figures, or an error
 //! (e.g. a link that timed out), after which the node holds a safe command.
 
-use mpc_core::controller::Status;
 use mpc_core::design::fuzzy::{ph_fuzzy_design, FuzzyBuffers, HostFuzzy};
 use mpc_core::design::{
     ControllerBuffers, ControllerConfig, ControllerSpec, Design, HostController, PhFuzzyConfig,
 };
 use mpc_core::plant::PhParams;
+use mpc_core::status::Status;
 use nalgebra::DVector;
 
 /// One solved sample.
@@ -224,14 +224,14 @@ impl CoreBackend {
 
 impl Backend for CoreBackend {
     fn state_dim(&self) -> usize {
-        self.controller.controller.data.nx()
+        self.controller.dims().nx
     }
     fn output_dim(&self) -> usize {
-        self.controller.controller.data.ny()
+        self.controller.dims().ny
     }
     fn input_bounds(&self) -> (Vec<f64>, Vec<f64>) {
-        let d = &self.controller.controller.data;
-        (d.u_min().to_vec(), d.u_max().to_vec())
+        let (lo, hi) = self.controller.input_bounds();
+        (lo.to_vec(), hi.to_vec())
     }
     fn reference_bounds(&self) -> (Vec<f64>, Vec<f64>) {
         let p = &self.design.problem;
@@ -282,9 +282,8 @@ impl Backend for CoreBackend {
         })
     }
     fn restart(&mut self, input: &[f64]) {
-        self.controller.state.restart();
-        let data = self.controller.controller.data;
-        self.controller.state.set_input(&data, input);
+        self.controller.restart();
+        self.controller.set_input(input);
         self.x_prev = None;
     }
 }

@@ -150,16 +150,17 @@ impl Twins {
     fn restart(&mut self, u: &[f64]) {
         match self {
             Self::Quadrotor { f32, f64, .. } => {
-                let d = f32.controller.data;
-                f32.state.restart();
-                f32.state.set_input(&d, &narrow(u));
-                let d = f64.controller.data;
-                f64.state.restart();
-                f64.state.set_input(&d, u);
+                f32.restart();
+                f32.set_input(&narrow(u));
+                f64.restart();
+                f64.set_input(u);
             }
             Self::Ph { f32, f64, parts } => {
-                let ((b32, s32), (b64, s64)) = *parts;
-                **f32 = HostFuzzy::new(b32, s32, &narrow(u)).unwrap();
+                // The board forgets the history and takes u; the node's FuzzyBackend builds a
+                // fresh controller: the same next step.
+                f32.restart();
+                f32.set_input(&narrow(u));
+                let (_, (b64, s64)) = *parts;
                 **f64 = HostFuzzy::new(b64, s64, u).unwrap();
             }
         }

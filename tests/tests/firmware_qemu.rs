@@ -9,7 +9,7 @@
 use fgmpc_tests::firmware::{firmware_dir, qemu_image};
 use mpc_core::link::{
     cobs_encode, crc32, encode, serialize, Decoder, FaultCode, FrameError, Measurement, Message,
-    Vector, MAX_ENCODED, MAX_FRAME,
+    Vector, MAX_ENCODED, MAX_FRAME, PROTOCOL_VERSION,
 };
 use std::io::{Read, Write};
 use std::process::{Command, Output, Stdio};
@@ -222,7 +222,9 @@ fn bad_frames_over_the_uart_are_counted_and_ignored() {
     link.send(&[0]);
     link.send(&[0x77; 3 * MAX_ENCODED]);
     link.send(&[0]);
-    link.send(&edited(&measurement(3, 9.0), |raw| raw[0] = 2));
+    link.send(&edited(&measurement(3, 9.0), |raw| {
+        raw[0] = PROTOCOL_VERSION + 1
+    }));
     link.send(&edited(&measurement(4, 9.0), |raw| raw[1] = 0x55));
     link.send(&edited(&measurement(5, 9.0), |raw| {
         raw.truncate(raw.len() - 4)

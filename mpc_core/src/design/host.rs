@@ -1,25 +1,23 @@
-//! A controller that owns its state and workspace on the host (Vec storage), borrowing the
-//! constant data from [`ControllerBuffers`].
+//! The two control laws on the host: the generic owner [`Runner`] with `Vec` storage, borrowing
+//! its constant data from the design's buffers ([`ControllerBuffers`], [`FuzzyBuffers`]). What
+//! the ROS node's in-process backend, the offline closed loop and the reports run.
 
 use super::condense::ControllerBuffers;
-use crate::controller::{
-    state_len, workspace_len, Controller, ControllerState, Settings, StepReport, Workspace,
-};
+use super::fuzzy::FuzzyBuffers;
+use crate::controller::{LinearMpc, Settings};
 use crate::fgm::SetupError;
+use crate::fuzzy::FuzzyMpc;
+use crate::law::Runner;
 use crate::real::Real;
 
-/// Constant data + owned mutable state: what the ROS node and the offline closed loop run.
-pub struct HostController<'a, R> {
-    /// Data and settings.
-    pub controller: Controller<'a, R>,
-    /// Previous input, previous state, warm start.
-    pub state: ControllerState<R, Vec<R>>,
-    /// Scratch.
-    pub work: Workspace<R, Vec<R>>,
-}
+/// The linear MPC with its state and workspace on the heap.
+pub type HostController<'a, R> = Runner<'a, LinearMpc<R>, Vec<R>, Vec<R>>;
+
+/// The fuzzy multi-model MPC with its state and workspace on the heap.
+pub type HostFuzzy<'a, R> = Runner<'a, FuzzyMpc<R>, Vec<R>, Vec<R>>;
 
 impl<'a, R: Real> HostController<'a, R> {
-    /// Builds a controller whose previous input is `u_initial`.
+    /// The linear MPC of `buffers` with `settings` and previous input `u_initial`.
     ///
     /// # Errors
     /// [`SetupError`] from the data checks or a wrong-sized / non-finite `u_initial`.
@@ -28,36 +26,36 @@ impl<'a, R: Real> HostController<'a, R> {
         settings: Settings<R>,
         u_initial: &[R],
     ) -> Result<Self, SetupError> {
-        let data = buffers.data()?;
-        let (nx, nu, ny, n) = (data.nx(), data.nu(), data.ny(), data.n());
-        let state = ControllerState::new(&data, vec![R::ZERO; state_len(nx, nu, n)], u_initial)?;
-        let work = Workspace::new(&data, vec![R::ZERO; workspace_len(nx, ny, n)])?;
-        Ok(Self {
-            controller: Controller::new(data, settings),
-            state,
-            work,
-        })
-    }
-
-    /// One control step; afterwards [`Self::input`] is u(k).
-    pub fn step(&mut self, x: &[R], y: &[R], reference: &[R]) -> StepReport<R> {
-        self.controller
-            .step(&mut self.state, &mut self.work, x, y, reference)
-    }
-
-    /// The input applied last.
-    pub fn input(&self) -> &[R] {
-        self.state.input()
+        Runner::on_heap(LinearMpc::new(settings), buffers.data()?, u_initial)
     }
 
     /// The planned absolute moves U = D z of the last solve.
     pub fn planned_moves(&self) -> Vec<R> {
-        let d = self.controller.data.scaling();
+        let d = self.data.scaling();
         self.state
             .solution()
             .iter()
             .zip(d)
             .map(|(z, d)| *z * *d)
             .collect()
+    }
+}
+
+impl<'a, R: Real> HostFuzzy<'a, R> {
+    /// The fuzzy MPC of `buffers` with `settings` and previous input `u_initial`.
+    ///
+    /// # Errors
+    /// [`SetupError`] from the data checks or a bad `u_initial`.
+    pub fn new(
+        buffers: &'a FuzzyBuffers<R>,
+        settings: Settings<R>,
+        u_initial: &[R],
+    ) -> Result<Self, SetupError> {
+        Runner::on_heap(FuzzyMpc::new(settings), buffers.data()?, u_initial)
+    }
+
+    /// The validities ωʲ of the last step.
+    pub fn validities(&self) -> &[R] {
+        self.state.validities()
     }
 }

@@ -15,6 +15,6 @@ pub mod spec;
 
 pub use condense::{ControllerBuffers, Design, DesignError, Preconditioner, Problem, QpInstance};
 pub use config::{ConfigError, ControllerConfig, SolverConfig};
-pub use host::HostController;
+pub use host::{HostController, HostFuzzy};
 pub use model::DiscreteModel;
 pub use spec::{ControllerSpec, PhFuzzyConfig};

@@ -1,7 +1,12 @@
 //! Frame layout constants, the CRC-32 and COBS stuffing.
 
-/// Version byte at offset 0 of every raw frame. Bump it on any layout change.
-pub const PROTOCOL_VERSION: u8 = 1;
+/// Version byte at offset 0 of every raw frame. Bump it on any layout change or change of a
+/// field's meaning.
+///
+/// 2: the Command's `status` byte is a [`crate::status::Status`], the numbering
+/// `mpc_msgs/SolverStats` uses (version 1 had 3 = invalid dimension, 4 = reference out of
+/// range).
+pub const PROTOCOL_VERSION: u8 = 2;
 
 /// Largest plant state vector a Measurement can carry.
 pub const MAX_STATE: usize = 16;

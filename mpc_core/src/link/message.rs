@@ -224,7 +224,8 @@ pub struct Measurement {
 pub struct Command {
     /// Sequence number of the Measurement this answers.
     pub seq: u32,
-    /// Solver status code (the controller's status as a byte).
+    /// How the step ended: a [`crate::status::Status`] as its byte (decode with
+    /// `Status::try_from`; the same values as `mpc_msgs/SolverStats.status`).
     pub status: u8,
     /// FGM iterations run.
     pub iterations: u16,

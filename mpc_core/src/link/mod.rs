@@ -25,7 +25,7 @@
 //!   (bit 0: the stamp is valid; other bits must be 0), `stamp_ns u64`, `n_state u8`,
 //!   `n_reference u8`, `state [f32; n_state]`, `reference [f32; n_reference]`.
 //! - **Command** (`0x03`, 17 + 4·n_input bytes): `seq u32` (of the measurement it answers),
-//!   `status u8`, `count_kind u8` ([`CountKind`]), `iterations u16`, `count u32`, `cost f32`,
+//!   `status u8` ([`crate::status::Status`]), `count_kind u8` ([`CountKind`]), `iterations u16`, `count u32`, `cost f32`,
 //!   `n_input u8`, `input [f32; n_input]`.
 //! - **Stats** (`0x04`, 44 bytes): the receiver's [`LinkCounters`] (9 × `u32`, in field order),
 //!   then `commands u32`, `faults u32`.

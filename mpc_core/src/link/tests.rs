@@ -245,10 +245,11 @@ fn wrong_version_unknown_type_and_wrong_length() {
     let mut raw = [0u8; MAX_FRAME];
     let n = serialize(&hello(), &mut raw);
     let mut content = raw[..n - CRC_LEN].to_vec();
-    content[0] = 2;
+    // The previous version (whose Command status bytes meant something else) is refused.
+    content[0] = PROTOCOL_VERSION - 1;
     assert_eq!(
         feed(&mut dec, &with_crc(&content)),
-        std::vec![Err(FrameError::WrongVersion(2))]
+        std::vec![Err(FrameError::WrongVersion(PROTOCOL_VERSION - 1))]
     );
     content[0] = PROTOCOL_VERSION;
     content[1] = 0x7F;

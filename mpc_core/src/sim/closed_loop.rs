@@ -11,8 +11,10 @@
 //! [`ph_fig9`] (method §3.3, paper Fig. 9), with the metrics the reports print.
 
 use super::{Plant, SimError};
-use crate::controller::Status;
 use crate::kalman::{KalmanData, KalmanStatus};
+use crate::law::{Buffer, ControlLaw, Runner};
+use crate::real::Real;
+use crate::status::Status;
 use std::time::Instant;
 
 /// What a controller did in one sample (precision-independent).
@@ -28,56 +30,34 @@ pub struct ControlReport {
     pub validities: Vec<f64>,
 }
 
-/// A controller the closed loop can drive: the linear MPC
-/// ([`crate::design::HostController`]) and the fuzzy MPC ([`crate::design::fuzzy::HostFuzzy`])
-/// implement it, in f32 or f64 (the loop talks f64 and converts).
-pub trait LoopController {
-    /// Number of inputs NU.
-    fn input_dim(&self) -> usize;
-    /// One control step from the measured state and output and the reference; writes `u(k)`.
-    fn control(&mut self, x: &[f64], y: &[f64], reference: &[f64], u: &mut [f64]) -> ControlReport;
-}
-
-#[cfg(feature = "design")]
-fn to_real<R: crate::real::Real>(v: &[f64]) -> Vec<R> {
-    v.iter().map(|x| R::from_f64(*x)).collect()
-}
-
-#[cfg(feature = "design")]
-impl<R: crate::real::Real> LoopController for crate::design::HostController<'_, R> {
-    fn input_dim(&self) -> usize {
-        self.controller.data.nu()
+/// One control step of `controller` in the loop's f64: the measurement and reference are
+/// rounded to the law's precision (exact for f64), the applied input widened back.
+fn control<L, S, W>(
+    controller: &mut Runner<'_, L, S, W>,
+    x: &[f64],
+    y: &[f64],
+    reference: &[f64],
+    u: &mut [f64],
+) -> ControlReport
+where
+    L: ControlLaw,
+    S: Buffer<L::Real>,
+    W: Buffer<L::Real>,
+{
+    let to_real = |v: &[f64]| -> Vec<L::Real> { v.iter().map(|x| L::Real::from_f64(*x)).collect() };
+    let report = controller.step(&to_real(x), &to_real(y), &to_real(reference));
+    for (o, i) in u.iter_mut().zip(controller.input()) {
+        *o = i.to_f64();
     }
-    fn control(&mut self, x: &[f64], y: &[f64], reference: &[f64], u: &mut [f64]) -> ControlReport {
-        let report = self.step(&to_real(x), &to_real(y), &to_real(reference));
-        for (o, i) in u.iter_mut().zip(self.input()) {
-            *o = i.to_f64();
-        }
-        ControlReport {
-            status: report.status,
-            iterations: report.iterations,
-            polish_rounds: report.polish_rounds,
-            validities: vec![],
-        }
-    }
-}
-
-#[cfg(feature = "design")]
-impl<R: crate::real::Real> LoopController for crate::design::fuzzy::HostFuzzy<'_, R> {
-    fn input_dim(&self) -> usize {
-        self.controller.data.parts().nu
-    }
-    fn control(&mut self, x: &[f64], y: &[f64], reference: &[f64], u: &mut [f64]) -> ControlReport {
-        let report = self.step(&to_real(x), &to_real(y), &to_real(reference));
-        for (o, i) in u.iter_mut().zip(self.input()) {
-            *o = i.to_f64();
-        }
-        ControlReport {
-            status: report.status,
-            iterations: report.iterations,
-            polish_rounds: 0,
-            validities: self.validities().iter().map(|w| w.to_f64()).collect(),
-        }
+    ControlReport {
+        status: report.status,
+        iterations: report.iterations,
+        polish_rounds: report.polish_rounds,
+        validities: controller
+            .model_weights()
+            .iter()
+            .map(|w| w.to_f64())
+            .collect(),
     }
 }
 
@@ -171,21 +151,28 @@ pub struct Trajectory {
     pub timing: Vec<SampleTiming>,
 }
 
-/// Runs `options.steps` samples of `plant` under `controller`; `reference(t)` gives yʳ at time
-/// t (s). The plant starts where it is.
+/// Runs `options.steps` samples of `plant` under `controller` (any [`ControlLaw`] in f32 or
+/// f64, on any storage; the loop talks f64 and converts); `reference(t)` gives yʳ at time t
+/// (s). The plant starts where it is.
 ///
 /// # Errors
 /// A plant error ([`SimError`]), or [`SimError::DimensionMismatch`] if the reference or the
 /// controller does not fit the plant.
-pub fn run<P: Plant, C: LoopController>(
+pub fn run<P, L, S, W>(
     plant: &mut P,
-    controller: &mut C,
+    controller: &mut Runner<'_, L, S, W>,
     observer: &mut Observer<'_>,
     reference: &dyn Fn(f64) -> Vec<f64>,
     options: LoopOptions,
-) -> Result<Trajectory, SimError> {
+) -> Result<Trajectory, SimError>
+where
+    P: Plant,
+    L: ControlLaw,
+    S: Buffer<L::Real>,
+    W: Buffer<L::Real>,
+{
     let (nx, nu, ny) = (plant.state_dim(), plant.input_dim(), plant.output_dim());
-    super::check_len("controller inputs", nu, controller.input_dim())?;
+    super::check_len("controller inputs", nu, controller.dims().nu)?;
     super::check_dt(options.sample_time_s)?;
     let mut trajectory = Trajectory {
         sample_time_s: options.sample_time_s,
@@ -227,7 +214,7 @@ pub fn run<P: Plant, C: LoopController>(
         };
         let estimator_ns = clock.elapsed().as_nanos() as u64;
         let clock = Instant::now();
-        let control = controller.control(&x, &y, &r, &mut u);
+        let control = control(controller, &x, &y, &r, &mut u);
         let control_ns = clock.elapsed().as_nanos() as u64;
         if options.measure_time {
             trajectory.timing.push(SampleTiming {

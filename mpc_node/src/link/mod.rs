@@ -33,12 +33,12 @@ pub mod transport;
 pub use transport::{default_qemu_image, parse_spec, qemu_link_args, LinkSpec};
 
 use crate::backend::{in_process, Backend, BackendError, BackendOutput};
-use mpc_core::controller::Status;
 use mpc_core::design::codegen;
 use mpc_core::design::ControllerSpec;
 use mpc_core::link::{
     encode, Command, Decoder, Endpoint, Hello, Measurement, Message, Vector, MAX_ENCODED,
 };
+use mpc_core::status::Status;
 use std::io::Write;
 use std::process::Child;
 use std::sync::mpsc;
@@ -273,17 +273,6 @@ impl LinkBackend {
     }
 }
 
-fn status(byte: u8) -> Option<Status> {
-    Some(match byte {
-        0 => Status::Converged,
-        1 => Status::MaxIterations,
-        2 => Status::NonFiniteInput,
-        3 => Status::InvalidDimension,
-        4 => Status::ReferenceOutOfRange,
-        _ => return None,
-    })
-}
-
 /// f64 → f32 for the wire: the board computes in f32.
 fn narrow(v: &[f64]) -> Vec<f32> {
     v.iter().map(|&x| x as f32).collect()
@@ -325,9 +314,12 @@ impl Backend for LinkBackend {
             state.extend(narrow(y));
         }
         let c = self.exchange(&state, &narrow(reference))?;
-        let st = status(c.status).filter(|s| s.solved()).ok_or_else(|| {
-            BackendError(format!("the board held its input: status {}", c.status))
-        })?;
+        let st = Status::try_from(c.status)
+            .ok()
+            .filter(|s| s.solved())
+            .ok_or_else(|| {
+                BackendError(format!("the board held its input: status {}", c.status))
+            })?;
         let input: Vec<f64> = c.input.as_slice().iter().map(|&u| f64::from(u)).collect();
         if input.len() != self.bounds.0 .0.len() {
             return Err(BackendError(format!(

@@ -47,6 +47,22 @@ fn solver_status_constants_match_the_msg_file() {
         .map(|(n, v)| (n.to_string(), *v))
         .collect();
     assert_eq!(from_rust, from_msg);
+    // One numbering: the .msg constants are the core's Status values (which the board link
+    // carries too), name for name, and every value decodes back to its status.
+    let from_core: Vec<(String, u8)> = mpc_core::status::Status::ALL
+        .iter()
+        .map(|s| (format!("STATUS_{}", s.name()), s.code()))
+        .collect();
+    assert_eq!(from_core, from_msg);
+    for (name, value) in &from_msg {
+        let s = mpc_core::status::Status::try_from(*value).unwrap();
+        assert_eq!(format!("STATUS_{}", s.name()), *name);
+        let stats = SolverStats {
+            status: *value,
+            ..SolverStats::default()
+        };
+        assert_eq!(stats.status_enum(), Some(s));
+    }
 }
 
 #[test]

@@ -4,6 +4,8 @@ use std::fmt;
 
 use serde::{de, ser::SerializeTuple, Deserialize, Deserializer, Serialize, Serializer};
 
+use mpc_core::status::Status;
+
 use super::{ros_message, FieldKind};
 
 macro_rules! interface {
@@ -206,27 +208,30 @@ ros_message! {
     }
 }
 
+/// The `STATUS_*` constants are the values of [`mpc_core::status::Status`], the one status
+/// numbering of the core, the board link and this message (a test holds the `.msg` file to it).
 impl SolverStats {
     /// The solver met its stopping test.
-    pub const STATUS_CONVERGED: u8 = 0;
+    pub const STATUS_CONVERGED: u8 = Status::Converged.code();
     /// The solver stopped at its iteration limit (feasible, maybe suboptimal).
-    pub const STATUS_MAX_ITERATIONS: u8 = 1;
+    pub const STATUS_MAX_ITERATIONS: u8 = Status::MaxIterations.code();
     /// A state or reference field was NaN or infinite; the last command is held.
-    pub const STATUS_NON_FINITE_INPUT: u8 = 2;
+    pub const STATUS_NON_FINITE_INPUT: u8 = Status::NonFiniteInput.code();
     /// The state is finite but invalid (e.g. a non-unit quaternion); the last command is held.
-    pub const STATUS_INVALID_STATE: u8 = 3;
+    pub const STATUS_INVALID_STATE: u8 = Status::InvalidState.code();
     /// No new state for 3 sample periods; the last command is held.
-    pub const STATUS_STALE_STATE: u8 = 4;
+    pub const STATUS_STALE_STATE: u8 = Status::StaleState.code();
     /// The reference is outside the safe envelope and was rejected.
-    pub const STATUS_INVALID_REFERENCE: u8 = 5;
+    pub const STATUS_INVALID_REFERENCE: u8 = Status::InvalidReference.code();
     /// Time went backwards (simulator restart); the controller state was reset.
-    pub const STATUS_TIME_JUMP: u8 = 6;
+    pub const STATUS_TIME_JUMP: u8 = Status::TimeJump.code();
     /// No state received yet; the initial safe command is held.
-    pub const STATUS_NO_STATE: u8 = 7;
+    pub const STATUS_NO_STATE: u8 = Status::NoState.code();
     /// A safe command is held for another reason (e.g. backend failure); see rosout.
-    pub const STATUS_HOLD: u8 = 8;
+    pub const STATUS_HOLD: u8 = Status::Hold.code();
 
-    /// `(name, value)` of every status constant, in `.msg` order (checked against the `.msg`).
+    /// `(name, value)` of every status constant, in `.msg` order (checked against the `.msg`
+    /// and against [`Status::ALL`]).
     pub const STATUS_CONSTANTS: [(&'static str, u8); 9] = [
         ("STATUS_CONVERGED", Self::STATUS_CONVERGED),
         ("STATUS_MAX_ITERATIONS", Self::STATUS_MAX_ITERATIONS),
@@ -238,6 +243,11 @@ impl SolverStats {
         ("STATUS_NO_STATE", Self::STATUS_NO_STATE),
         ("STATUS_HOLD", Self::STATUS_HOLD),
     ];
+
+    /// The status as the core's enum (`None` for a value outside the table).
+    pub fn status_enum(&self) -> Option<Status> {
+        Status::try_from(self.status).ok()
+    }
 }
 
 /// A row-major 6×6 covariance, `float64[36]` (serde derives stop at 32-element arrays).

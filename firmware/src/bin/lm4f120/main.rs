@@ -8,7 +8,7 @@ mod board;
 
 use board::Board;
 use cortex_m_rt::entry;
-use fgmpc_firmware::app::{App, ControlLaw, NotConfigured};
+use fgmpc_firmware::app::{App, LinkLaw, NotConfigured};
 use fgmpc_firmware::counter::Counter;
 use fgmpc_firmware::laws::{Active, BoardLaws};
 use mpc_core::link::{Endpoint, Fault, FaultCode, Message};
@@ -47,7 +47,7 @@ fn main() -> ! {
 }
 
 /// Serves the link forever: feeds the watchdog, blinks the heartbeat, answers frames.
-fn serve<L: ControlLaw>(mut b: Board, law: L) -> ! {
+fn serve<L: LinkLaw>(mut b: Board, law: L) -> ! {
     let mut app = App::new(Endpoint::Lm4f120, law, board::DwtCycles);
     let uart = &mut b.uart;
     let hello = app.hello();

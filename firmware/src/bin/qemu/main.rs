@@ -14,7 +14,7 @@ mod board;
 use board::{Console, SysTickInstructions, Uart};
 use core::fmt::Write;
 use cortex_m_rt::entry;
-use fgmpc_firmware::app::{App, ControlLaw};
+use fgmpc_firmware::app::{App, LinkLaw};
 use fgmpc_firmware::laws::{Active, BoardLaws};
 use fgmpc_firmware::selftest::ProbeLaw;
 use fgmpc_firmware::{bench, selftest};
@@ -205,7 +205,7 @@ fn calibrate(
 
 /// Serves the link on UART0 forever.
 #[inline(never)]
-fn serve<L: ControlLaw>(law: L, counter: SysTickInstructions) -> bool {
+fn serve<L: LinkLaw>(law: L, counter: SysTickInstructions) -> bool {
     // SAFETY: the only UART0 handle.
     let uart = unsafe { Uart::uart0() };
     let mut app = App::new(Endpoint::Qemu, law, counter);
