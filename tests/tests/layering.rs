@@ -36,7 +36,9 @@ fn tree(package: &str, features: &[&str]) -> Vec<String> {
 fn the_controller_node_links_no_simulator_bags_plotting_or_oracle() {
     let deps = tree("mpc_node", &[]);
     assert!(deps.contains(&"mpc_core".to_string()), "{deps:?}");
-    for forbidden in ["sim_node", "mpc_bag", "plotters", "clarabel", "fgmpc", "mcap"] {
+    for forbidden in [
+        "sim_node", "mpc_bag", "plotters", "clarabel", "fgmpc", "mcap",
+    ] {
         assert!(
             !deps.iter().any(|d| d == forbidden),
             "mpc_node depends on {forbidden}: {deps:?}"
