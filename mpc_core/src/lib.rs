@@ -118,6 +118,7 @@ pub mod link;
 #[cfg(feature = "oracle")]
 pub mod oracle;
 pub mod plant;
+pub mod qp;
 pub mod real;
 #[cfg(feature = "sim")]
 pub mod sim;

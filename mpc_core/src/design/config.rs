@@ -11,14 +11,25 @@
 //! input_min: [2.2956, -0.1291, -0.1291, -0.0439]   # optional; the plant's box by default
 //! input_max: [6.8869, 0.1291, 0.1291, 0.0439]
 //! solver: { iterations: 30, tolerance: 0.0, preconditioner: jacobi, warm_start: true, polish_rounds: 8 }
+//! # Constraints beyond the input box (method §2.4.3), all optional:
+//! input_rate_max: [0.1, 0.03, 0.03, 0.01]  # hard |Δu_i| ≤ δ_i per sample (> 0, .inf = none)
+//! output_limits:                           # soft, exact ℓ1 penalty
+//!   min: [null, null, null, -0.05, -0.05, null]   # per constrained output; null/-.inf = none
+//!   max: [null, null, null, 0.05, 0.05, null]
+//!   window: [1, 20]                        # prediction steps j (default [1, NP])
+//!   penalty: 1.0e3                         # ρ per unit of violation (default 1e3)
+//!   # constrained_outputs: [[…]]           # C_c over the state (default: the model's C)
+//! constraint_solver: { iterations: 200 }   # dual active-set cap (tolerance: relative, default per precision)
 //! ```
 
 use super::condense::{Design, Preconditioner, Problem};
+use super::constraints::{ConstraintDesign, ConstraintSpec, OutputLimits, DEFAULT_OUTPUT_PENALTY};
 use super::model::{discretise_zoh, DiscreteModel};
 use super::quadrotor;
 use crate::controller::Settings;
 use crate::fgm::FgmSettings;
 use crate::plant::quadrotor::QuadrotorParams;
+use crate::qp::QpSettings;
 use crate::real::Real;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -54,6 +65,60 @@ pub struct ControllerConfig {
     /// Solver options.
     #[serde(default)]
     pub solver: SolverConfig,
+    /// Hard input-rate bounds |u(k+i) − u(k+i−1)| ≤ δ over the control horizon, u(k−1)
+    /// included (NU entries, > 0; `.inf` = none for that input). (The constraint fields are
+    /// boxed to keep this struct, a variant of `ControllerSpec`, small.)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input_rate_max: Option<Box<[f64]>>,
+    /// Soft output limits over a window of the prediction horizon (method §2.4.3).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output_limits: Option<Box<OutputLimitsConfig>>,
+    /// Options of the constrained QP's solver (used with rate bounds or output limits).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub constraint_solver: Option<Box<ConstraintSolverConfig>>,
+}
+
+/// Soft output limits y_min ≤ y_c(k+j) ≤ y_max, j in `window`, with the exact penalty ρ.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputLimitsConfig {
+    /// C_c (rows over the plant state) defining the constrained outputs y_c = C_c x; the model's
+    /// outputs (C_c = C, y_c = y) when omitted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub constrained_outputs: Option<Vec<Vec<f64>>>,
+    /// Lower limits, one per constrained output (`null` or `-.inf` = none); all none if omitted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min: Option<Vec<Option<f64>>>,
+    /// Upper limits (`null` or `.inf` = none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max: Option<Vec<Option<f64>>>,
+    /// Prediction steps [first, last], 1 ≤ first ≤ last ≤ NP; [1, NP] when omitted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<[usize; 2]>,
+    /// Exact-penalty weight ρ > 0 (cost per unit of violation); 1e3 when omitted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub penalty: Option<f64>,
+}
+
+/// Options of the constrained QP's dual active-set solver.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ConstraintSolverConfig {
+    /// Hard cap on active-set iterations (≥ 1).
+    pub iterations: u32,
+    /// Relative feasibility tolerance τ (> 0); the precision's default (1e-9 in f64, 1e-5 in
+    /// f32) when omitted.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<f64>,
+}
+
+impl Default for ConstraintSolverConfig {
+    fn default() -> Self {
+        Self {
+            iterations: crate::qp::dual::DEFAULT_MAX_ITERATIONS,
+            tolerance: None,
+        }
+    }
 }
 
 /// The prediction model.
@@ -191,6 +256,9 @@ impl ControllerConfig {
             reference_min: None,
             reference_max: None,
             solver,
+            input_rate_max: None,
+            output_limits: None,
+            constraint_solver: None,
         }
     }
 
@@ -225,6 +293,172 @@ impl ControllerConfig {
             warm_start: self.solver.warm_start,
             polish_rounds: self.solver.polish_rounds,
         }
+    }
+
+    /// The constrained QP's solver settings (cold start; the caller chooses warm starts).
+    pub fn qp_settings<R: Real>(&self) -> QpSettings<R> {
+        let c = self
+            .constraint_solver
+            .as_deref()
+            .cloned()
+            .unwrap_or_default();
+        let default = QpSettings::<R>::default();
+        QpSettings {
+            max_iterations: c.iterations,
+            tolerance: c.tolerance.map_or(default.tolerance, R::from_f64),
+            ..default
+        }
+    }
+
+    /// The constraints beyond the input box as a design-level specification (`None` without
+    /// rate bounds and output limits), for a controller designed from this configuration.
+    ///
+    /// # Errors
+    /// [`ConfigError`] naming the field.
+    pub fn constraint_spec(&self, design: &Design) -> Result<Option<ConstraintSpec>, ConfigError> {
+        self.spec_of(design)
+            .map_err(|(field, message)| ConfigError {
+                source: String::new(),
+                field,
+                message,
+            })
+    }
+
+    /// The constrained QP's data for `design` (designed from this configuration); `None` when
+    /// there are neither rate bounds nor output limits.
+    ///
+    /// # Errors
+    /// [`ConfigError`] naming the field.
+    pub fn constraints(&self, design: &Design) -> Result<Option<ConstraintDesign>, ConfigError> {
+        self.build_constraints(design)
+            .map_err(|(field, message)| ConfigError {
+                source: String::new(),
+                field,
+                message,
+            })
+    }
+
+    fn build_constraints(
+        &self,
+        design: &Design,
+    ) -> Result<Option<ConstraintDesign>, (String, String)> {
+        let Some(spec) = self.spec_of(design)? else {
+            return Ok(None);
+        };
+        ConstraintDesign::new(design, &spec)
+            .map(Some)
+            .map_err(|e| (e.field, e.message))
+    }
+
+    fn spec_of(&self, design: &Design) -> Result<Option<ConstraintSpec>, (String, String)> {
+        let err = |f: &str, m: String| Err((f.to_string(), m));
+        if let Some(c) = &self.constraint_solver {
+            if c.iterations == 0 {
+                return err("constraint_solver.iterations", "must be ≥ 1, got 0".into());
+            }
+            if let Some(t) = c.tolerance {
+                if !(t.is_finite() && t > 0.0) {
+                    return err(
+                        "constraint_solver.tolerance",
+                        format!("must be finite and > 0, got {t}"),
+                    );
+                }
+            }
+        }
+        if self.input_rate_max.is_none() && self.output_limits.is_none() {
+            return Ok(None);
+        }
+        let p = &design.problem;
+        let (nx, nu, ny) = (p.model.nx(), p.model.nu(), p.model.ny());
+        let input_rate_max = match &self.input_rate_max {
+            None => None,
+            Some(v) => {
+                if v.len() != nu {
+                    return err(
+                        "input_rate_max",
+                        format!("must have {nu} entries (one per input), got {}", v.len()),
+                    );
+                }
+                for (i, &d) in v.iter().enumerate() {
+                    let field = format!("input_rate_max[{i}]");
+                    if d.is_nan() || d <= 0.0 {
+                        return err(&field, format!("must be > 0 (or .inf for none), got {d}"));
+                    }
+                    // The board computes u(k−1) ± δ in f32: a δ below 64 ulps of the input's
+                    // magnitude would be lost to rounding, so the bound could not be met.
+                    let magnitude = [p.u_min[i], p.u_max[i]]
+                        .iter()
+                        .filter(|x| x.is_finite())
+                        .fold(0.0_f64, |a, x| a.max(x.abs()));
+                    let floor = 64.0 * f64::from(f32::EPSILON) * magnitude;
+                    if d < floor {
+                        return err(
+                            &field,
+                            format!(
+                                "{d} cannot be met in f32 (the board's precision): it must be at \
+                                 least 64 ulps of the input's magnitude {magnitude}, i.e. ≥ {floor:.3e}"
+                            ),
+                        );
+                    }
+                }
+                Some(DVector::from_row_slice(v))
+            }
+        };
+        let output_limits = match &self.output_limits {
+            None => None,
+            Some(o) => {
+                let map = match &o.constrained_outputs {
+                    None => None,
+                    Some(rows) => {
+                        let c = matrix(rows, "output_limits.constrained_outputs")?;
+                        if c.ncols() != nx {
+                            return err(
+                                "output_limits.constrained_outputs",
+                                format!(
+                                    "must have {nx} columns (one per plant state), got {}",
+                                    c.ncols()
+                                ),
+                            );
+                        }
+                        Some(c)
+                    }
+                };
+                let nyc = map.as_ref().map_or(ny, |c| c.nrows());
+                let limits = |v: &Option<Vec<Option<f64>>>,
+                              name: &str,
+                              none: f64|
+                 -> Result<DVector<f64>, (String, String)> {
+                    match v {
+                        None => Ok(DVector::from_element(nyc, none)),
+                        Some(v) if v.len() != nyc => Err((
+                            format!("output_limits.{name}"),
+                            format!(
+                                "must have {nyc} entries (one per constrained output), got {}",
+                                v.len()
+                            ),
+                        )),
+                        Some(v) => Ok(DVector::from_iterator(
+                            nyc,
+                            v.iter().map(|x| x.unwrap_or(none)),
+                        )),
+                    }
+                };
+                let min = limits(&o.min, "min", f64::NEG_INFINITY)?;
+                let max = limits(&o.max, "max", f64::INFINITY)?;
+                let window = o.window.unwrap_or([1, p.prediction_horizon]);
+                Some(OutputLimits {
+                    map,
+                    min,
+                    max,
+                    window: (window[0], window[1]),
+                    penalty: o.penalty.unwrap_or(DEFAULT_OUTPUT_PENALTY),
+                })
+            }
+        };
+        Ok(Some(ConstraintSpec {
+            input_rate_max,
+            output_limits,
+        }))
     }
 
     /// Validates every field and designs the controller.
@@ -418,7 +652,12 @@ impl ControllerConfig {
             PreconditionerConfig::None => Preconditioner::None,
             PreconditionerConfig::Jacobi => Preconditioner::Jacobi,
         };
-        Design::new(problem, preconditioner).map_err(|e| ("model".to_string(), e.to_string()))
+        let design = Design::new(problem, preconditioner)
+            .map_err(|e| ("model".to_string(), e.to_string()))?;
+        // The constraints are validated with the rest (their data is rebuilt on demand by
+        // `constraints`).
+        self.build_constraints(&design)?;
+        Ok(design)
     }
 }
 
@@ -476,6 +715,85 @@ mod tests {
         assert!(e.contains("unknown field `iteration`"), "{e}");
         let e = error_of(&quad_yaml("horizon: 5\n"));
         assert!(e.contains("unknown field `horizon`"), "{e}");
+    }
+
+    const LIMITS: &str = "input_rate_max: [0.1, 0.03, 0.03, 0.01]\n\
+                          output_limits:\n  min: [null, null, null, -0.05, -0.05, -.inf]\n  \
+                          max: [null, null, null, 0.05, 0.05, .inf]\n  window: [2, 20]\n  penalty: 500\n\
+                          constraint_solver: { iterations: 40 }\n";
+
+    #[test]
+    fn constraints_parse_design_and_round_trip() {
+        let c = ControllerConfig::from_yaml(&quad_yaml(LIMITS), "q.yaml").unwrap();
+        assert_eq!(
+            c.input_rate_max.as_deref(),
+            Some(&[0.1, 0.03, 0.03, 0.01][..])
+        );
+        let back = ControllerConfig::from_yaml(&c.to_yaml(), "round trip").unwrap();
+        assert_eq!(back, c);
+        let design = c.design().unwrap();
+        let cons = c.constraints(&design).unwrap().unwrap();
+        // 12 box rows, 8 rate rows, θ and φ over steps 2..20.
+        assert_eq!((cons.hard_rows(), cons.m()), (20, 20 + 2 * 19));
+        assert_eq!(c.qp_settings::<f32>().max_iterations, 40);
+        assert_eq!(c.qp_settings::<f32>().tolerance, 1e-5);
+        let spec = c.constraint_spec(&design).unwrap().unwrap();
+        let limits = spec.output_limits.unwrap();
+        assert_eq!((limits.window, limits.penalty), ((2, 20), 500.0));
+        assert_eq!(limits.min[0], f64::NEG_INFINITY);
+        // Defaults: window [1, NP], ρ = 1e3; nothing beyond the box without the fields.
+        let c = ControllerConfig::from_yaml(
+            &quad_yaml("output_limits: { max: [null, null, null, 0.05, 0.05, null] }\n"),
+            "q.yaml",
+        )
+        .unwrap();
+        let limits = c
+            .constraint_spec(&design)
+            .unwrap()
+            .unwrap()
+            .output_limits
+            .unwrap();
+        assert_eq!((limits.window, limits.penalty), ((1, 20), 1e3));
+        let plain = ControllerConfig::quadrotor(SolverConfig::default());
+        assert!(plain.constraints(&design).unwrap().is_none());
+        assert!(!plain.to_yaml().contains("input_rate_max"));
+    }
+
+    #[test]
+    fn constraint_errors_name_the_field() {
+        let cases = [
+            ("input_rate_max: [0.1, 0.03, 0.03]\n", "input_rate_max: must have 4 entries (one per input), got 3"),
+            ("input_rate_max: [0.1, 0, 0.03, 0.01]\n", "input_rate_max[1]: must be > 0 (or .inf for none), got 0"),
+            ("input_rate_max: [0.1, 1e-9, 0.03, 0.01]\n", "input_rate_max[1]: 0.000000001 cannot be met in f32"),
+            ("output_limits: { min: [0, 0, 0, 0, 0] }\n", "output_limits.min: must have 6 entries (one per constrained output), got 5"),
+            (
+                "output_limits: { min: [null, null, null, 0.1, null, null], max: [null, null, null, 0.05, null, null] }\n",
+                "output_limits.min[3]: must not exceed output_limits.max[3] (0.05), got 0.1",
+            ),
+            ("output_limits: { min: [.inf, null, null, null, null, null] }\n", "output_limits.min[0]: must be a number, −.inf or null, got inf"),
+            ("output_limits: { max: [null, null, null, null, null, null] }\n", "output_limits: every limit is infinite or null"),
+            ("output_limits: { max: [1, 1, 1, 1, 1, 1], window: [0, 5] }\n", "output_limits.window: must be [first, last] with 1 ≤ first ≤ last ≤ prediction_horizon (20), got [0, 5]"),
+            ("output_limits: { max: [1, 1, 1, 1, 1, 1], window: [6, 5] }\n", "got [6, 5]"),
+            ("output_limits: { max: [1, 1, 1, 1, 1, 1], window: [1, 21] }\n", "got [1, 21]"),
+            ("output_limits: { max: [1, 1, 1, 1, 1, 1], penalty: 0 }\n", "output_limits.penalty: must be finite and > 0, got 0"),
+            ("output_limits: { constrained_outputs: [[1, 0]], max: [1] }\n", "output_limits.constrained_outputs: must have 12 columns (one per plant state), got 2"),
+            ("output_limits: { maximum: [1, 1, 1, 1, 1, 1] }\n", "unknown field `maximum`"),
+            ("constraint_solver: { iterations: 0 }\ninput_rate_max: [1, 1, 1, 1]\n", "constraint_solver.iterations: must be ≥ 1, got 0"),
+            ("constraint_solver: { tolerance: -1 }\n", "constraint_solver.tolerance: must be finite and > 0, got -1"),
+        ];
+        for (extra, expected) in cases {
+            let e = error_of(&quad_yaml(extra));
+            assert!(e.contains(expected), "{extra}: {e}");
+        }
+        // A limit on the position of a double integrator at step 1 cannot be influenced by u(k).
+        let text = "model: { kind: linear, a: [[1, 0.1], [0, 1]], b: [[0], [0.1]], c: [[1, 0]], time: discrete }\n\
+                    sample_time: 0.1\nprediction_horizon: 10\ncontrol_horizon: 2\noutput_weights: [1]\ninput_rate_weights: [0.1]\n\
+                    output_limits: { max: [1], window: [1, 1] }\n";
+        let e = error_of(text);
+        assert!(e.contains("output_limits.window: constrained output 0 does not depend on any move within steps 1..1"), "{e}");
+        assert!(
+            ControllerConfig::from_yaml(&text.replace("[1, 1] }", "[1, 2] }"), "lin.yaml").is_ok()
+        );
     }
 
     #[test]

@@ -6,6 +6,7 @@ pub mod bounds;
 pub mod codegen;
 pub mod condense;
 pub mod config;
+pub mod constraints;
 pub mod fuzzy;
 pub mod host;
 pub mod model;
@@ -15,6 +16,7 @@ pub mod spec;
 
 pub use condense::{ControllerBuffers, Design, DesignError, Preconditioner, Problem, QpInstance};
 pub use config::{ConfigError, ControllerConfig, SolverConfig};
+pub use constraints::{ConstraintDesign, ConstraintSpec, OutputLimits};
 pub use host::{HostController, HostFuzzy};
 pub use model::DiscreteModel;
 pub use spec::{ControllerSpec, PhFuzzyConfig};

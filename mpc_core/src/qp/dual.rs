@@ -1,0 +1,1137 @@
+//! A dual active-set method (Goldfarb–Idnani family, in the form of DAQP: a primal active-set
+//! method applied to the dual) for a strictly convex QP with general two-sided rows, hard or
+//! soft (method §2.4.3).
+//!
+//! ```text
+//! minimise   ½ zᵀ H z + fᵀ z + Σ_soft ρ_r s_r
+//! subject to lo_r ≤ a_r z ≤ hi_r                 (hard rows r < m_h)
+//!            lo_r − s_r ≤ a_r z ≤ hi_r + s_r,  s_r ≥ 0   (soft rows r ≥ m_h)
+//! ```
+//!
+//! The constant data is the upper Cholesky factor R of H (H = Rᵀ R) and the rows in the dual
+//! metric, M = A R⁻¹ (m × n), both computed offline. With v = R⁻ᵀ f and multipliers λ the primal
+//! point is z = −R⁻¹ (v + Mᵀ λ); the multipliers of the soft rows are capped, |λ_r| ≤ ρ_r, which
+//! is exactly the dual of the slack formulation above.
+
+// Index loops mirror the matrix algebra (rows of row-major slices).
+#![allow(clippy::needless_range_loop)]
+
+use crate::fgm::SetupError;
+use crate::real::{all_finite, Real};
+
+/// Row states in the integer workspace.
+const FREE: u16 = 0;
+const ACTIVE_UPPER: u16 = 1;
+const ACTIVE_LOWER: u16 = 2;
+const SATURATED_UPPER: u16 = 3;
+const SATURATED_LOWER: u16 = 4;
+
+/// Largest number of rows (indices are stored as `u16`).
+pub const MAX_ROWS: usize = u16::MAX as usize;
+
+/// The slices a [`DualQp`] is built from.
+#[derive(Clone, Copy, Debug)]
+pub struct DualQpParts<'a, R> {
+    /// Variables n.
+    pub n: usize,
+    /// Upper Cholesky factor R of H (H = Rᵀ R), n × n row-major; entries below the diagonal are
+    /// not read.
+    pub factor: &'a [R],
+    /// M = A R⁻¹, m × n row-major: the rows of the constraints in the dual metric.
+    pub rows: &'a [R],
+    /// Rows `0..hard_rows` are hard, the others soft.
+    pub hard_rows: usize,
+    /// ρ_r of each soft row (m − hard_rows entries, > 0).
+    pub penalty: &'a [R],
+}
+
+/// Constant data of the QP (flash): H = Rᵀ R as its factor, the rows M = A R⁻¹ and the soft
+/// penalties.
+///
+/// # Memory
+/// Borrows `n² + m·n + (m − m_h)` scalars.
+#[derive(Clone, Copy, Debug)]
+pub struct DualQp<'a, R> {
+    n: usize,
+    m: usize,
+    hard_rows: usize,
+    factor: &'a [R],
+    rows: &'a [R],
+    penalty: &'a [R],
+}
+
+impl<'a, R: Real> DualQp<'a, R> {
+    /// Checks and wraps the parts.
+    ///
+    /// # Errors
+    /// [`SetupError::Dimension`] for lengths that do not fit (or more than [`MAX_ROWS`] rows),
+    /// [`SetupError::Value`] for a non-finite entry, a non-positive diagonal of R or a
+    /// non-positive penalty.
+    pub fn new(p: DualQpParts<'a, R>) -> Result<Self, SetupError> {
+        let n = p.n;
+        if n == 0 || p.factor.len() != n * n {
+            return Err(SetupError::Dimension("factor must be n×n with n ≥ 1"));
+        }
+        let m = p.rows.len() / n;
+        if m * n != p.rows.len() {
+            return Err(SetupError::Dimension("rows must be m×n"));
+        }
+        if m > MAX_ROWS {
+            return Err(SetupError::Dimension("at most 65535 rows"));
+        }
+        if p.hard_rows > m || p.penalty.len() != m - p.hard_rows {
+            return Err(SetupError::Dimension(
+                "penalty must have one entry per soft row (m − hard_rows)",
+            ));
+        }
+        if !all_finite(p.factor) || !all_finite(p.rows) {
+            return Err(SetupError::Value("factor or rows have a non-finite entry"));
+        }
+        if !(0..n).all(|i| p.factor[i * n + i] > R::ZERO) {
+            return Err(SetupError::Value("the diagonal of the factor must be > 0"));
+        }
+        if !p.penalty.iter().all(|r| r.is_finite() && *r > R::ZERO) {
+            return Err(SetupError::Value("penalties must be finite and > 0"));
+        }
+        Ok(Self {
+            n,
+            m,
+            hard_rows: p.hard_rows,
+            factor: p.factor,
+            rows: p.rows,
+            penalty: p.penalty,
+        })
+    }
+
+    /// Variables n.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+    /// Rows m.
+    pub fn m(&self) -> usize {
+        self.m
+    }
+    /// Hard rows m_h (the first ones).
+    pub fn hard_rows(&self) -> usize {
+        self.hard_rows
+    }
+    /// The factor R, n × n row-major (upper triangle).
+    pub fn factor(&self) -> &'a [R] {
+        self.factor
+    }
+    /// The rows M = A R⁻¹, m × n row-major.
+    pub fn rows(&self) -> &'a [R] {
+        self.rows
+    }
+    /// The soft penalties ρ (m − m_h).
+    pub fn penalty(&self) -> &'a [R] {
+        self.penalty
+    }
+
+    fn row(&self, r: usize) -> &'a [R] {
+        &self.rows[r * self.n..(r + 1) * self.n]
+    }
+
+    /// The cap on |λ_r|: ρ_r for a soft row, `None` for a hard one.
+    fn cap(&self, r: usize) -> Option<R> {
+        if r < self.hard_rows {
+            None
+        } else {
+            Some(self.penalty[r - self.hard_rows])
+        }
+    }
+
+    /// Row activities `A z` (m) of a point `z`, using `scratch` (n) for `R z`.
+    pub fn activities(&self, z: &[R], scratch: &mut [R], out: &mut [R]) {
+        let n = self.n;
+        upper_times(self.factor, z, &mut scratch[..n], n);
+        for r in 0..self.m.min(out.len()) {
+            out[r] = dot(self.row(r), &scratch[..n]);
+        }
+    }
+}
+
+/// Iteration cap and tolerances of [`solve`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QpSettings<R> {
+    /// Hard cap on active-set iterations (each one working-set change or one equality-
+    /// constrained solve); the work per iteration is bounded, so this bounds the work per solve.
+    pub max_iterations: u32,
+    /// Feasibility tolerance τ, relative: a row counts as violated when it exceeds its bound by
+    /// more than τ·(1 + |bound|) (rows are in their physical units).
+    pub tolerance: R,
+    /// Start from the working set and multipliers left in the workspace by the previous solve
+    /// (they are dual feasible for any new right-hand side); otherwise from λ = 0.
+    pub warm_start: bool,
+}
+
+/// Default iteration cap of [`QpSettings`].
+pub const DEFAULT_MAX_ITERATIONS: u32 = 200;
+
+/// The default feasibility tolerance for precision `R`: 1e-9 in f64, 1e-5 in f32.
+pub fn default_tolerance<R: Real>() -> R {
+    if R::EPSILON.to_f64() < 1e-10 {
+        R::from_f64(1e-9)
+    } else {
+        R::from_f64(1e-5)
+    }
+}
+
+impl<R: Real> Default for QpSettings<R> {
+    fn default() -> Self {
+        Self {
+            max_iterations: DEFAULT_MAX_ITERATIONS,
+            tolerance: default_tolerance::<R>(),
+            warm_start: false,
+        }
+    }
+}
+
+/// How a solve ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QpStatus {
+    /// The KKT conditions hold (to the tolerance): the optimum of the slack formulation.
+    Converged,
+    /// The iteration cap was reached; the point minimises the Lagrangian of dual-feasible
+    /// multipliers, so it may violate constraints (see the report's violations).
+    IterationLimit,
+    /// The hard rows have no common point (a dual ray was found); the point is the last iterate.
+    Infeasible,
+    /// Wrong lengths, a non-finite `f`, a NaN bound, `lo > hi` or an infinite bound on the wrong
+    /// side; nothing was solved.
+    InvalidInput,
+}
+
+impl QpStatus {
+    /// `true` for [`QpStatus::Converged`].
+    pub fn converged(self) -> bool {
+        self == QpStatus::Converged
+    }
+}
+
+/// What one solve did, and the quality of the point it returns.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QpReport<R> {
+    /// How it ended.
+    pub status: QpStatus,
+    /// Active-set iterations performed.
+    pub iterations: u32,
+    /// ½ zᵀHz + fᵀz + Σ ρ_r s_r of the returned point (s = the soft rows' violations): the
+    /// objective of the slack formulation.
+    pub cost: R,
+    /// ½ zᵀHz + fᵀz alone.
+    pub objective: R,
+    /// Σ ρ_r s_r alone.
+    pub penalty: R,
+    /// Largest violation of a hard row (its units), 0 when all hold.
+    pub hard_violation: R,
+    /// Largest violation of a soft row, max s_r.
+    pub soft_violation: R,
+    /// Rows in the final working set (active at their bound).
+    pub active: u16,
+    /// Soft rows whose multiplier sits at its cap ρ (violated, or exactly at the bound).
+    pub saturated: u16,
+}
+
+impl<R: Real> QpReport<R> {
+    fn invalid() -> Self {
+        Self {
+            status: QpStatus::InvalidInput,
+            iterations: 0,
+            cost: R::ZERO,
+            objective: R::ZERO,
+            penalty: R::ZERO,
+            hard_violation: R::ZERO,
+            soft_violation: R::ZERO,
+            active: 0,
+            saturated: 0,
+        }
+    }
+}
+
+/// The solver's workspace: a float buffer and an index buffer, and the working set between
+/// solves (for warm starts).
+///
+/// # Memory
+/// [`QpWork::floats_len`]`(n) = n² + 7n` scalars and [`QpWork::indices_len`]`(n, m) = m + n`
+/// `u16` (quadrotor with rate and angle limits, n = 12, m = 60: 228 floats and 72 indices).
+pub struct QpWork<'a, R> {
+    floats: &'a mut [R],
+    indices: &'a mut [u16],
+    count: usize,
+    valid: bool,
+}
+
+impl<'a, R: Real> QpWork<'a, R> {
+    /// Scalars needed for n variables: the Cholesky factor of the working set's Gram matrix
+    /// (n²) and seven n-vectors.
+    pub const fn floats_len(n: usize) -> usize {
+        n * n + 7 * n
+    }
+
+    /// Indices needed: one state per row (m) and the working set (n).
+    pub const fn indices_len(n: usize, m: usize) -> usize {
+        m + n
+    }
+
+    /// Wraps the buffers (their lengths are checked by [`solve`]).
+    pub fn new(floats: &'a mut [R], indices: &'a mut [u16]) -> Self {
+        Self {
+            floats,
+            indices,
+            count: 0,
+            valid: false,
+        }
+    }
+
+    /// Whether the buffers are long enough for n variables and m rows.
+    pub fn fits(&self, n: usize, m: usize) -> bool {
+        self.floats.len() >= Self::floats_len(n) && self.indices.len() >= Self::indices_len(n, m)
+    }
+
+    /// A scratch n-vector (the last of the work vectors; not part of the warm-start state).
+    pub(crate) fn scratch(&mut self, n: usize) -> &mut [R] {
+        let start = n * n + 6 * n;
+        &mut self.floats[start..start + n]
+    }
+
+    /// Forgets the working set (the next solve starts cold even with `warm_start`).
+    pub fn reset(&mut self) {
+        self.valid = false;
+        self.count = 0;
+    }
+
+    /// The signed multipliers λ (m) of the last solve: > 0 at an upper bound, < 0 at a lower
+    /// bound, ±ρ_r for a saturated soft row, 0 for an inactive row. Nothing is written if the
+    /// lengths do not fit or no solve has run.
+    pub fn multipliers(&self, qp: &DualQp<'_, R>, out: &mut [R]) {
+        let (n, m) = (qp.n, qp.m);
+        if out.len() != m || !self.valid || self.indices.len() < m + n {
+            return;
+        }
+        let (state, active) = self.indices.split_at(m);
+        let mu = &self.floats[n * n + 2 * n..n * n + 3 * n]; // after v and w_fixed
+        for r in 0..m {
+            out[r] = match state[r] {
+                SATURATED_UPPER => qp.cap(r).unwrap_or(R::ZERO),
+                SATURATED_LOWER => -qp.cap(r).unwrap_or(R::ZERO),
+                _ => R::ZERO,
+            };
+        }
+        for a in 0..self.count {
+            let r = usize::from(active[a]);
+            out[r] = if state[r] == ACTIVE_LOWER {
+                -mu[a]
+            } else {
+                mu[a]
+            };
+        }
+    }
+}
+
+/// Dot product with four partial sums (the rows are short, so a single accumulator would make
+/// the loop latency-bound); the order of the additions is fixed, the same on every target.
+#[inline(always)]
+fn dot<R: Real>(a: &[R], b: &[R]) -> R {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [R::ZERO; 4];
+    let quads = n / 4;
+    for q in 0..quads {
+        for j in 0..4 {
+            acc[j] += a[4 * q + j] * b[4 * q + j];
+        }
+    }
+    let mut tail = R::ZERO;
+    for i in 4 * quads..n {
+        tail += a[i] * b[i];
+    }
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + tail
+}
+
+/// `out = R z` for the upper triangle of `r`.
+fn upper_times<R: Real>(r: &[R], z: &[R], out: &mut [R], n: usize) {
+    for i in 0..n {
+        out[i] = dot(&r[i * n + i..(i + 1) * n], &z[i..n]);
+    }
+}
+
+/// Solves `Rᵀ v = f` (forward substitution with the transpose of the upper factor).
+fn solve_transposed<R: Real>(r: &[R], f: &[R], v: &mut [R], n: usize) {
+    for i in 0..n {
+        let mut acc = f[i];
+        for j in 0..i {
+            acc -= r[j * n + i] * v[j];
+        }
+        v[i] = acc / r[i * n + i];
+    }
+}
+
+/// Solves `R z = b` (back substitution).
+fn solve_upper<R: Real>(r: &[R], b: &[R], z: &mut [R], n: usize) {
+    for i in (0..n).rev() {
+        let acc = b[i] - dot(&r[i * n + i + 1..(i + 1) * n], &z[i + 1..n]);
+        z[i] = acc / r[i * n + i];
+    }
+}
+
+fn sign<R: Real>(state: u16) -> R {
+    if state == ACTIVE_LOWER || state == SATURATED_LOWER {
+        -R::ONE
+    } else {
+        R::ONE
+    }
+}
+
+/// The oriented bound b̃ of a row in a given state: hi for an upper side, −lo for a lower side.
+fn oriented_bound<R: Real>(state: u16, lo: R, hi: R) -> R {
+    if state == ACTIVE_LOWER || state == SATURATED_LOWER {
+        -lo
+    } else {
+        hi
+    }
+}
+
+fn bounds_valid<R: Real>(lo: &[R], hi: &[R]) -> bool {
+    let inf = R::from_f64(f64::INFINITY);
+    lo.iter()
+        .zip(hi)
+        .all(|(&l, &h)| l <= h && l < inf && h > -inf)
+}
+
+/// The factorisation state of the working set: `factor` holds the lower Cholesky factor of
+/// G = M̃_W M̃_Wᵀ with row stride n.
+struct Working<'w, 'q, R> {
+    qp: &'w DualQp<'q, R>,
+    factor: &'w mut [R],
+    state: &'w mut [u16],
+    active: &'w mut [u16],
+    mu: &'w mut [R],
+    count: usize,
+    /// Relative pivot threshold for linear independence.
+    pivot: R,
+}
+
+impl<R: Real> Working<'_, '_, R> {
+    /// G_ab = s_a s_b M_ra · M_rb.
+    fn gram(&self, a: usize, b: usize) -> R {
+        let (ra, rb) = (usize::from(self.active[a]), usize::from(self.active[b]));
+        let g = dot(self.qp.row(ra), self.qp.row(rb));
+        if (self.state[ra] == ACTIVE_LOWER) == (self.state[rb] == ACTIVE_LOWER) {
+            g
+        } else {
+            -g
+        }
+    }
+
+    /// Recomputes rows `from..count` of the factor (rows before `from` are unchanged by a
+    /// removal after them). A row whose pivot is not clearly positive (round-off made the set
+    /// dependent) is dropped from the working set with multiplier 0, and the factorisation
+    /// continues.
+    fn refactor_from(&mut self, from: usize) {
+        let n = self.qp.n;
+        let mut a = from;
+        while a < self.count {
+            let mut ok = true;
+            for b in 0..=a {
+                let mut s = self.gram(a, b);
+                for c in 0..b {
+                    s -= self.factor[a * n + c] * self.factor[b * n + c];
+                }
+                if a == b {
+                    let norm = self.gram(a, a);
+                    if !(s.is_finite() && s > self.pivot * norm) {
+                        ok = false;
+                        break;
+                    }
+                    self.factor[a * n + a] = s.sqrt();
+                } else {
+                    self.factor[a * n + b] = s / self.factor[b * n + b];
+                }
+            }
+            if ok {
+                a += 1;
+            } else {
+                let r = usize::from(self.active[a]);
+                self.state[r] = FREE;
+                self.remove_slot(a);
+            }
+        }
+    }
+
+    /// Appends row `c` on `side` with multiplier `value`, given l = L⁻¹ g (`l`, of length
+    /// `count`) and its Schur complement `schur` > 0: the factor grows by one row.
+    fn append(&mut self, c: usize, side: u16, value: R, l: &[R], schur: R) {
+        let (n, k) = (self.qp.n, self.count);
+        self.factor[k * n..k * n + k].copy_from_slice(l);
+        self.factor[k * n + k] = schur.sqrt();
+        self.active[k] = c as u16;
+        self.mu[k] = value;
+        self.state[c] = side;
+        self.count += 1;
+    }
+
+    /// Deletes slot `a` from the ordered working set (state left to the caller).
+    fn remove_slot(&mut self, a: usize) {
+        for b in a..self.count - 1 {
+            self.active[b] = self.active[b + 1];
+            self.mu[b] = self.mu[b + 1];
+        }
+        self.count -= 1;
+    }
+
+    /// Removes slot `a`, puts its row in `new_state`, and refactors.
+    fn remove(&mut self, a: usize, new_state: u16) {
+        let r = usize::from(self.active[a]);
+        self.state[r] = new_state;
+        self.remove_slot(a);
+        self.refactor_from(a);
+    }
+
+    /// Solves L x = b in place (length `count`).
+    fn forward(&self, x: &mut [R]) {
+        let n = self.qp.n;
+        for a in 0..x.len().min(self.count) {
+            let mut s = x[a];
+            for c in 0..a {
+                s -= self.factor[a * n + c] * x[c];
+            }
+            x[a] = s / self.factor[a * n + a];
+        }
+    }
+
+    /// Solves Lᵀ x = b in place (length `count`).
+    fn backward(&self, x: &mut [R]) {
+        let n = self.qp.n;
+        let k = x.len().min(self.count);
+        for a in (0..k).rev() {
+            let mut s = x[a];
+            for c in a + 1..k {
+                s -= self.factor[c * n + a] * x[c];
+            }
+            x[a] = s / self.factor[a * n + a];
+        }
+    }
+
+    /// Round-off level of the ray's components: √ε max|Δμ|. Smaller components are the noise
+    /// of exact zeros to working precision (rows of W the dependency does not involve);
+    /// letting them block would take absurd steps instead of finding the ray.
+    fn noise_level(&self, x: &[R]) -> R {
+        let mut largest = R::ZERO;
+        for v in x.iter().take(self.count) {
+            if v.abs() > largest {
+                largest = v.abs();
+            }
+        }
+        R::EPSILON.sqrt() * largest
+    }
+
+    /// Solves L Lᵀ x = b in place (length `count`).
+    fn solve_gram(&self, x: &mut [R]) {
+        self.forward(x);
+        self.backward(x);
+    }
+
+    /// The primal point of the current working set: z = −R⁻¹ (w_fixed + M̃_Wᵀ μ), then one
+    /// refinement z += R⁻¹ M̃_Wᵀ G⁻¹ r with r = b̃_W − Ã_W z, the residual of the active rows
+    /// computed from z itself (Ã z = M̃ R z): the H-metric projection onto the active rows, which
+    /// removes the cancellation error of large multipliers from the constrained directions.
+    /// Leaves R z in `u`; `w`, `r`, `t` are scratch (n each).
+    #[allow(clippy::too_many_arguments)] // the refinement's operands
+    fn primal(
+        &self,
+        lo: &[R],
+        hi: &[R],
+        w_fixed: &[R],
+        w: &mut [R],
+        z: &mut [R],
+        u: &mut [R],
+        r: &mut [R],
+        t: &mut [R],
+    ) {
+        let (qp, n, k) = (self.qp, self.qp.n, self.count);
+        self.point(w_fixed, w);
+        for x in w.iter_mut() {
+            *x = -*x;
+        }
+        solve_upper(qp.factor, w, z, n);
+        upper_times(qp.factor, z, u, n);
+        if k == 0 {
+            return;
+        }
+        for a in 0..k {
+            let row = usize::from(self.active[a]);
+            let s = self.state[row];
+            r[a] = oriented_bound(s, lo[row], hi[row]) - sign::<R>(s) * dot(qp.row(row), u);
+        }
+        self.solve_gram(&mut r[..k]);
+        t.fill(R::ZERO);
+        for a in 0..k {
+            let row = usize::from(self.active[a]);
+            axpy_row(qp, row, sign::<R>(self.state[row]) * r[a], t);
+        }
+        solve_upper(qp.factor, t, w, n);
+        for (zi, d) in z.iter_mut().zip(w.iter()) {
+            *zi += *d;
+        }
+        upper_times(qp.factor, z, u, n);
+    }
+
+    /// `w = w_fixed + M̃_Wᵀ μ_W` (= −R z).
+    fn point(&self, w_fixed: &[R], w: &mut [R]) {
+        w.copy_from_slice(w_fixed);
+        for a in 0..self.count {
+            let r = usize::from(self.active[a]);
+            axpy_row(self.qp, r, sign::<R>(self.state[r]) * self.mu[a], w);
+        }
+    }
+}
+
+/// Adds `scale·M_r` to `w`.
+fn axpy_row<R: Real>(qp: &DualQp<'_, R>, r: usize, scale: R, w: &mut [R]) {
+    for (wi, mi) in w.iter_mut().zip(qp.row(r)) {
+        *wi += scale * *mi;
+    }
+}
+
+/// Solves the QP for right-hand sides `lo`, `hi` (m each; ±∞ allowed on the open side) and the
+/// linear term `f` (n); the point is written to `z`.
+///
+/// Cold start: λ = 0, the unconstrained minimiser −H⁻¹f. Each iteration either (a) solves the
+/// equality-constrained problem of the working set W for its multipliers and, if one leaves its
+/// range [0, ρ_r] (or [0, ∞) for a hard row), steps to the range's boundary and drops the
+/// blocking row (to inactive at 0, to *saturated* at ρ_r: fixed at ρ_r and moved into the linear
+/// term), or (b) adds the most violated row, or releases the saturated soft row that has become
+/// satisfied; a row linearly dependent on W is handled by a step along the dual ray that keeps
+/// z fixed, which ends when some multiplier reaches its range's boundary or proves the hard rows
+/// infeasible. The dual objective never increases; without degeneracy it strictly decreases, so
+/// the method ends in finitely many iterations, and `settings.max_iterations` caps them.
+///
+/// Before every decision the primal point is refined so that W's rows hold to rounding (large
+/// multipliers make v + Mᵀλ a sum of terms far larger than itself), and rows are judged from it.
+///
+/// Work per iteration, at most 3m·n + 9n² + ⅔n³ multiply-adds (the slacks of all rows, the
+/// refinement, a refactorisation when a row leaves W); no allocation, no panics.
+pub fn solve<R: Real>(
+    qp: &DualQp<'_, R>,
+    f: &[R],
+    lo: &[R],
+    hi: &[R],
+    z: &mut [R],
+    work: &mut QpWork<'_, R>,
+    settings: &QpSettings<R>,
+) -> QpReport<R> {
+    let (n, m) = (qp.n, qp.m);
+    if f.len() != n
+        || lo.len() != m
+        || hi.len() != m
+        || z.len() != n
+        || work.floats.len() < QpWork::<R>::floats_len(n)
+        || work.indices.len() < QpWork::<R>::indices_len(n, m)
+    {
+        return QpReport::invalid();
+    }
+    if !all_finite(f) || !bounds_valid(lo, hi) {
+        return QpReport::invalid();
+    }
+    let warm = settings.warm_start && work.valid && work.count <= n;
+    let (factor, rest) = work.floats.split_at_mut(n * n);
+    let (v, rest) = rest.split_at_mut(n);
+    let (w_fixed, rest) = rest.split_at_mut(n);
+    let (mu, rest) = rest.split_at_mut(n);
+    let (w, rest) = rest.split_at_mut(n);
+    let (target, rest) = rest.split_at_mut(n);
+    let (tmp, rest) = rest.split_at_mut(n);
+    let direction = &mut rest[..n];
+    let (state, active) = work.indices.split_at_mut(m);
+    let active = &mut active[..n];
+    let inf = R::from_f64(f64::INFINITY);
+
+    let mut count = 0;
+    if warm {
+        count = sanitise_warm_start(qp, lo, hi, state, active, mu, work.count);
+    } else {
+        state.fill(FREE);
+    }
+    work.valid = false;
+    let tolerance = settings.tolerance;
+    let mut ws = Working {
+        qp,
+        factor,
+        state,
+        active,
+        mu,
+        count,
+        pivot: R::from_f64(1e4) * R::EPSILON,
+    };
+    if warm {
+        ws.refactor_from(0);
+    }
+    solve_transposed(qp.factor, f, v, n);
+    fixed_force(qp, ws.state, v, w_fixed);
+
+    let mut iterations = 0;
+    let mut status = QpStatus::IterationLimit;
+    while iterations < settings.max_iterations {
+        iterations += 1;
+        let k = ws.count;
+        // (a) Equality-constrained multipliers of W: G μ* = −(b̃_W + M̃_W w_fixed).
+        for a in 0..k {
+            let r = usize::from(ws.active[a]);
+            let s = ws.state[r];
+            target[a] = -(oriented_bound(s, lo[r], hi[r]) + sign::<R>(s) * dot(qp.row(r), w_fixed));
+        }
+        ws.solve_gram(&mut target[..k]);
+        let mut alpha = R::ONE;
+        let mut blocking: Option<(usize, u16)> = None;
+        for a in 0..k {
+            let (now, next) = (ws.mu[a], target[a]);
+            let r = usize::from(ws.active[a]);
+            if next < R::ZERO {
+                let t = now / (now - next);
+                if t < alpha {
+                    alpha = t;
+                    blocking = Some((a, FREE));
+                }
+            } else if let Some(cap) = qp.cap(r) {
+                if next > cap {
+                    let t = (cap - now) / (next - now);
+                    if t < alpha {
+                        alpha = t;
+                        blocking = Some((a, saturated_state(ws.state[r])));
+                    }
+                }
+            }
+        }
+        if let Some((a, new_state)) = blocking {
+            let alpha = alpha.clamp_to(R::ZERO, R::ONE);
+            for b in 0..k {
+                ws.mu[b] += alpha * (target[b] - ws.mu[b]);
+            }
+            ws.remove(a, new_state);
+            if new_state != FREE {
+                fixed_force(qp, ws.state, v, w_fixed);
+            }
+            continue;
+        }
+        ws.mu[..k].copy_from_slice(&target[..k]);
+        // (b) The primal point of W, refined so that W's rows hold to rounding (w sums terms
+        // that can be far larger than itself when multipliers are large), and from it the most
+        // violated inactive row, or the saturated row most clearly satisfied.
+        ws.primal(lo, hi, w_fixed, w, z, tmp, target, direction);
+        let candidate = exact_candidate(qp, &ws, lo, hi, tmp, tolerance);
+        let Some((c, c_state)) = candidate else {
+            status = QpStatus::Converged;
+            break;
+        };
+        // Add row c on its side (μ_c from 0 upwards) or release a saturated one (from ρ down).
+        let releasing = c_state == SATURATED_UPPER || c_state == SATURATED_LOWER;
+        let side = active_state(c_state);
+        let sc = sign::<R>(side);
+        let row_c = qp.row(c);
+        // g = M̃_W M̃_cᵀ, l = L⁻¹ g (in tmp), Schur complement ‖M_c‖² − ‖l‖².
+        for a in 0..k {
+            let r = usize::from(ws.active[a]);
+            tmp[a] = sign::<R>(ws.state[r]) * sc * dot(qp.row(r), row_c);
+        }
+        ws.forward(&mut tmp[..k]);
+        let norm = dot(row_c, row_c);
+        let schur = norm - dot(&tmp[..k], &tmp[..k]);
+        let start = if releasing {
+            qp.cap(c).unwrap_or(R::ZERO)
+        } else {
+            R::ZERO
+        };
+        if k < n && schur > ws.pivot * norm {
+            ws.append(c, side, start, &tmp[..k], schur);
+            if releasing {
+                fixed_force(qp, ws.state, v, w_fixed);
+            }
+            continue;
+        }
+        // Dependent: along the ray Δμ_c = d, Δμ_W = −d·G⁻¹g (d = +1 adding, −1 releasing) w and z
+        // stay fixed and the dual objective falls at the rate |σ_c|; go to the first boundary.
+        let d = if releasing { -R::ONE } else { R::ONE };
+        direction[..k].copy_from_slice(&tmp[..k]);
+        ws.backward(&mut direction[..k]);
+        for a in 0..k {
+            direction[a] = -d * direction[a];
+        }
+        // Row c's own range: up to ρ_c when adding a soft row, down to 0 when releasing.
+        let mut step = qp.cap(c).unwrap_or(inf);
+        let mut block: Option<(usize, u16)> = None;
+        let noise = ws.noise_level(&direction[..k]);
+        for a in 0..k {
+            let (p, now) = (direction[a], ws.mu[a]);
+            let r = usize::from(ws.active[a]);
+            if p.abs() <= noise {
+                continue;
+            }
+            if p < R::ZERO {
+                let t = now / -p;
+                if t < step {
+                    step = t;
+                    block = Some((a, FREE));
+                }
+            } else if p > R::ZERO {
+                if let Some(cap) = qp.cap(r) {
+                    let t = (cap - now) / p;
+                    if t < step {
+                        step = t;
+                        block = Some((a, saturated_state(ws.state[r])));
+                    }
+                }
+            }
+        }
+        if step >= inf {
+            if k < n && schur > R::from_f64(64.0) * R::EPSILON * norm {
+                // Not dependent to round-off, only ill-conditioned: no ray, add the row.
+                ws.append(c, side, start, &tmp[..k], schur);
+                if releasing {
+                    fixed_force(qp, ws.state, v, w_fixed);
+                }
+                continue;
+            }
+            // A dual ray: the hard rows have no common point (Farkas).
+            status = QpStatus::Infeasible;
+            break;
+        }
+        let step = if step > R::ZERO { step } else { R::ZERO };
+        for a in 0..k {
+            let cap = qp.cap(usize::from(ws.active[a])).unwrap_or(inf);
+            ws.mu[a] = (ws.mu[a] + step * direction[a]).clamp_to(R::ZERO, cap);
+        }
+        match block {
+            // Row c ran through its own range: saturated (added) or inactive (released).
+            None => {
+                ws.state[c] = if releasing {
+                    FREE
+                } else {
+                    saturated_state(side)
+                };
+            }
+            // A row of W reached its boundary and leaves; c takes its place (independent now).
+            Some((a, new_state)) => {
+                ws.remove(a, new_state);
+                let k = ws.count;
+                ws.active[k] = c as u16;
+                ws.mu[k] = start + d * step;
+                ws.state[c] = side;
+                ws.count += 1;
+                ws.refactor_from(k);
+            }
+        }
+        fixed_force(qp, ws.state, v, w_fixed);
+    }
+    work.count = ws.count;
+    work.valid = true;
+    if status != QpStatus::Converged {
+        // The point of the working set reached (dual feasible, maybe primal infeasible).
+        ws.primal(lo, hi, w_fixed, w, z, tmp, target, direction);
+    }
+    let active_count = ws.count as u16;
+    let saturated = ws
+        .state
+        .iter()
+        .filter(|&&s| s == SATURATED_UPPER || s == SATURATED_LOWER)
+        .count() as u16;
+    let e = evaluate(qp, f, lo, hi, z, tmp);
+    QpReport {
+        status,
+        iterations,
+        cost: e.objective + e.penalty,
+        objective: e.objective,
+        penalty: e.penalty,
+        hard_violation: e.hard_violation,
+        soft_violation: e.soft_violation,
+        active: active_count,
+        saturated,
+    }
+}
+
+/// The row to add or release judged from an accurate z: `u` = R z (n). Free rows violated by
+/// more than τ(1 + |b̃|), saturated rows satisfied by more than that (plus the round-off of
+/// M_r u in both cases).
+fn exact_candidate<R: Real>(
+    qp: &DualQp<'_, R>,
+    ws: &Working<'_, '_, R>,
+    lo: &[R],
+    hi: &[R],
+    u: &[R],
+    tolerance: R,
+) -> Option<(usize, u16)> {
+    let mut best = R::ZERO;
+    let mut candidate = None;
+    for r in 0..qp.m {
+        let s = ws.state[r];
+        if s == ACTIVE_UPPER || s == ACTIVE_LOWER {
+            continue;
+        }
+        let row = qp.row(r);
+        let az = dot(row, u);
+        if s == FREE {
+            let (upper, lower) = (hi[r] - az, az - lo[r]);
+            let (slack, side, bound) = if upper < lower {
+                (upper, ACTIVE_UPPER, hi[r])
+            } else {
+                (lower, ACTIVE_LOWER, lo[r])
+            };
+            if -slack > best
+                && slack < -tolerance * (R::ONE + bound.abs())
+                && -slack > round_off(row, u, bound)
+            {
+                best = -slack;
+                candidate = Some((r, side));
+            }
+        } else {
+            let bound = oriented_bound(s, lo[r], hi[r]);
+            let slack = bound - sign::<R>(s) * az;
+            if slack > best
+                && slack > tolerance * (R::ONE + bound.abs())
+                && slack > round_off(row, u, bound)
+            {
+                best = slack;
+                candidate = Some((r, s));
+            }
+        }
+    }
+    candidate
+}
+
+/// Round-off level of a slack b − M_r u: 8 ε (|b| + Σ_j |M_rj| |u_j|).
+fn round_off<R: Real>(row: &[R], u: &[R], bound: R) -> R {
+    let mut acc = bound.abs();
+    for (m, a) in row.iter().zip(u) {
+        acc += m.abs() * *a;
+    }
+    R::from_f64(8.0) * R::EPSILON * acc
+}
+
+fn saturated_state(s: u16) -> u16 {
+    if s == ACTIVE_LOWER || s == SATURATED_LOWER {
+        SATURATED_LOWER
+    } else {
+        SATURATED_UPPER
+    }
+}
+
+fn active_state(s: u16) -> u16 {
+    if s == ACTIVE_LOWER || s == SATURATED_LOWER {
+        ACTIVE_LOWER
+    } else {
+        ACTIVE_UPPER
+    }
+}
+
+/// `w_fixed = v + Σ_saturated ±ρ_r M_rᵀ`: the unconstrained part and the fixed forces of the
+/// saturated soft rows.
+fn fixed_force<R: Real>(qp: &DualQp<'_, R>, state: &[u16], v: &[R], w_fixed: &mut [R]) {
+    w_fixed.copy_from_slice(v);
+    for r in qp.hard_rows..qp.m {
+        let s = state[r];
+        if s == SATURATED_UPPER || s == SATURATED_LOWER {
+            axpy_row(qp, r, sign::<R>(s) * qp.penalty[r - qp.hard_rows], w_fixed);
+        }
+    }
+}
+
+/// Keeps what is usable of the previous working set for a warm start: valid states, bounds
+/// still finite on the active side, multipliers inside their range (clamped). Returns |W|.
+fn sanitise_warm_start<R: Real>(
+    qp: &DualQp<'_, R>,
+    lo: &[R],
+    hi: &[R],
+    state: &mut [u16],
+    active: &mut [u16],
+    mu: &mut [R],
+    previous: usize,
+) -> usize {
+    let m = qp.m;
+    let inf = R::from_f64(f64::INFINITY);
+    for r in 0..m {
+        let s = state[r];
+        let ok = match s {
+            FREE => true,
+            ACTIVE_UPPER => hi[r] < inf,
+            ACTIVE_LOWER => lo[r] > -inf,
+            SATURATED_UPPER => hi[r] < inf && r >= qp.hard_rows,
+            SATURATED_LOWER => lo[r] > -inf && r >= qp.hard_rows,
+            _ => false,
+        };
+        if !ok {
+            state[r] = FREE;
+        }
+    }
+    let mut count = 0;
+    for a in 0..previous.min(active.len()) {
+        let r = usize::from(active[a]);
+        let listed = active[..count].iter().any(|&x| usize::from(x) == r);
+        if r < m && !listed && (state[r] == ACTIVE_UPPER || state[r] == ACTIVE_LOWER) {
+            let cap = qp.cap(r).unwrap_or(inf);
+            let value = if mu[a].is_finite() { mu[a] } else { R::ZERO };
+            active[count] = active[a];
+            mu[count] = value.clamp_to(R::ZERO, cap);
+            count += 1;
+        }
+    }
+    for r in 0..m {
+        if (state[r] == ACTIVE_UPPER || state[r] == ACTIVE_LOWER)
+            && !active[..count].iter().any(|&x| usize::from(x) == r)
+        {
+            state[r] = FREE;
+        }
+    }
+    count
+}
+
+/// Objective and constraint violations of a point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Evaluation<R> {
+    /// ½ zᵀHz + fᵀz.
+    pub objective: R,
+    /// Σ ρ_r s_r over the soft rows.
+    pub penalty: R,
+    /// Largest violation of a hard row.
+    pub hard_violation: R,
+    /// Largest violation of a soft row.
+    pub soft_violation: R,
+}
+
+/// Evaluates `z` (n) against the QP: objective ½‖R z‖² + fᵀz and the violations of every row,
+/// with `scratch` (n) for R z. Returns zeros if lengths do not fit.
+pub fn evaluate<R: Real>(
+    qp: &DualQp<'_, R>,
+    f: &[R],
+    lo: &[R],
+    hi: &[R],
+    z: &[R],
+    scratch: &mut [R],
+) -> Evaluation<R> {
+    let (n, m) = (qp.n, qp.m);
+    let mut e = Evaluation {
+        objective: R::ZERO,
+        penalty: R::ZERO,
+        hard_violation: R::ZERO,
+        soft_violation: R::ZERO,
+    };
+    if f.len() != n || z.len() != n || scratch.len() < n || lo.len() != m || hi.len() != m {
+        return e;
+    }
+    let u = &mut scratch[..n];
+    upper_times(qp.factor, z, u, n);
+    e.objective = R::from_f64(0.5) * dot(u, u) + dot(f, z);
+    for r in 0..m {
+        let az = dot(qp.row(r), u);
+        let mut v = R::ZERO;
+        if az > hi[r] {
+            v = az - hi[r];
+        } else if az < lo[r] {
+            v = lo[r] - az;
+        }
+        if r < qp.hard_rows {
+            if v > e.hard_violation {
+                e.hard_violation = v;
+            }
+        } else {
+            if v > e.soft_violation {
+                e.soft_violation = v;
+            }
+            e.penalty += qp.penalty[r - qp.hard_rows] * v;
+        }
+    }
+    e
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const INF: f64 = f64::INFINITY;
+
+    /// min ½‖z‖² − z₁ − z₂ (H = I, so R = I and M = A), with the given rows.
+    fn solve_small(
+        rows: &[f64],
+        hard: usize,
+        penalty: &[f64],
+        lo: &[f64],
+        hi: &[f64],
+    ) -> ([f64; 2], QpReport<f64>) {
+        let factor = [1.0, 0.0, 0.0, 1.0];
+        let qp = DualQp::new(DualQpParts {
+            n: 2,
+            factor: &factor,
+            rows,
+            hard_rows: hard,
+            penalty,
+        })
+        .unwrap();
+        let mut floats = [0.0; QpWork::<f64>::floats_len(2)];
+        let mut indices = [0u16; 8];
+        let mut work = QpWork::new(&mut floats, &mut indices);
+        let mut z = [0.0; 2];
+        let r = solve(
+            &qp,
+            &[-1.0, -1.0],
+            lo,
+            hi,
+            &mut z,
+            &mut work,
+            &QpSettings::default(),
+        );
+        (z, r)
+    }
+
+    #[test]
+    fn unconstrained_hard_and_soft() {
+        let (z, r) = solve_small(&[], 0, &[], &[], &[]);
+        assert_eq!(
+            (z, r.status, r.iterations),
+            ([1.0, 1.0], QpStatus::Converged, 1)
+        );
+        // z₁ + z₂ ≤ 1 hard: z = (½, ½), multiplier ½.
+        let (z, r) = solve_small(&[1.0, 1.0], 1, &[], &[-INF], &[1.0]);
+        assert!(
+            (z[0] - 0.5).abs() < 1e-15 && (z[1] - 0.5).abs() < 1e-15,
+            "{z:?}"
+        );
+        assert_eq!(
+            (r.status, r.active, r.saturated),
+            (QpStatus::Converged, 1, 0)
+        );
+        // Soft with ρ = ¼ < ½: the cap binds, z = (¾, ¾), violation ½, cost −0.8125.
+        let (z, r) = solve_small(&[1.0, 1.0], 0, &[0.25], &[-INF], &[1.0]);
+        assert!(
+            (z[0] - 0.75).abs() < 1e-15 && (z[1] - 0.75).abs() < 1e-15,
+            "{z:?}"
+        );
+        assert_eq!(
+            (r.status, r.active, r.saturated),
+            (QpStatus::Converged, 0, 1)
+        );
+        assert!((r.soft_violation - 0.5).abs() < 1e-15 && (r.cost + 0.8125).abs() < 1e-15);
+        // Soft with ρ = 1 > ½: exact, the hard solution.
+        let (z, r) = solve_small(&[1.0, 1.0], 0, &[1.0], &[-INF], &[1.0]);
+        assert!((z[0] - 0.5).abs() < 1e-15 && r.soft_violation < 1e-15);
+    }
+
+    #[test]
+    fn infeasible_and_invalid_inputs_are_reported() {
+        // z₁ ≤ 0 and z₁ ≥ 1, both hard (the same direction twice).
+        let (_, r) = solve_small(&[1.0, 0.0, 1.0, 0.0], 2, &[], &[-INF, 1.0], &[0.0, INF]);
+        assert_eq!(r.status, QpStatus::Infeasible);
+        assert!(r.hard_violation > 0.49);
+        for (lo, hi) in [([2.0], [1.0]), ([f64::NAN], [1.0]), ([INF], [INF])] {
+            let (_, r) = solve_small(&[1.0, 1.0], 1, &[], &lo, &hi);
+            assert_eq!((r.status, r.iterations), (QpStatus::InvalidInput, 0));
+        }
+        let factor = [1.0, 0.0, 0.0, 0.0];
+        let parts = DualQpParts {
+            n: 2,
+            factor: &factor,
+            rows: &[],
+            hard_rows: 0,
+            penalty: &[],
+        };
+        assert!(DualQp::<f64>::new(parts).is_err());
+    }
+}

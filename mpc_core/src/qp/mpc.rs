@@ -1,0 +1,596 @@
+//! The constrained MPC QP of one sample (method §2.4.3): the constant rows of the input box, the
+//! input-rate bounds and the soft output limits, their right-hand sides formed from the
+//! measurement, the [`dual`](super::dual) solve, and the exact clamp of the first move.
+//!
+//! Rows, all in physical units, in the scaled variables z (U = D z), n = NC·NU:
+//!
+//! ```text
+//! box      rows 0..n           D_i z_i                    ∈ [ℓ_i, h_i]               hard
+//! rate     rows n..n+(NC−1)NU  D_i z_i − D_{i−NU} z_{i−NU} ∈ [−δ, δ]  (moves 1..NC−1) hard
+//! output   the rest            Γ_r z                      ∈ [y_min − φ_r, y_max − φ_r] soft
+//! ```
+//!
+//! The first move's box row also carries its rate bound: |U₀ − u(k−1)| ≤ δ is the same
+//! direction as the box row of U₀, so the two intervals are intersected. The free response of
+//! output row r = (step j, constrained output c) is φ_r = y_c(k) + E_r Δx(k) + V_r u(k−1).
+//!
+//! **Relaxation rule** (run-time only cases). The rate bound is hard; the box gives way when it
+//! cannot be reached. For input i with t = δ_i (shortened by 4 ulps of |u(k−1)| + δ_i so that
+//! rounding can never let a move exceed δ_i), a = u(k−1) − t, b = u(k−1) + t:
+//!
+//! ```text
+//! move 0:   [max(min(u_min, b), a),  min(max(u_max, a), b)]
+//! move j:   [min(u_min, b + jδ),     max(u_max, a − jδ)]      (j = 1..NC−1)
+//! ```
+//!
+//! When u(k−1) is inside the box (or within one move of it) these are the box ∩ rate interval and
+//! the box. When a tightened box lies further than δ away, the first move is the point of the
+//! rate interval nearest the box, and each later move's box is widened just enough to be
+//! reachable: the plan approaches the box at the maximal rate and enters it as soon as it can.
+//! The hard rows are therefore never infeasible, and the returned first move satisfies the
+//! rate bound exactly and the box whenever the box is reachable within one move.
+
+// Index loops mirror the matrix algebra (rows of row-major slices).
+#![allow(clippy::needless_range_loop)]
+
+use super::dual::{self, DualQp, DualQpParts, QpReport, QpSettings, QpStatus, QpWork};
+use crate::fgm::SetupError;
+use crate::real::{all_finite, Real};
+
+/// The slices an [`MpcConstraints`] is built from (row-major matrices).
+#[derive(Clone, Copy, Debug)]
+pub struct MpcConstraintParts<'a, R> {
+    /// Plant states NX (length of Δx and x).
+    pub nx: usize,
+    /// Inputs NU.
+    pub nu: usize,
+    /// Measured outputs NY (length of y).
+    pub ny: usize,
+    /// Control horizon NC.
+    pub nc: usize,
+    /// The dual QP: factor of the scaled Hessian, rows M = A R⁻¹ in the order box, rate, output;
+    /// `hard_rows` = n + (NC−1)·NU with rate bounds, n without.
+    pub qp: DualQpParts<'a, R>,
+    /// Diagonal scaling D (n): U = D z.
+    pub scaling: &'a [R],
+    /// Input box, lower (NU, physical).
+    pub u_min: &'a [R],
+    /// Input box, upper (NU).
+    pub u_max: &'a [R],
+    /// Rate bounds δ (NU, > 0, +∞ = none), or empty for no rate rows.
+    pub rate_max: &'a [R],
+    /// Constrained outputs y_c = C_c x (NYC × NX), or empty for y_c = y (NYC = NY).
+    pub output_map: &'a [R],
+    /// Output limits, lower (NYC; −∞ = none).
+    pub output_min: &'a [R],
+    /// Output limits, upper (NYC; +∞ = none).
+    pub output_max: &'a [R],
+    /// For each soft row, its constrained output (index into y_c).
+    pub output_index: &'a [u16],
+    /// E: free response of each soft row to Δx (soft rows × NX).
+    pub output_state_gain: &'a [R],
+    /// V: free response of each soft row to u(k−1) (soft rows × NU).
+    pub output_input_gain: &'a [R],
+}
+
+/// Constant data of the constrained MPC QP (flash).
+///
+/// # Memory
+/// Borrows the [`DualQp`] (n² + m·n + soft rows) plus n + 3·NU + NYC·(NX + 2) + soft rows ·
+/// (NX + NU) scalars and one `u16` per soft row.
+#[derive(Clone, Copy, Debug)]
+pub struct MpcConstraints<'a, R> {
+    qp: DualQp<'a, R>,
+    nx: usize,
+    nu: usize,
+    ny: usize,
+    nc: usize,
+    nyc: usize,
+    rate_rows: usize,
+    scaling: &'a [R],
+    u_min: &'a [R],
+    u_max: &'a [R],
+    rate_max: &'a [R],
+    output_map: &'a [R],
+    output_min: &'a [R],
+    output_max: &'a [R],
+    output_index: &'a [u16],
+    output_state_gain: &'a [R],
+    output_input_gain: &'a [R],
+}
+
+fn check(ok: bool, what: &'static str) -> Result<(), SetupError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(SetupError::Dimension(what))
+    }
+}
+
+impl<'a, R: Real> MpcConstraints<'a, R> {
+    /// Checks and wraps the parts.
+    ///
+    /// # Errors
+    /// [`SetupError`] naming the first slice that does not fit, or a bound that is not valid
+    /// (NaN, min > max, δ ≤ 0, a non-positive scaling).
+    pub fn new(p: MpcConstraintParts<'a, R>) -> Result<Self, SetupError> {
+        let qp = DualQp::new(p.qp)?;
+        let n = qp.n();
+        check(
+            p.nx > 0 && p.nu > 0 && p.ny > 0 && p.nc > 0 && n == p.nc * p.nu,
+            "NX, NU, NY, NC ≥ 1 and n = NC·NU",
+        )?;
+        let rate_rows = if p.rate_max.is_empty() {
+            0
+        } else {
+            (p.nc - 1) * p.nu
+        };
+        check(
+            p.rate_max.is_empty() || p.rate_max.len() == p.nu,
+            "rate_max must have NU entries or none",
+        )?;
+        check(
+            qp.hard_rows() == n + rate_rows,
+            "hard rows must be the n box rows and the (NC−1)·NU rate rows",
+        )?;
+        let soft = qp.m() - qp.hard_rows();
+        let nyc = if p.output_map.is_empty() {
+            p.ny
+        } else {
+            p.output_map.len() / p.nx
+        };
+        check(
+            p.output_map.is_empty() || p.output_map.len() == nyc * p.nx,
+            "output_map must be NYC × NX",
+        )?;
+        check(p.scaling.len() == n, "scaling must have n entries")?;
+        check(
+            p.u_min.len() == p.nu && p.u_max.len() == p.nu,
+            "u_min and u_max must have NU entries",
+        )?;
+        check(
+            p.output_min.len() == nyc && p.output_max.len() == nyc,
+            "output_min and output_max must have NYC entries",
+        )?;
+        check(
+            p.output_index.len() == soft && p.output_index.iter().all(|&c| usize::from(c) < nyc),
+            "output_index must name a constrained output for each soft row",
+        )?;
+        check(
+            p.output_state_gain.len() == soft * p.nx,
+            "output_state_gain must be soft rows × NX",
+        )?;
+        check(
+            p.output_input_gain.len() == soft * p.nu,
+            "output_input_gain must be soft rows × NU",
+        )?;
+        let value = |ok: bool, what| {
+            if ok {
+                Ok(())
+            } else {
+                Err(SetupError::Value(what))
+            }
+        };
+        value(
+            p.scaling.iter().all(|d| d.is_finite() && *d > R::ZERO),
+            "scaling entries must be finite and > 0",
+        )?;
+        value(
+            all_finite(p.output_map)
+                && all_finite(p.output_state_gain)
+                && all_finite(p.output_input_gain),
+            "output gains have a non-finite entry",
+        )?;
+        let inf = R::from_f64(f64::INFINITY);
+        value(
+            p.u_min
+                .iter()
+                .zip(p.u_max)
+                .all(|(&l, &h)| l <= h && l < inf && h > -inf),
+            "u_min must not exceed u_max (and be no NaN, +∞ or −∞ on the wrong side)",
+        )?;
+        value(
+            p.output_min
+                .iter()
+                .zip(p.output_max)
+                .all(|(&l, &h)| l <= h && l < inf && h > -inf),
+            "output_min must not exceed output_max",
+        )?;
+        value(
+            p.rate_max.iter().all(|d| *d > R::ZERO),
+            "rate_max entries must be > 0 (or +∞)",
+        )?;
+        Ok(Self {
+            qp,
+            nx: p.nx,
+            nu: p.nu,
+            ny: p.ny,
+            nc: p.nc,
+            nyc,
+            rate_rows,
+            scaling: p.scaling,
+            u_min: p.u_min,
+            u_max: p.u_max,
+            rate_max: p.rate_max,
+            output_map: p.output_map,
+            output_min: p.output_min,
+            output_max: p.output_max,
+            output_index: p.output_index,
+            output_state_gain: p.output_state_gain,
+            output_input_gain: p.output_input_gain,
+        })
+    }
+
+    /// The dual QP (rows, factor, penalties).
+    pub fn qp(&self) -> &DualQp<'a, R> {
+        &self.qp
+    }
+    /// Decision variables n.
+    pub fn n(&self) -> usize {
+        self.qp.n()
+    }
+    /// Rows m (box, rate, output).
+    pub fn m(&self) -> usize {
+        self.qp.m()
+    }
+    /// Inputs NU.
+    pub fn nu(&self) -> usize {
+        self.nu
+    }
+    /// Constrained outputs NYC.
+    pub fn nyc(&self) -> usize {
+        self.nyc
+    }
+    /// Rate rows (NC−1)·NU, or 0 without rate bounds.
+    pub fn rate_rows(&self) -> usize {
+        self.rate_rows
+    }
+
+    /// The rate bound δ_i actually enforced on the first move, t ≤ δ_i: shortened by
+    /// 4 ulps of |u(k−1)| + δ_i so that u(k−1) ± t, rounded, stays within δ_i of u(k−1);
+    /// +∞ without a rate bound, 0 if δ_i is below the rounding of u(k−1) (the input holds).
+    fn first_rate(&self, i: usize, u_prev: R) -> R {
+        let inf = R::from_f64(f64::INFINITY);
+        if self.rate_max.is_empty() {
+            return inf;
+        }
+        let delta = self.rate_max[i];
+        if delta >= inf {
+            return inf;
+        }
+        let t = delta - R::from_f64(4.0) * R::EPSILON * (u_prev.abs() + delta);
+        if t > R::ZERO {
+            t
+        } else {
+            R::ZERO
+        }
+    }
+
+    /// The hard interval of the first move of input `i` under the relaxation rule (module
+    /// docs): box ∩ rate interval, or the rate interval's point nearest the box; `None` for
+    /// `i ≥ NU`.
+    pub fn first_move_interval(&self, i: usize, u_prev: R) -> Option<(R, R)> {
+        if i >= self.nu {
+            return None;
+        }
+        Some(self.interval(i, u_prev))
+    }
+
+    fn interval(&self, i: usize, u_prev: R) -> (R, R) {
+        let t = self.first_rate(i, u_prev);
+        let (a, b) = (u_prev - t, u_prev + t);
+        let lo = max(min(self.u_min[i], b), a);
+        let hi = min(max(self.u_max[i], a), b);
+        (lo, hi)
+    }
+
+    /// Writes the constrained outputs y_c = C_c x (or y) into `yc` (NYC).
+    fn constrained_outputs(&self, x: &[R], y: &[R], yc: &mut [R]) {
+        if self.output_map.is_empty() {
+            yc.copy_from_slice(&y[..self.nyc]);
+        } else {
+            for c in 0..self.nyc {
+                let row = &self.output_map[c * self.nx..(c + 1) * self.nx];
+                let mut acc = R::ZERO;
+                for (a, b) in row.iter().zip(x) {
+                    acc += *a * *b;
+                }
+                yc[c] = acc;
+            }
+        }
+    }
+
+    /// Forms the right-hand sides `lo`, `hi` (m) of one sample from the measurement, and the
+    /// constrained outputs `yc` (NYC); returns how many moves had their box widened by the
+    /// relaxation rule (0 when u(k−1) is inside the box or within one move of it), or `None`
+    /// (nothing written) when a length does not fit.
+    pub fn bounds(
+        &self,
+        meas: &MpcMeasurement<'_, R>,
+        lo: &mut [R],
+        hi: &mut [R],
+        yc: &mut [R],
+    ) -> Option<u32> {
+        let (nu, nc, nx, m) = (self.nu, self.nc, self.nx, self.m());
+        if lo.len() != m
+            || hi.len() != m
+            || yc.len() != self.nyc
+            || meas.dx.len() != nx
+            || meas.x.len() != nx
+            || meas.y.len() != self.ny
+            || meas.u_prev.len() != nu
+        {
+            return None;
+        }
+        let mut relaxed_moves = 0u32;
+        for i in 0..nu {
+            let up = meas.u_prev[i];
+            let t = self.first_rate(i, up);
+            let (a, b) = (up - t, up + t);
+            let (l0, h0) = self.interval(i, up);
+            lo[i] = l0;
+            hi[i] = h0;
+            let delta = if self.rate_max.is_empty() {
+                R::from_f64(f64::INFINITY)
+            } else {
+                self.rate_max[i]
+            };
+            let (mut reach_up, mut reach_down) = (b, a);
+            let mut relaxed = l0 > self.u_max[i] || h0 < self.u_min[i];
+            for j in 1..nc {
+                reach_up += delta;
+                reach_down -= delta;
+                let r = j * nu + i;
+                lo[r] = min(self.u_min[i], reach_up);
+                hi[r] = max(self.u_max[i], reach_down);
+                if lo[r] < self.u_min[i] || hi[r] > self.u_max[i] {
+                    relaxed = true;
+                }
+            }
+            if relaxed {
+                relaxed_moves = relaxed_moves.max(self.relaxed_count(i, a, b, delta));
+            }
+        }
+        let n = self.n();
+        for r in n..n + self.rate_rows {
+            let delta = self.rate_max[(r - n) % nu];
+            lo[r] = -delta;
+            hi[r] = delta;
+        }
+        self.constrained_outputs(meas.x, meas.y, yc);
+        let first_soft = n + self.rate_rows;
+        for (s, r) in (first_soft..self.qp.m()).enumerate() {
+            let c = usize::from(self.output_index[s]);
+            let mut free = yc[c];
+            let e = &self.output_state_gain[s * nx..(s + 1) * nx];
+            for (a, b) in e.iter().zip(meas.dx) {
+                free += *a * *b;
+            }
+            let v = &self.output_input_gain[s * nu..(s + 1) * nu];
+            for (a, b) in v.iter().zip(meas.u_prev) {
+                free += *a * *b;
+            }
+            lo[r] = self.output_min[c] - free;
+            hi[r] = self.output_max[c] - free;
+        }
+        Some(relaxed_moves)
+    }
+
+    /// Moves (counted from the first) whose box input `i` cannot reach within the rate bound.
+    fn relaxed_count(&self, i: usize, a: R, b: R, delta: R) -> u32 {
+        let (mut down, mut up) = (a, b);
+        let mut count = 0;
+        for j in 0..self.nc {
+            if j > 0 {
+                down -= delta;
+                up += delta;
+            }
+            if down > self.u_max[i] || up < self.u_min[i] {
+                count = j as u32 + 1;
+            }
+        }
+        count
+    }
+
+    /// The hold move when the measurement is unusable: u(k−1) clamped into the first move's hard
+    /// interval, or (u(k−1) itself not finite) zero clamped into the box.
+    fn hold(&self, u_prev: &[R], first_move: &mut [R]) {
+        let usable = u_prev.len() == self.nu && all_finite(u_prev);
+        for i in 0..self.nu.min(first_move.len()) {
+            first_move[i] = if usable {
+                let (lo, hi) = self.interval(i, u_prev[i]);
+                u_prev[i].clamp_to(lo, hi)
+            } else {
+                R::ZERO.clamp_to(self.u_min[i], self.u_max[i])
+            };
+        }
+    }
+
+    /// Solves the constrained QP of one sample.
+    ///
+    /// `f` (n) is the QP's linear term in scaled variables, formed as for the box-only QP
+    /// (method §2.4.1); `meas` the sample's Δx, x, y and u(k−1). The plan is written to `z` (n,
+    /// scaled) and the first move, in physical units, to `first_move` (NU).
+    ///
+    /// The first move always satisfies the hard bounds exactly, whatever the status: it is the
+    /// solver's U₀ clamped into the first move's hard interval (box ∩ rate, or the relaxation
+    /// rule's point). With an unusable measurement (wrong length, NaN/∞) nothing is solved, the
+    /// status is [`QpStatus::InvalidInput`] and the first move holds u(k−1) clamped into that
+    /// interval (`z` holds that move over the horizon).
+    ///
+    /// Work: m·(NX + NU) for the right-hand sides, the dual solve, n² + m·n for the report.
+    pub fn solve(
+        &self,
+        f: &[R],
+        meas: &MpcMeasurement<'_, R>,
+        z: &mut [R],
+        first_move: &mut [R],
+        work: &mut MpcWork<'_, R>,
+        settings: &QpSettings<R>,
+    ) -> MpcReport<R> {
+        let (n, nu) = (self.n(), self.nu);
+        let lengths_ok = f.len() == n
+            && z.len() == n
+            && first_move.len() == nu
+            && meas.dx.len() == self.nx
+            && meas.x.len() == self.nx
+            && meas.y.len() == self.ny
+            && meas.u_prev.len() == nu
+            && work.fits(self);
+        let finite = lengths_ok
+            && all_finite(f)
+            && all_finite(meas.dx)
+            && all_finite(meas.x)
+            && all_finite(meas.y)
+            && all_finite(meas.u_prev);
+        if !finite {
+            self.hold(meas.u_prev, first_move);
+            if z.len() == n && first_move.len() == nu {
+                for i in 0..n {
+                    z[i] = first_move[i % nu] / self.scaling[i];
+                }
+            }
+            let qp = QpReport::<R> {
+                status: QpStatus::InvalidInput,
+                iterations: 0,
+                cost: R::ZERO,
+                objective: R::ZERO,
+                penalty: R::ZERO,
+                hard_violation: R::ZERO,
+                soft_violation: R::ZERO,
+                active: 0,
+                saturated: 0,
+            };
+            return MpcReport {
+                qp,
+                relaxed_moves: 0,
+            };
+        }
+        let m = self.m();
+        let (lo, rest) = work.rhs.split_at_mut(m);
+        let (hi, rest) = rest.split_at_mut(m);
+        let yc = &mut rest[..self.nyc];
+        let relaxed_moves = self.bounds(meas, lo, hi, yc).unwrap_or(0);
+        let mut qp = dual::solve(&self.qp, f, lo, hi, z, &mut work.qp, settings);
+        if qp.status == QpStatus::InvalidInput {
+            // Only reachable through overflow in the right-hand sides.
+            self.hold(meas.u_prev, first_move);
+            for i in 0..n {
+                z[i] = first_move[i % nu] / self.scaling[i];
+            }
+            return MpcReport { qp, relaxed_moves };
+        }
+        for i in 0..nu {
+            let u0 = (self.scaling[i] * z[i]).clamp_to(lo[i], hi[i]);
+            first_move[i] = u0;
+            z[i] = u0 / self.scaling[i];
+        }
+        let e = dual::evaluate(&self.qp, f, lo, hi, z, work.qp.scratch(n));
+        qp.objective = e.objective;
+        qp.penalty = e.penalty;
+        qp.cost = e.objective + e.penalty;
+        qp.hard_violation = e.hard_violation;
+        qp.soft_violation = e.soft_violation;
+        MpcReport { qp, relaxed_moves }
+    }
+}
+
+#[inline(always)]
+fn min<R: Real>(a: R, b: R) -> R {
+    if b < a {
+        b
+    } else {
+        a
+    }
+}
+
+#[inline(always)]
+fn max<R: Real>(a: R, b: R) -> R {
+    if b > a {
+        b
+    } else {
+        a
+    }
+}
+
+/// One sample's measurement as the constrained QP needs it.
+#[derive(Clone, Copy, Debug)]
+pub struct MpcMeasurement<'a, R> {
+    /// Δx(k) = x(k) − x(k−1) (NX; 0 at a start, method §2.1).
+    pub dx: &'a [R],
+    /// x(k) (NX), for constrained outputs C_c x; unused when y_c = y.
+    pub x: &'a [R],
+    /// y(k) (NY).
+    pub y: &'a [R],
+    /// u(k−1) (NU).
+    pub u_prev: &'a [R],
+}
+
+/// What one constrained solve did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MpcReport<R> {
+    /// The QP's status, iterations, cost and violations, evaluated at the returned plan (first
+    /// move clamped). The cost is ½zᵀHz + fᵀz + Σρ s without the constant c of method §2.3.
+    pub qp: QpReport<R>,
+    /// Moves, counted from the first, whose box the relaxation rule widened because it was out
+    /// of reach at the maximal rate (0 normally).
+    pub relaxed_moves: u32,
+}
+
+/// Workspace of [`MpcConstraints::solve`]: the right-hand sides and the dual solver's
+/// workspace (which keeps the working set for warm starts).
+///
+/// # Memory
+/// [`MpcWork::floats_len`]`(n, m, NYC) = n² + 7n + 2m + NYC` scalars and
+/// [`MpcWork::indices_len`]`(n, m) = m + n` `u16` (quadrotor with rate and angle limits,
+/// n = 12, m = 60, NYC = 6: 354 floats and 72 indices).
+pub struct MpcWork<'a, R> {
+    rhs: &'a mut [R],
+    qp: QpWork<'a, R>,
+}
+
+impl<'a, R: Real> MpcWork<'a, R> {
+    /// Scalars needed.
+    pub const fn floats_len(n: usize, m: usize, nyc: usize) -> usize {
+        QpWork::<R>::floats_len(n) + 2 * m + nyc
+    }
+
+    /// Indices needed.
+    pub const fn indices_len(n: usize, m: usize) -> usize {
+        QpWork::<R>::indices_len(n, m)
+    }
+
+    /// Splits the buffers for `data` (lengths are checked by [`MpcConstraints::solve`], which
+    /// refuses a workspace that is too short).
+    pub fn new(data: &MpcConstraints<'_, R>, floats: &'a mut [R], indices: &'a mut [u16]) -> Self {
+        let split = (2 * data.m() + data.nyc).min(floats.len());
+        let (rhs, rest) = floats.split_at_mut(split);
+        Self {
+            rhs,
+            qp: QpWork::new(rest, indices),
+        }
+    }
+
+    /// Forgets the working set (the next solve starts cold).
+    pub fn reset(&mut self) {
+        self.qp.reset();
+    }
+
+    /// The dual solver's workspace (multipliers of the last solve).
+    pub fn qp(&self) -> &QpWork<'a, R> {
+        &self.qp
+    }
+
+    /// The right-hand sides of the last solve: (lo, hi), m each.
+    pub fn bounds(&self, data: &MpcConstraints<'_, R>) -> (&[R], &[R]) {
+        let m = data.m();
+        if self.rhs.len() < 2 * m {
+            return (&[], &[]);
+        }
+        (&self.rhs[..m], &self.rhs[m..2 * m])
+    }
+
+    fn fits(&self, data: &MpcConstraints<'_, R>) -> bool {
+        self.rhs.len() == 2 * data.m() + data.nyc && self.qp.fits(data.n(), data.m())
+    }
+}
