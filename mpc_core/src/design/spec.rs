@@ -91,6 +91,7 @@ impl ControllerSpec {
         if value.get("fuzzy").is_some() {
             let c: PhFuzzyConfig =
                 serde_yaml::from_value(value).map_err(|e| error("", e.to_string()))?;
+            super::config::budget::check_fuzzy(&c).map_err(|(f, m)| error(&f, m))?;
             ph_fuzzy_design(&PhParams::default(), c.fuzzy.clone(), c.preconditioner())
                 .map_err(|e| error("fuzzy", e.to_string()))?;
             Ok(Self::PhFuzzy(c))
