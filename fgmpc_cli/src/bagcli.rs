@@ -11,7 +11,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
-use mpc_bag::{Bag, BagError, BagInfo, WriterOptions};
+use mpc_bag::{Bag, BagError, BagInfo, ReadLimits, WriterOptions};
 
 /// What `fgmpc bag info` found.
 #[derive(Debug)]
@@ -69,8 +69,16 @@ fn fgmpc_lines(bag: &Bag, out: &mut String) {
 /// A file that is not even partly a ROS 2 MCAP bag (empty, not MCAP, foreign profile, damaged
 /// before its first complete chunk): the error names what and where.
 pub fn info(path: &Path) -> Result<InfoOutcome> {
+    info_with(path, ReadLimits::default())
+}
+
+/// [`info`] with other [`ReadLimits`] (`--max-decompressed`).
+///
+/// # Errors
+/// As [`info`], and a bag that would decompress past the limits.
+pub fn info_with(path: &Path, limits: ReadLimits) -> Result<InfoOutcome> {
     let name = file_name(path);
-    match Bag::open(path) {
+    match Bag::open_with(path, limits) {
         Ok(bag) => {
             let mut text = info_text(&bag, &name);
             fgmpc_lines(&bag, &mut text);
@@ -80,7 +88,7 @@ pub fn info(path: &Path) -> Result<InfoOutcome> {
             if matches!(strict, BagError::Io { .. }) {
                 return Err(strict).with_context(|| format!("bag info {}", path.display()));
             }
-            let bag = match Bag::recover(path) {
+            let bag = match Bag::recover_with(path, limits) {
                 Ok(bag) => bag,
                 Err(_) => {
                     return Err(strict)
@@ -132,6 +140,14 @@ pub struct RepairOutcome {
 /// `input` equals `output`, or the input is not even partly a ROS 2 bag (the error names what and
 /// where), or the output cannot be written.
 pub fn repair(input: &Path, output: &Path) -> Result<RepairOutcome> {
+    repair_with(input, output, ReadLimits::default())
+}
+
+/// [`repair`] with other [`ReadLimits`] (`--max-decompressed`).
+///
+/// # Errors
+/// As [`repair`], and an input that would decompress past the limits.
+pub fn repair_with(input: &Path, output: &Path, limits: ReadLimits) -> Result<RepairOutcome> {
     if input == output
         || (output.exists()
             && std::fs::canonicalize(input).ok() == std::fs::canonicalize(output).ok())
@@ -141,7 +157,7 @@ pub fn repair(input: &Path, output: &Path) -> Result<RepairOutcome> {
             output.display()
         );
     }
-    let report = mpc_bag::repair(input, output, WriterOptions::default())
+    let report = mpc_bag::repair_with(input, output, WriterOptions::default(), limits)
         .with_context(|| format!("bag repair {} -o {}", input.display(), output.display()))?;
     let mut text = String::new();
     match &report.recovery {
@@ -179,7 +195,7 @@ pub fn repair(input: &Path, output: &Path) -> Result<RepairOutcome> {
         report.metadata_copied
     );
     // Check the claim just made.
-    Bag::open(output).with_context(|| format!("re-reading {}", output.display()))?;
+    Bag::open_with(output, limits).with_context(|| format!("re-reading {}", output.display()))?;
     Ok(RepairOutcome {
         text,
         messages: report.messages,
@@ -195,6 +211,10 @@ pub enum BagCommand {
     Info {
         /// The bag (.mcap).
         file: std::path::PathBuf,
+        /// Most bytes all chunks together may decompress to (default: 256 × the file size,
+        /// at least 64 MiB, at most 16 GiB): a bound against hostile files.
+        #[arg(long, value_name = "BYTES")]
+        max_decompressed: Option<u64>,
     },
     /// Rewrites the readable part of a damaged or unfinished bag (a killed recorder: up to its
     /// last complete chunk) as a complete bag.
@@ -204,7 +224,14 @@ pub enum BagCommand {
         /// Where to write the repaired bag.
         #[arg(short = 'o', long = "output")]
         output: std::path::PathBuf,
+        /// As for `info`.
+        #[arg(long, value_name = "BYTES")]
+        max_decompressed: Option<u64>,
     },
+}
+
+fn limits(max_decompressed: Option<u64>) -> ReadLimits {
+    max_decompressed.map_or_else(ReadLimits::default, ReadLimits::with_total)
 }
 
 /// Runs `fgmpc bag …`; returns the exit status.
@@ -213,13 +240,23 @@ pub enum BagCommand {
 /// As [`info`] and [`repair`].
 pub fn command(cmd: BagCommand) -> Result<i32> {
     match cmd {
-        BagCommand::Info { file } => {
-            let outcome = info(&file)?;
+        BagCommand::Info {
+            file,
+            max_decompressed,
+        } => {
+            let outcome = info_with(&file, limits(max_decompressed))?;
             print!("{}", outcome.text);
             Ok(i32::from(outcome.damage.is_some()))
         }
-        BagCommand::Repair { input, output } => {
-            print!("{}", repair(&input, &output)?.text);
+        BagCommand::Repair {
+            input,
+            output,
+            max_decompressed,
+        } => {
+            print!(
+                "{}",
+                repair_with(&input, &output, limits(max_decompressed))?.text
+            );
             Ok(0)
         }
     }

@@ -247,6 +247,25 @@ pub enum BagError {
         /// What disagrees.
         reason: String,
     },
+    /// Reading the bag would take more than a [`crate::ReadLimits`] allows (decompressed bytes
+    /// of one chunk or of all chunks together).
+    #[error(
+        "{at}: {what} is {needed} bytes, above the limit of {limit} bytes ({name}; for a \
+         trusted bag raise it with ReadLimits, `fgmpc bag info|repair --max-decompressed BYTES`)"
+    )]
+    LimitExceeded {
+        /// The record that asked for it.
+        at: Location,
+        /// What would be too large, e.g. "the decompressed total after this chunk".
+        what: &'static str,
+        /// How many bytes it would be.
+        needed: u64,
+        /// The limit in force.
+        limit: u64,
+        /// Which limit: `ReadLimits::max_chunk_uncompressed` or `ReadLimits::max_total_uncompressed`
+        /// (with the file-size rule).
+        name: String,
+    },
     /// A topic the caller needs is not in the bag.
     #[error("bag has no topic {topic:?} (topics: {available})")]
     MissingTopic {

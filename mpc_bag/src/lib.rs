@@ -37,8 +37,8 @@ mod writer;
 pub use error::{BagError, Location, RecordKind};
 pub use info::{info, BagInfo, TopicInfo};
 pub use qos::{offered_qos_profiles, ros2msg_schema, Durability, History, Qos, Reliability};
-pub use reader::{Bag, Channel, MessageRef, Metadata, Recovery, Schema, Statistics};
-pub use repair::{repair, RepairReport};
+pub use reader::{Bag, Channel, MessageRef, Metadata, ReadLimits, Recovery, Schema, Statistics};
+pub use repair::{repair, repair_bytes, repair_with, RepairReport};
 pub use writer::{
     BagWriter, ChannelId, Compression, TopicSpec, WriterOptions, LIBRARY, ROSBAG2_METADATA_VERSION,
 };

@@ -5,6 +5,10 @@
 //! are a few MB). It checks framing, every CRC stored in the file (chunk data, data section,
 //! summary section), decompresses every chunk, and checks that the file is a ROS 2 bag (profile
 //! `ros2`, `ros2msg` schemas, `cdr` channels). Errors name the record kind and byte offset.
+//!
+//! Its work is linear in the file and in what the file decompresses to, and what a file may
+//! decompress to is bounded ([`ReadLimits`]): one chunk, and all chunks together relative to the
+//! file size with an absolute cap, so a small hostile file cannot ask for gigabytes.
 
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -13,9 +17,64 @@ use std::path::Path;
 use crate::error::{BagError, Location, RecordKind};
 use crate::parse::{frame, hex, Cur, Framed, MAGIC};
 
-/// Largest decompressed chunk accepted: a guard against hostile sizes, far above what the writer
-/// produces (its chunks are a few hundred KiB).
-const MAX_CHUNK_UNCOMPRESSED: u64 = 1 << 30;
+/// How much decompression a bag may ask of the reader. A chunk declares its decompressed size;
+/// the reader refuses, before decompressing it, a chunk above
+/// [`ReadLimits::max_chunk_uncompressed`] and a chunk that would bring the decompressed total of
+/// the file above [`ReadLimits::total_for`] its size, with [`BagError::LimitExceeded`] naming the
+/// limit and the chunk's offset. Memory and time of a read are then linear in that total.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReadLimits {
+    /// Largest decompressed chunk. Default 1 GiB (the writer's chunks are a few hundred KiB).
+    pub max_chunk_uncompressed: u64,
+    /// The decompressed total may be this many times the file size... Default 256 (our bags
+    /// decompress to 2–20 times their size).
+    pub max_expansion: u64,
+    /// ...but at least this many bytes, whatever the file size. Default 64 MiB.
+    pub min_total_uncompressed: u64,
+    /// ...and at most this many bytes, whatever the file size. Default 16 GiB.
+    pub max_total_uncompressed: u64,
+}
+
+impl Default for ReadLimits {
+    fn default() -> Self {
+        Self {
+            max_chunk_uncompressed: 1 << 30,
+            max_expansion: 256,
+            min_total_uncompressed: 64 << 20,
+            max_total_uncompressed: 16 << 30,
+        }
+    }
+}
+
+impl ReadLimits {
+    /// No limits beyond what the machine has (for trusted files).
+    pub const UNLIMITED: Self = Self {
+        max_chunk_uncompressed: u64::MAX,
+        max_expansion: u64::MAX,
+        min_total_uncompressed: u64::MAX,
+        max_total_uncompressed: u64::MAX,
+    };
+
+    /// The decompressed total allowed for a file of `file_size` bytes:
+    /// `min(max_total, max(min_total, max_expansion · file_size))`.
+    pub fn total_for(&self, file_size: u64) -> u64 {
+        self.max_expansion
+            .saturating_mul(file_size)
+            .max(self.min_total_uncompressed)
+            .min(self.max_total_uncompressed)
+    }
+
+    /// These limits with one total cap in bytes (`min_total_uncompressed` =
+    /// `max_total_uncompressed` = `bytes`, expansion unlimited): what `--max-decompressed` sets.
+    pub fn with_total(bytes: u64) -> Self {
+        Self {
+            max_expansion: u64::MAX,
+            min_total_uncompressed: bytes,
+            max_total_uncompressed: bytes,
+            ..Self::default()
+        }
+    }
+}
 
 /// A schema record: one per message type.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -149,6 +208,7 @@ pub struct Bag {
     chunk_count: u64,
     compressions: Vec<String>,
     file_size: u64,
+    decompressed_bytes: u64,
     recovery: Option<Recovery>,
 }
 
@@ -164,7 +224,15 @@ impl Bag {
     /// # Errors
     /// [`BagError`] naming what is wrong and where (record kind, byte offset).
     pub fn open(path: impl AsRef<Path>) -> Result<Self, BagError> {
-        Self::from_bytes(&read_file(path.as_ref())?)
+        Self::open_with(path, ReadLimits::default())
+    }
+
+    /// [`Bag::open`] with other [`ReadLimits`].
+    ///
+    /// # Errors
+    /// As [`Bag::open`].
+    pub fn open_with(path: impl AsRef<Path>, limits: ReadLimits) -> Result<Self, BagError> {
+        Self::from_bytes_with(&read_file(path.as_ref())?, limits)
     }
 
     /// Opens a bag leniently: reads up to the first damaged or incomplete record (for a file
@@ -174,7 +242,15 @@ impl Bag {
     /// # Errors
     /// [`BagError`] when not even the start of the file is a ROS 2 MCAP bag.
     pub fn recover(path: impl AsRef<Path>) -> Result<Self, BagError> {
-        Self::from_bytes_lenient(&read_file(path.as_ref())?)
+        Self::recover_with(path, ReadLimits::default())
+    }
+
+    /// [`Bag::recover`] with other [`ReadLimits`].
+    ///
+    /// # Errors
+    /// As [`Bag::recover`].
+    pub fn recover_with(path: impl AsRef<Path>, limits: ReadLimits) -> Result<Self, BagError> {
+        Self::from_bytes_lenient_with(&read_file(path.as_ref())?, limits)
     }
 
     /// [`Bag::open`] on bytes in memory.
@@ -182,7 +258,15 @@ impl Bag {
     /// # Errors
     /// As [`Bag::open`].
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, BagError> {
-        scan(bytes, Mode::Strict)
+        scan(bytes, Mode::Strict, ReadLimits::default())
+    }
+
+    /// [`Bag::open_with`] on bytes in memory.
+    ///
+    /// # Errors
+    /// As [`Bag::open`].
+    pub fn from_bytes_with(bytes: &[u8], limits: ReadLimits) -> Result<Self, BagError> {
+        scan(bytes, Mode::Strict, limits)
     }
 
     /// [`Bag::recover`] on bytes in memory.
@@ -190,7 +274,21 @@ impl Bag {
     /// # Errors
     /// As [`Bag::recover`].
     pub fn from_bytes_lenient(bytes: &[u8]) -> Result<Self, BagError> {
-        scan(bytes, Mode::Lenient)
+        scan(bytes, Mode::Lenient, ReadLimits::default())
+    }
+
+    /// [`Bag::recover_with`] on bytes in memory.
+    ///
+    /// # Errors
+    /// As [`Bag::recover`].
+    pub fn from_bytes_lenient_with(bytes: &[u8], limits: ReadLimits) -> Result<Self, BagError> {
+        scan(bytes, Mode::Lenient, limits)
+    }
+
+    /// Bytes the chunks of this bag decompressed to, all together (what
+    /// [`ReadLimits::total_for`] bounds).
+    pub fn decompressed_bytes(&self) -> u64 {
+        self.decompressed_bytes
     }
 
     /// The header profile (`ros2`).
@@ -413,14 +511,55 @@ fn parse_content(opcode: u8, body: &[u8], at: Location) -> Result<Content, BagEr
     }
 }
 
-#[derive(Default, Clone)]
+#[derive(Default)]
 struct State {
     schemas: BTreeMap<u16, Schema>,
     channels: BTreeMap<u16, Channel>,
     messages: Vec<StoredMessage>,
+    /// While a chunk is applied: what it added, so that a chunk that fails half-way can be taken
+    /// back in time proportional to the chunk (not to the state).
+    journal: Option<Journal>,
+}
+
+#[derive(Default)]
+struct Journal {
+    messages: usize,
+    schemas: Vec<u16>,
+    channels: Vec<u16>,
 }
 
 impl State {
+    /// Starts a chunk: what follows can be undone by [`State::rollback`].
+    fn begin(&mut self) {
+        self.journal = Some(Journal {
+            messages: self.messages.len(),
+            ..Journal::default()
+        });
+    }
+
+    /// Keeps what the chunk added.
+    fn commit(&mut self) {
+        self.journal = None;
+    }
+
+    /// Takes back everything added since [`State::begin`].
+    fn rollback(&mut self) {
+        let Some(journal) = self.journal.take() else {
+            return;
+        };
+        for m in self.messages.drain(journal.messages..) {
+            if let Some(c) = self.channels.get_mut(&m.channel_id) {
+                c.message_count -= 1;
+            }
+        }
+        for id in journal.channels {
+            self.channels.remove(&id);
+        }
+        for id in journal.schemas {
+            self.schemas.remove(&id);
+        }
+    }
+
     fn apply(&mut self, content: Content, at: Location) -> Result<(), BagError> {
         match content {
             Content::Schema(schema) => match self.schemas.get(&schema.id) {
@@ -433,6 +572,9 @@ impl State {
                 }),
                 Some(_) => Ok(()),
                 None => {
+                    if let Some(j) = &mut self.journal {
+                        j.schemas.push(schema.id);
+                    }
                     self.schemas.insert(schema.id, schema);
                     Ok(())
                 }
@@ -493,6 +635,9 @@ impl State {
                     }),
                     Some(_) => Ok(()),
                     None => {
+                        if let Some(j) = &mut self.journal {
+                            j.channels.push(id);
+                        }
                         self.channels.insert(id, channel);
                         Ok(())
                     }
@@ -515,11 +660,58 @@ impl State {
     }
 }
 
-/// Decompresses and CRC-checks a chunk, then parses its records.
-fn chunk_contents(
+/// The decompression a file has used so far against what it may use, and the zstd context
+/// reused for every chunk (creating one per chunk was a seventh of the reading time).
+struct Budget {
+    limits: ReadLimits,
+    file_size: u64,
+    used: u64,
+    zstd: Option<zstd::bulk::Decompressor<'static>>,
+}
+
+impl Budget {
+    /// Takes `size` decompressed bytes for the chunk at `at`, or refuses.
+    fn take(&mut self, size: u64, at: Location) -> Result<(), BagError> {
+        if size > self.limits.max_chunk_uncompressed {
+            return Err(BagError::LimitExceeded {
+                at,
+                what: "the chunk's declared decompressed size",
+                needed: size,
+                limit: self.limits.max_chunk_uncompressed,
+                name: "ReadLimits::max_chunk_uncompressed".into(),
+            });
+        }
+        let total = self.limits.total_for(self.file_size);
+        let needed = self.used.saturating_add(size);
+        if needed > total {
+            return Err(BagError::LimitExceeded {
+                at,
+                what: "the decompressed total of the file's chunks up to this one",
+                needed,
+                limit: total,
+                name: format!(
+                    "ReadLimits::total_for({} B file) = min(max_total_uncompressed {}, \
+                     max(min_total_uncompressed {}, max_expansion {} × file size))",
+                    self.file_size,
+                    self.limits.max_total_uncompressed,
+                    self.limits.min_total_uncompressed,
+                    self.limits.max_expansion
+                ),
+            });
+        }
+        self.used = needed;
+        Ok(())
+    }
+}
+
+/// Decompresses and CRC-checks a chunk, then applies its records to `state`: all of them, or
+/// (on an error) none. Returns the chunk's compression.
+fn apply_chunk(
     body: &[u8],
     at: Location,
-) -> Result<(Vec<(Content, Location)>, String), BagError> {
+    state: &mut State,
+    budget: &mut Budget,
+) -> Result<String, BagError> {
     let mut c = Cur::new(body);
     let wrap = |r: String| bad(at, r);
     let _start = c.u64("message start time").map_err(wrap)?;
@@ -532,13 +724,14 @@ fn chunk_contents(
         .take(compressed_size, "compressed records")
         .map_err(wrap)?;
     c.end("chunk records").map_err(wrap)?;
-    if uncompressed_size > MAX_CHUNK_UNCOMPRESSED {
-        return Err(bad(
-            at,
-            format!("declared uncompressed size {uncompressed_size} exceeds the 1 GiB limit"),
-        ));
-    }
-    let records = decompress(&compression, compressed, uncompressed_size, at)?;
+    budget.take(uncompressed_size, at)?;
+    let records = decompress(
+        &compression,
+        compressed,
+        uncompressed_size,
+        at,
+        &mut budget.zstd,
+    )?;
     if uncompressed_crc != 0 {
         let computed = crc32fast::hash(&records);
         if computed != uncompressed_crc {
@@ -550,11 +743,25 @@ fn chunk_contents(
             });
         }
     }
-    let mut out = Vec::new();
+    state.begin();
+    match apply_records(&records, at, state) {
+        Ok(()) => {
+            state.commit();
+            Ok(compression)
+        }
+        Err(e) => {
+            state.rollback();
+            Err(e)
+        }
+    }
+}
+
+/// Frames, parses and applies the records of a decompressed chunk.
+fn apply_records(records: &[u8], at: Location, state: &mut State) -> Result<(), BagError> {
     let mut pos = 0usize;
     loop {
-        match frame(&records, pos) {
-            Framed::End => break,
+        match frame(records, pos) {
+            Framed::End => return Ok(()),
             Framed::Short(op, needed, available) => {
                 let inner = Location {
                     kind: op.map_or(RecordKind::Unknown(0), RecordKind::from_opcode),
@@ -579,11 +786,10 @@ fn chunk_contents(
                     ));
                 }
                 pos = (f.offset as usize) + 9 + f.body.len();
-                out.push((parse_content(f.opcode, f.body, inner)?, inner));
+                state.apply(parse_content(f.opcode, f.body, inner)?, inner)?;
             }
         }
     }
-    Ok((out, compression))
 }
 
 fn decompress(
@@ -591,35 +797,48 @@ fn decompress(
     data: &[u8],
     size: u64,
     at: Location,
+    zstd: &mut Option<zstd::bulk::Decompressor<'static>>,
 ) -> Result<Vec<u8>, BagError> {
     let fail = |reason: String| BagError::Decompress {
         at,
         compression: compression.to_owned(),
         reason,
     };
-    // Read at most one byte more than declared, so an oversized stream is detected without
-    // trusting the declared size for the allocation.
+    // The declared size has passed the ReadLimits budget, so it may size the buffer; a stream
+    // that decompresses to more does not fit and fails, one that gives less is caught below.
+    let capacity = usize::try_from(size).map_err(|_| fail(format!("size {size}")))?;
     let mut out = Vec::new();
-    let read = match compression {
-        "" => {
-            out.extend_from_slice(data);
-            Ok(data.len())
+    match compression {
+        "" => out.extend_from_slice(data),
+        "zstd" => {
+            let d = match zstd {
+                Some(d) => d,
+                None => {
+                    zstd.insert(zstd::bulk::Decompressor::new().map_err(|e| fail(e.to_string()))?)
+                }
+            };
+            out.reserve_exact(capacity);
+            d.decompress_to_buffer(data, &mut out)
+                .map_err(|e| fail(format!("{e} (the chunk header declares {size} bytes)")))?;
         }
-        "zstd" => zstd::stream::read::Decoder::new(data)
-            .and_then(|d| d.take(size + 1).read_to_end(&mut out)),
-        "lz4" => lz4::Decoder::new(data).and_then(|d| d.take(size + 1).read_to_end(&mut out)),
+        "lz4" => {
+            // Read at most one byte more than declared, so an oversized stream is detected.
+            out.reserve_exact(capacity.saturating_add(1));
+            lz4::Decoder::new(data)
+                .and_then(|d| d.take(size + 1).read_to_end(&mut out))
+                .map_err(|e| fail(e.to_string()))?;
+        }
         other => {
             return Err(BagError::UnsupportedCompression {
                 at,
                 compression: other.to_owned(),
             })
         }
-    };
-    read.map_err(|e| fail(e.to_string()))?;
+    }
     if out.len() as u64 != size {
         return Err(fail(format!(
             "decompressed to {}{} bytes, the chunk header declares {size}",
-            out.len().min(size as usize + 1),
+            out.len().min(capacity.saturating_add(1)),
             if out.len() as u64 > size { "+" } else { "" }
         )));
     }
@@ -661,20 +880,23 @@ fn parse_metadata(body: &[u8], at: Location) -> Result<Metadata, BagError> {
     r.map_err(|reason| bad(at, reason))
 }
 
-/// Errors about what a file is (not about damage): never recovered from.
-fn is_foreign(e: &BagError) -> bool {
+/// Errors about what a file is (not about damage), and limits the file would break: never
+/// recovered from (a recovery past a limit would silently drop the rest of a trusted file).
+fn is_fatal(e: &BagError) -> bool {
     matches!(
         e,
         BagError::ForeignProfile { .. }
             | BagError::ForeignSchema { .. }
             | BagError::ForeignEncoding { .. }
             | BagError::UnsupportedCompression { .. }
+            | BagError::LimitExceeded { .. }
     )
 }
 
 struct Scanner<'a> {
     bytes: &'a [u8],
     state: State,
+    budget: Budget,
     metadata: Vec<Metadata>,
     statistics: Option<(Statistics, Location)>,
     chunk_count: u64,
@@ -737,13 +959,8 @@ impl<'a> Scanner<'a> {
                 Ok(false)
             }
             0x06 => {
-                let (contents, compression) = chunk_contents(f.body, at)?;
-                // Apply the chunk as a whole, so a chunk that fails half-way adds nothing.
-                let mut state = self.state.clone();
-                for (content, inner) in contents {
-                    state.apply(content, inner)?;
-                }
-                self.state = state;
+                // Applied as a whole: a chunk that fails half-way adds nothing.
+                let compression = apply_chunk(f.body, at, &mut self.state, &mut self.budget)?;
                 self.chunk_count += 1;
                 if !self.compressions.contains(&compression) {
                     self.compressions.push(compression);
@@ -763,6 +980,10 @@ impl<'a> Scanner<'a> {
                 Ok(false)
             }
             0x0F => {
+                if self.in_summary {
+                    // One DataEnd ends the data section; each would hash the file up to it.
+                    return Err(bad(at, "a second DataEnd record".into()));
+                }
                 let mut c = Cur::new(f.body);
                 let stored = c.u32("data section CRC").map_err(|r| bad(at, r))?;
                 if stored != 0 {
@@ -840,7 +1061,7 @@ impl<'a> Scanner<'a> {
     }
 }
 
-fn scan(bytes: &[u8], mode: Mode) -> Result<Bag, BagError> {
+fn scan(bytes: &[u8], mode: Mode, limits: ReadLimits) -> Result<Bag, BagError> {
     if bytes.is_empty() {
         return Err(BagError::Empty);
     }
@@ -895,6 +1116,12 @@ fn scan(bytes: &[u8], mode: Mode) -> Result<Bag, BagError> {
     let mut scanner = Scanner {
         bytes,
         state: State::default(),
+        budget: Budget {
+            limits,
+            file_size: bytes.len() as u64,
+            used: 0,
+            zstd: None,
+        },
         metadata: Vec::new(),
         statistics: None,
         chunk_count: 0,
@@ -904,7 +1131,7 @@ fn scan(bytes: &[u8], mode: Mode) -> Result<Bag, BagError> {
     let stop = scanner.run(8 + 9 + header.body.len());
     let recovery = match stop {
         Stop::Footer => None,
-        Stop::Damage(_, e) if mode == Mode::Strict || is_foreign(&e) => return Err(e),
+        Stop::Damage(_, e) if mode == Mode::Strict || is_fatal(&e) => return Err(e),
         Stop::Damage(offset, e) => Some(Recovery {
             stopped_at: offset,
             dropped_bytes: bytes.len() as u64 - offset,
@@ -913,6 +1140,7 @@ fn scan(bytes: &[u8], mode: Mode) -> Result<Bag, BagError> {
     };
     let Scanner {
         state,
+        budget,
         metadata,
         statistics,
         chunk_count,
@@ -923,6 +1151,7 @@ fn scan(bytes: &[u8], mode: Mode) -> Result<Bag, BagError> {
         schemas,
         channels,
         mut messages,
+        ..
     } = state;
     if mode == Mode::Strict {
         if let Some((stats, at)) = &statistics {
@@ -962,6 +1191,7 @@ fn scan(bytes: &[u8], mode: Mode) -> Result<Bag, BagError> {
         chunk_count,
         compressions,
         file_size: bytes.len() as u64,
+        decompressed_bytes: budget.used,
         recovery,
     })
 }

@@ -1,9 +1,11 @@
 //! Rewriting a damaged or unfinished bag whole.
 
+use std::collections::BTreeMap;
+use std::io::{Cursor, Seek, Write};
 use std::path::Path;
 
 use crate::error::BagError;
-use crate::reader::{Bag, Recovery};
+use crate::reader::{Bag, ReadLimits, Recovery};
 use crate::writer::{BagWriter, ChannelId, TopicSpec, WriterOptions};
 
 /// What [`repair`] kept and dropped.
@@ -31,9 +33,48 @@ pub fn repair(
     output: impl AsRef<Path>,
     options: WriterOptions,
 ) -> Result<RepairReport, BagError> {
-    let bag = Bag::recover(input.as_ref())?;
-    let mut writer = BagWriter::create(output.as_ref(), options)?;
-    let mut ids: Vec<(u16, ChannelId)> = Vec::new();
+    repair_with(input, output, options, ReadLimits::default())
+}
+
+/// [`repair`] with other [`ReadLimits`] for reading `input`.
+///
+/// # Errors
+/// As [`repair`].
+pub fn repair_with(
+    input: impl AsRef<Path>,
+    output: impl AsRef<Path>,
+    options: WriterOptions,
+    limits: ReadLimits,
+) -> Result<RepairReport, BagError> {
+    let bag = Bag::recover_with(input.as_ref(), limits)?;
+    let writer = BagWriter::create(output.as_ref(), options)?;
+    let (mut out, report) = rewrite(&bag, writer)?;
+    std::io::Write::flush(&mut out)
+        .map_err(|e| BagError::io(format!("writing {}", output.as_ref().display()), e))?;
+    Ok(report)
+}
+
+/// [`repair`] in memory: the repaired bag's bytes and the report.
+///
+/// # Errors
+/// As [`repair`].
+pub fn repair_bytes(
+    input: &[u8],
+    options: WriterOptions,
+    limits: ReadLimits,
+) -> Result<(Vec<u8>, RepairReport), BagError> {
+    let bag = Bag::from_bytes_lenient_with(input, limits)?;
+    let writer = BagWriter::new(Cursor::new(Vec::new()), options)?;
+    let (out, report) = rewrite(&bag, writer)?;
+    Ok((out.into_inner(), report))
+}
+
+/// Writes everything `bag` holds through `writer` and finishes it.
+fn rewrite<W: Write + Seek>(
+    bag: &Bag,
+    mut writer: BagWriter<W>,
+) -> Result<(W, RepairReport), BagError> {
+    let mut ids: BTreeMap<u16, ChannelId> = BTreeMap::new();
     for channel in bag.channels() {
         let schema = bag.schema(channel.schema_id).ok_or_else(|| {
             BagError::InvalidInput(format!("channel {} lost its schema", channel.topic))
@@ -47,7 +88,7 @@ pub fn repair(
             schema_text: schema_text.to_owned(),
             offered_qos_profiles: channel.offered_qos_profiles().unwrap_or("").to_owned(),
         })?;
-        ids.push((channel.id, id));
+        ids.insert(channel.id, id);
     }
     let mut metadata_copied = 0;
     for m in bag.metadata().iter().filter(|m| m.name != "rosbag2") {
@@ -55,19 +96,20 @@ pub fn repair(
         metadata_copied += 1;
     }
     for m in bag.messages() {
-        let Some(&(_, id)) = ids.iter().find(|(old, _)| *old == m.channel.id) else {
+        let Some(&id) = ids.get(&m.channel.id) else {
             continue;
         };
         writer.write_with_sequence(id, m.sequence, m.log_time, m.publish_time, m.data)?;
     }
     let messages = writer.message_count();
-    let mut out = writer.finish()?;
-    std::io::Write::flush(&mut out)
-        .map_err(|e| BagError::io(format!("writing {}", output.as_ref().display()), e))?;
-    Ok(RepairReport {
-        messages,
-        chunks_read: bag.chunk_count(),
-        metadata_copied,
-        recovery: bag.recovery().cloned(),
-    })
+    let out = writer.finish()?;
+    Ok((
+        out,
+        RepairReport {
+            messages,
+            chunks_read: bag.chunk_count(),
+            metadata_copied,
+            recovery: bag.recovery().cloned(),
+        },
+    ))
 }

@@ -10,7 +10,7 @@
 //! Bytes are deterministic for the same input: the library string is fixed, zstd runs
 //! single-threaded, ids are assigned in call order, and nothing reads a clock.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
 use std::io::{BufWriter, Seek, Write};
 use std::path::Path;
@@ -99,7 +99,6 @@ impl ChannelId {
 #[derive(Debug)]
 struct ChannelState {
     spec: TopicSpec,
-    mcap_id: u16,
     count: u64,
     next_sequence: u32,
 }
@@ -115,6 +114,10 @@ pub struct BagWriter<W: Write + Seek> {
     file_name: String,
     schemas: BTreeMap<String, (u16, String)>,
     channels: Vec<ChannelState>,
+    /// Index into `channels` by MCAP channel id, and the topics taken: lookups stay logarithmic
+    /// when a bag being repaired has thousands of channels.
+    channel_index: BTreeMap<u16, usize>,
+    topics: BTreeSet<String>,
     chunk_bytes: u64,
     chunk_first_log_time: Option<u64>,
     bounds: Option<(u64, u64)>,
@@ -183,6 +186,8 @@ impl<W: Write + Seek> BagWriter<W> {
             file_name,
             schemas: BTreeMap::new(),
             channels: Vec::new(),
+            channel_index: BTreeMap::new(),
+            topics: BTreeSet::new(),
             chunk_bytes: 0,
             chunk_first_log_time: None,
             bounds: None,
@@ -203,7 +208,7 @@ impl<W: Write + Seek> BagWriter<W> {
     pub fn add_topic(&mut self, spec: &TopicSpec) -> Result<ChannelId, BagError> {
         check_topic(&spec.topic)?;
         check_type_name(&spec.type_name)?;
-        if self.channels.iter().any(|c| c.spec.topic == spec.topic) {
+        if self.topics.contains(&spec.topic) {
             return Err(BagError::InvalidInput(format!(
                 "topic {} added twice",
                 spec.topic
@@ -237,9 +242,10 @@ impl<W: Write + Seek> BagWriter<W> {
             .mcap()?
             .add_channel(schema_id, &spec.topic, "cdr", &metadata)?;
         self.chunk_bytes += 64 + (spec.topic.len() + spec.offered_qos_profiles.len()) as u64;
+        self.topics.insert(spec.topic.clone());
+        self.channel_index.insert(mcap_id, self.channels.len());
         self.channels.push(ChannelState {
             spec: spec.clone(),
-            mcap_id,
             count: 0,
             next_sequence: 1,
         });
@@ -264,9 +270,9 @@ impl<W: Write + Seek> BagWriter<W> {
     }
 
     fn state(&mut self, channel: ChannelId) -> Result<&mut ChannelState, BagError> {
-        self.channels
-            .iter_mut()
-            .find(|c| c.mcap_id == channel.0)
+        self.channel_index
+            .get(&channel.0)
+            .and_then(|&i| self.channels.get_mut(i))
             .ok_or_else(|| BagError::InvalidInput(format!("unknown channel id {}", channel.0)))
     }
 
@@ -280,9 +286,9 @@ impl<W: Write + Seek> BagWriter<W> {
     ) -> Result<(), BagError> {
         check_cdr(cdr).map_err(|reason| {
             let topic = self
-                .channels
-                .iter()
-                .find(|c| c.mcap_id == channel.0)
+                .channel_index
+                .get(&channel.0)
+                .and_then(|&i| self.channels.get(i))
                 .map_or("?", |c| c.spec.topic.as_str());
             BagError::InvalidInput(format!("message on {topic}: {reason}"))
         })?;
