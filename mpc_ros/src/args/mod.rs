@@ -607,14 +607,42 @@ fn node_key_matches(key: &str, fq_node: &str) -> bool {
 }
 
 fn glob(pattern: &[&str], name: &[&str]) -> bool {
-    match pattern.split_first() {
-        None => name.is_empty(),
-        Some((&"**", rest)) => (0..=name.len()).any(|i| glob(rest, &name[i..])),
-        Some((p, rest)) => match name.split_first() {
-            Some((n, nrest)) => (*p == "*" || p == n) && glob(rest, nrest),
-            None => false,
-        },
+    glob_counted(pattern, name).0
+}
+
+/// Whether `pattern` (tokens; `**` matches any number of tokens, `*` exactly one) matches
+/// `name`, and the number of steps taken: at most (pattern tokens) × (name tokens + 1).
+///
+/// A row of the match table per pattern token: `reach[j]` says the tokens so far match the
+/// first `j` name tokens. (Backtracking, as before, took exponentially many steps in the
+/// number of `**` tokens of a key that does not match.)
+pub(crate) fn glob_counted(pattern: &[&str], name: &[&str]) -> (bool, u64) {
+    let n = name.len();
+    let mut steps = 0u64;
+    let mut reach = vec![false; n + 1];
+    reach[0] = true;
+    let mut next = vec![false; n + 1];
+    for p in pattern {
+        next.fill(false);
+        if *p == "**" {
+            let mut any = false;
+            for j in 0..=n {
+                steps += 1;
+                any |= reach[j];
+                next[j] = any;
+            }
+        } else {
+            for j in 0..n {
+                steps += 1;
+                next[j + 1] = reach[j] && (*p == "*" || *p == name[j]);
+            }
+        }
+        std::mem::swap(&mut reach, &mut next);
+        if !reach.contains(&true) {
+            return (false, steps);
+        }
     }
+    (reach[n], steps)
 }
 
 fn load_params_file(
@@ -623,13 +651,37 @@ fn load_params_file(
     out: &mut BTreeMap<String, ParamValue>,
 ) -> Result<(), ArgsError> {
     let file = path.display().to_string();
-    let err = |path: &str, reason: String| ArgsError::ParamsFile {
+    let text = std::fs::read_to_string(path).map_err(|e| ArgsError::ParamsFile {
         file: file.clone(),
+        path: String::new(),
+        reason: e.to_string(),
+    })?;
+    load_params_text(&text, &file, fq_node, out)
+}
+
+/// The parameters a params file's text (`file` names it in errors) gives the node with fully
+/// qualified name `fq_node`, as `--params-file` applies them.
+///
+/// # Errors
+/// Text that is not YAML or has the wrong layout (the error names the key path).
+pub fn params_from_text(text: &str, file: &str, fq_node: &str) -> Result<Parameters, ArgsError> {
+    let mut out = Parameters::default();
+    load_params_text(text, file, fq_node, &mut out.0)?;
+    Ok(out)
+}
+
+fn load_params_text(
+    text: &str,
+    file: &str,
+    fq_node: &str,
+    out: &mut BTreeMap<String, ParamValue>,
+) -> Result<(), ArgsError> {
+    let err = |path: &str, reason: String| ArgsError::ParamsFile {
+        file: file.to_string(),
         path: path.to_string(),
         reason,
     };
-    let text = std::fs::read_to_string(path).map_err(|e| err("", e.to_string()))?;
-    let doc: Value = serde_yaml::from_str(&text).map_err(|e| err("", e.to_string()))?;
+    let doc: Value = serde_yaml::from_str(text).map_err(|e| err("", e.to_string()))?;
     let Value::Mapping(top) = doc else {
         return Err(err("", "expected a mapping of node names".into()));
     };

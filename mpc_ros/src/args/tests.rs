@@ -211,3 +211,81 @@ fn dds_environment() {
     assert!(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "lan")]).is_err());
     assert!(env(&[("ROS_LOCALHOST_ONLY", "yes")]).is_err());
 }
+
+/// The backtracking matcher `glob` replaced: the reference for small cases.
+fn glob_reference(pattern: &[&str], name: &[&str]) -> bool {
+    match pattern.split_first() {
+        None => name.is_empty(),
+        Some((&"**", rest)) => (0..=name.len()).any(|i| glob_reference(rest, &name[i..])),
+        Some((p, rest)) => match name.split_first() {
+            Some((n, nrest)) => (*p == "*" || p == n) && glob_reference(rest, nrest),
+            None => false,
+        },
+    }
+}
+
+#[test]
+fn node_key_matching_agrees_with_backtracking_on_every_small_case() {
+    let tokens = ["**", "*", "a", "b"];
+    let names: Vec<Vec<&str>> = (0..=3)
+        .flat_map(|len| {
+            (0..1usize << len).map(move |bits| {
+                (0..len)
+                    .map(|i| if bits >> i & 1 == 1 { "a" } else { "b" })
+                    .collect()
+            })
+        })
+        .collect();
+    let mut patterns: Vec<Vec<&str>> = vec![vec![]];
+    for _ in 0..4 {
+        let longer: Vec<Vec<&str>> = patterns
+            .iter()
+            .filter(|p| p.len() == patterns.last().unwrap().len())
+            .flat_map(|p| {
+                tokens.iter().map(move |t| {
+                    let mut q = p.clone();
+                    q.push(*t);
+                    q
+                })
+            })
+            .collect();
+        patterns.extend(longer);
+    }
+    for p in &patterns {
+        for n in &names {
+            assert_eq!(glob(p, n), glob_reference(p, n), "{p:?} vs {n:?}");
+        }
+    }
+    assert!(node_key_matches("/**", "/quadrotor/mpc_node"));
+    assert!(node_key_matches("/**/mpc_node", "/mpc_node"));
+    assert!(node_key_matches("/*/mpc_node", "/quadrotor/mpc_node"));
+    assert!(!node_key_matches("/*/mpc_node", "/mpc_node"));
+}
+
+#[test]
+fn many_double_stars_match_in_polynomial_steps() {
+    // 40 `**` then a token that is not there, against a 12-token name: backtracking tried every
+    // way of splitting the name among the stars, C(52, 12) ≈ 2·10¹¹ calls.
+    let mut pattern = vec!["**"; 40];
+    pattern.push("absent");
+    let name = ["t"; 12];
+    let (matched, steps) = glob_counted(&pattern, &name);
+    assert!(!matched);
+    assert!(steps <= 41 * 13, "{steps} steps");
+    let mut pattern = vec!["**"; 40];
+    pattern.push("t");
+    assert!(glob_counted(&pattern, &name).0);
+}
+
+#[test]
+fn a_params_file_with_a_pathological_key_is_read_to_the_end() {
+    let key = format!("/{}nowhere", "**/".repeat(5_000));
+    // An explicit key (`? key`): YAML limits implicit keys to 1024 characters.
+    let text = format!(
+        "? {key}\n: ros__parameters:\n    rate: 1\n/**:\n  ros__parameters:\n    ok: true\n"
+    );
+    let node = format!("/{}", vec!["n"; 30].join("/"));
+    let p = params_from_text(&text, "hostile.yaml", &node).unwrap();
+    assert_eq!(p.get("rate"), None);
+    assert_eq!(p.bool("ok").unwrap(), Some(true));
+}
