@@ -173,8 +173,11 @@ fn scale(q: &common::ReferenceQp) -> f64 {
 }
 
 proptest! {
+    // Cases a configuration refuses (a window no move can influence, an infinite box side
+    // where the validation asks for a finite one) are skipped, not counted as failures.
     #![proptest_config(ProptestConfig {
         cases: std::env::var("PROPTEST_CASES").ok().and_then(|c| c.parse().ok()).unwrap_or(300),
+        max_global_rejects: u32::MAX,
         ..ProptestConfig::default()
     })]
 

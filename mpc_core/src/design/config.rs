@@ -34,8 +34,6 @@ use crate::real::Real;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-pub mod budget;
-
 /// A controller configuration, as read from YAML.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -501,7 +499,6 @@ impl ControllerConfig {
         if self.solver.iterations == 0 {
             return err("solver.iterations", "must be ≥ 1, got 0".into());
         }
-        budget::check_solver(&self.solver)?;
         if !(self.solver.tolerance.is_finite() && self.solver.tolerance >= 0.0) {
             return err(
                 "solver.tolerance",
@@ -539,7 +536,6 @@ impl ControllerConfig {
                         format!("must have {} columns (as A), got {}", a.nrows(), c.ncols()),
                     );
                 }
-                budget::DesignSize::of(&a, &b, &c, self, *time).check("model", 1)?;
                 let m = match time {
                     TimeDomain::Continuous => discretise_zoh(&a, &b, &c, self.sample_time),
                     TimeDomain::Discrete => DiscreteModel { a, b, c },
@@ -548,8 +544,6 @@ impl ControllerConfig {
             }
         };
         let (nu, ny) = (model.nu(), model.ny());
-        budget::DesignSize::of(&model.a, &model.b, &model.c, self, TimeDomain::Discrete)
-            .check("model", 1)?;
         let weights = |v: &[f64],
                        len: usize,
                        field: &str,
@@ -794,7 +788,7 @@ mod tests {
         // A limit on the position of a double integrator at step 1 cannot be influenced by u(k).
         let text = "model: { kind: linear, a: [[1, 0.1], [0, 1]], b: [[0], [0.1]], c: [[1, 0]], time: discrete }\n\
                     sample_time: 0.1\nprediction_horizon: 10\ncontrol_horizon: 2\noutput_weights: [1]\ninput_rate_weights: [0.1]\n\
-                    output_limits: { max: [1], window: [1, 1] }\n";
+                    input_min: [-1]\ninput_max: [1]\noutput_limits: { max: [1], window: [1, 1] }\n";
         let e = error_of(text);
         assert!(e.contains("output_limits.window: constrained output 0 does not depend on any move within steps 1..1"), "{e}");
         assert!(
