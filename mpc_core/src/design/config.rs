@@ -34,6 +34,8 @@ use crate::real::Real;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
+pub mod budget;
+
 /// A controller configuration, as read from YAML.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -499,6 +501,7 @@ impl ControllerConfig {
         if self.solver.iterations == 0 {
             return err("solver.iterations", "must be ≥ 1, got 0".into());
         }
+        budget::check_solver(&self.solver)?;
         if !(self.solver.tolerance.is_finite() && self.solver.tolerance >= 0.0) {
             return err(
                 "solver.tolerance",
@@ -536,6 +539,7 @@ impl ControllerConfig {
                         format!("must have {} columns (as A), got {}", a.nrows(), c.ncols()),
                     );
                 }
+                budget::DesignSize::of(&a, &b, &c, self, *time).check("model", 1)?;
                 let m = match time {
                     TimeDomain::Continuous => discretise_zoh(&a, &b, &c, self.sample_time),
                     TimeDomain::Discrete => DiscreteModel { a, b, c },
@@ -544,6 +548,8 @@ impl ControllerConfig {
             }
         };
         let (nu, ny) = (model.nu(), model.ny());
+        budget::DesignSize::of(&model.a, &model.b, &model.c, self, TimeDomain::Discrete)
+            .check("model", 1)?;
         let weights = |v: &[f64],
                        len: usize,
                        field: &str,
