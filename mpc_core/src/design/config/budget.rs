@@ -34,8 +34,9 @@ use nalgebra::DMatrix;
 /// Largest matrix a design may form: 2²² entries (32 MiB of f64).
 pub const MAX_MATRIX_ENTRIES: u64 = 1 << 22;
 
-/// Largest number of multiply-adds the dense products of one design may take: 2·10⁹ (about a
-/// second or two in a release build on the reference machine). A fuzzy design pays it once per
+/// Largest number of multiply-adds the dense products of one design may take: 2·10⁹ by the
+/// count above, which overestimates (the quadrotor with Np = 300, Nc = 60, 1.3·10⁹, designs in
+/// 0.2 s in a release build; Np = Nc = 400, 9·10¹⁰, took 12 s). A fuzzy design pays it once per
 /// local model, and its models together must stay below it.
 pub const MAX_WORK: u64 = 2_000_000_000;
 
