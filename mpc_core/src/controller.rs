@@ -622,6 +622,7 @@ impl<R: Real> ControlLaw for LinearMpc<R> {
             Status::MaxIterations
         };
         let mut polish_rounds = 0;
+        let mut proved_optimal = false;
         if self.settings.polish_rounds > 0 {
             let (factor, rest) = polish.split_at_mut(n * n);
             let (unconstrained, rest) = rest.split_at_mut(n);
@@ -645,6 +646,7 @@ impl<R: Real> ControlLaw for LinearMpc<R> {
             polish_rounds = p.rounds;
             if p.outcome == PolishOutcome::Optimal {
                 status = Status::Converged;
+                proved_optimal = true;
             }
         }
         for i in 0..d.nu {
@@ -658,6 +660,7 @@ impl<R: Real> ControlLaw for LinearMpc<R> {
             status,
             iterations: stats.iterations,
             polish_rounds,
+            proved_optimal,
             models_solved: 1,
             gradient_map_norm: stats.gradient_map_norm,
         }

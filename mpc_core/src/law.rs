@@ -55,6 +55,10 @@ pub struct Report<R> {
     pub iterations: u32,
     /// Active-set finish rounds (0 if off or not run).
     pub polish_rounds: u32,
+    /// Whether the active-set finish verified the KKT conditions: the input is the exact QP
+    /// optimum (to round-off). `false` when the finish was off, skipped or ran out of rounds,
+    /// whatever the status says (an FGM early exit is `Converged` too).
+    pub proved_optimal: bool,
     /// Local models solved: 1 for a solved linear step, those with `ωʲ > 0` for the fuzzy MPC,
     /// 0 when the input was held.
     pub models_solved: u32,
@@ -69,6 +73,7 @@ impl<R: Real> Report<R> {
             status,
             iterations: 0,
             polish_rounds: 0,
+            proved_optimal: false,
             models_solved: 0,
             gradient_map_norm: R::ZERO,
         }

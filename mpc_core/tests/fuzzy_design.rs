@@ -217,3 +217,74 @@ fn design_figures_are_sane() {
     // Eq 48 with m = 6, 4 bytes, Np = Nc = 10, no = ni = 1, ns = 3.
     assert_eq!(d.paper_memory_bytes(4), 6 * 4 * 10 * (10 + 3 + 10));
 }
+
+/// The blended cost of `SolverStats.cost` is built from the costs the local solves minimise:
+/// each valid model's solution (run to convergence) minimises its `LocalDesign::full_cost` at
+/// its validity (λʲ = ωʲ wʲ) over the box, and not the cost at the nominal λ = wʲ. The blended
+/// plan starts with the applied input, and the blended cost is the validity-weighted sum.
+#[test]
+fn blended_cost_is_built_from_the_costs_the_local_solves_minimise() {
+    let d = design();
+    let buffers = d.buffers::<f64>();
+    let mut c = HostFuzzy::new(&buffers, Settings::plain(5000), &[0.3]).unwrap();
+    let p = PhParams::default();
+    let u_prev = 0.3;
+    let x = p.steady_state(u_prev).unwrap();
+    let y = p.ph(&x).unwrap();
+    // Schedules between two models (φ halfway to the reference).
+    let reference = 5.0;
+    assert!(c.step(&x, &[y], &[reference]).status.solved());
+    let weights = c.validities().to_vec();
+    let valid: Vec<usize> = (0..weights.len()).filter(|j| weights[*j] > 0.0).collect();
+    assert_eq!(valid.len(), 2, "{weights:?}");
+    assert!(valid.iter().all(|j| weights[*j] < 1.0));
+    let plan = c.blended_moves();
+    assert!((plan[0] - c.input()[0]).abs() <= 1e-12);
+    let n = plan.len();
+    let (dx, yv, rv, up) = (
+        DVector::zeros(3),
+        DVector::from_element(1, y),
+        DVector::from_element(1, reference),
+        DVector::from_element(1, u_prev),
+    );
+    let (lo, hi) = (d.u_min[0], d.u_max[0]);
+    // Whether `u` is a minimiser of `cost` over the box to first order: no ±h step along a
+    // coordinate (kept inside the box) lowers it.
+    let is_box_minimum = |u: &DVector<f64>, cost: &dyn Fn(&DVector<f64>) -> f64| {
+        let j0 = cost(u);
+        (0..n).all(|i| {
+            [-1e-4, 1e-4].iter().all(|h| {
+                let mut v = u.clone();
+                v[i] = (v[i] + h).clamp(lo, hi);
+                cost(&v) >= j0 - 1e-12 * j0.abs().max(1.0)
+            })
+        })
+    };
+    let mut blended = 0.0;
+    for &j in &valid {
+        let local = &d.locals[j];
+        let w = weights[j];
+        let u = DVector::from_iterator(
+            n,
+            c.state
+                .solution(j)
+                .iter()
+                .zip(&buffers.scaling[j * n..(j + 1) * n])
+                .map(|(z, s)| z * s),
+        );
+        let (dx, yv, rv, up) = (&dx, &yv, &rv, &up);
+        let at = |omega: f64| move |v: &DVector<f64>| local.full_cost(omega, dx, yv, rv, up, v);
+        assert!(
+            is_box_minimum(&u, &at(w)),
+            "model {j}: its solution does not minimise its cost at ω = {w}"
+        );
+        assert!(
+            !is_box_minimum(&u, &at(1.0)),
+            "model {j}: the check does not tell λ = ω w from λ = w"
+        );
+        blended += w * local.full_cost(w, dx, yv, rv, up, &DVector::from_vec(plan.clone()));
+    }
+    let j = d.full_cost(&weights, &dx, &yv, &rv, &up, &DVector::from_vec(plan));
+    assert!(j.is_finite() && j >= 0.0, "{j}");
+    assert!((j - blended).abs() <= 1e-12 * j, "{j} vs {blended}");
+}

@@ -6,7 +6,7 @@
 //! the envelope it reports; it returns the input to apply and the solver's figures, or an error
 //! (e.g. a link that timed out), after which the node holds a safe command.
 
-use mpc_core::design::fuzzy::{ph_fuzzy_design, FuzzyBuffers, HostFuzzy};
+use mpc_core::design::fuzzy::{ph_fuzzy_design, FuzzyBuffers, FuzzyDesign, HostFuzzy};
 use mpc_core::design::{
     ControllerBuffers, ControllerConfig, ControllerSpec, Design, HostController, PhFuzzyConfig,
 };
@@ -23,11 +23,16 @@ pub struct BackendOutput {
     pub status: Status,
     /// FGM iterations (summed over local models for a multi-model controller).
     pub iterations: u32,
-    /// The full cost J of method §2.3 of the planned moves.
+    /// The full cost J (method §2.3, constant included) of the applied plan, as
+    /// `mpc_msgs/SolverStats.cost` defines it: for one linear model its J of the planned moves,
+    /// for the fuzzy MPC the blended cost of the blended plan
+    /// ([`mpc_core::design::fuzzy::FuzzyDesign::full_cost`]); NaN only where the backend cannot
+    /// evaluate it (the fuzzy law on the board, which reports no plan).
     pub cost: f64,
-    /// An a priori bound on J − J* (method §2.6; 0 when the exact finish proved optimality).
+    /// An a priori bound on J − J* (method §2.6): 0 when the exact finish proved optimality,
+    /// +∞ when unknown (never NaN).
     pub suboptimality_bound: f64,
-    /// Model validities ωʲ (empty for a single linear model).
+    /// Normalised model validities ωʲ (sum 1): `[1]` for a single linear model.
     pub model_weights: Vec<f64>,
 }
 
@@ -101,12 +106,18 @@ pub fn in_process(
     })
 }
 
-/// The fuzzy multi-model MPC of `mpc_core` in this process, f64. Its cost and suboptimality
-/// bound are reported as NaN: the blended move is no single QP's solution.
+/// The fuzzy multi-model MPC of `mpc_core` in this process, f64.
+///
+/// Its cost is the blended cost `Σⱼ ωʲ Jʲ(U)` of the blended plan `U = Σⱼ ωʲ Uʲ` (first move
+/// = the applied input), see [`mpc_core::design::fuzzy::FuzzyDesign::full_cost`]. Its
+/// suboptimality bound is +∞: the blend is no single QP's minimiser, so no a priori bound on
+/// J − J* follows from the local solves' iterations.
 pub struct FuzzyBackend {
+    design: FuzzyDesign,
     buffers: &'static FuzzyBuffers<f64>,
     settings: mpc_core::controller::Settings<f64>,
     controller: HostFuzzy<'static, f64>,
+    x_prev: Option<Vec<f64>>,
 }
 
 impl FuzzyBackend {
@@ -126,11 +137,37 @@ impl FuzzyBackend {
         let controller = HostFuzzy::new(buffers, settings, u_initial)
             .map_err(|e| BackendError(format!("fuzzy controller setup: {e:?}")))?;
         Ok(Self {
+            design,
             buffers,
             settings,
             controller,
+            x_prev: None,
         })
     }
+
+    /// The design (local models, memberships).
+    pub fn design(&self) -> &FuzzyDesign {
+        &self.design
+    }
+}
+
+/// Δx as a controller saw it: zero at the first sample after a (re)start.
+fn state_change(x: &[f64], x_prev: Option<&Vec<f64>>) -> DVector<f64> {
+    match x_prev {
+        Some(prev) => DVector::from_iterator(x.len(), x.iter().zip(prev).map(|(a, b)| a - b)),
+        None => DVector::zeros(x.len()),
+    }
+}
+
+/// The a priori bound on J − J* of method §2.6 after `iterations` FGM iterations of the linear
+/// controller `design` whose cold-start gap is `cold_start_gap` (+∞ for an unbounded box).
+pub(crate) fn a_priori_bound(design: &Design, cold_start_gap: f64, iterations: u32) -> f64 {
+    let (lh, mu) = (design.lipschitz, design.convexity);
+    let linear = (1.0 - (mu / lh).sqrt()).powi(iterations.min(i32::MAX as u32) as i32);
+    let sublinear = 4.0 / (f64::from(iterations) + 2.0).powi(2);
+    // The FGM bound is on ½UᵀHU + fᵀU; twice it is a conservative bound on J − J* (method
+    // §5.2 documents the factor).
+    2.0 * linear.min(sublinear) * cold_start_gap
 }
 
 impl Backend for FuzzyBackend {
@@ -155,6 +192,7 @@ impl Backend for FuzzyBackend {
         y: &[f64],
         reference: &[f64],
     ) -> Result<BackendOutput, BackendError> {
+        let u_prev = DVector::from_column_slice(self.controller.input());
         let report = self.controller.step(x, y, reference);
         if !report.status.solved() {
             return Err(BackendError(format!(
@@ -162,13 +200,28 @@ impl Backend for FuzzyBackend {
                 report.status
             )));
         }
+        let dx = state_change(x, self.x_prev.as_ref());
+        self.x_prev = Some(x.to_vec());
+        let input = self.controller.input().to_vec();
+        let weights = self.controller.validities().to_vec();
+        let mut plan = self.controller.blended_moves();
+        // The plan's first move is the command actually applied (the runtime clamps the blend).
+        plan[..input.len()].copy_from_slice(&input);
+        let cost = self.design.full_cost(
+            &weights,
+            &dx,
+            &DVector::from_column_slice(y),
+            &DVector::from_column_slice(reference),
+            &u_prev,
+            &DVector::from_vec(plan),
+        );
         Ok(BackendOutput {
-            input: self.controller.input().to_vec(),
+            input,
             status: report.status,
             iterations: report.iterations,
-            cost: f64::NAN,
-            suboptimality_bound: f64::NAN,
-            model_weights: self.controller.validities().to_vec(),
+            cost,
+            suboptimality_bound: f64::INFINITY,
+            model_weights: weights,
         })
     }
     fn restart(&mut self, input: &[f64]) {
@@ -176,6 +229,7 @@ impl Backend for FuzzyBackend {
         if let Ok(c) = HostFuzzy::new(self.buffers, self.settings, input) {
             self.controller = c;
         }
+        self.x_prev = None;
     }
 }
 
@@ -213,12 +267,9 @@ impl CoreBackend {
         &self.design
     }
 
-    fn bound(&self, iterations: u32) -> f64 {
-        let (lh, mu) = (self.design.lipschitz, self.design.convexity);
-        let linear = (1.0 - (mu / lh).sqrt()).powi(iterations.min(i32::MAX as u32) as i32);
-        let sublinear = 4.0 / (f64::from(iterations) + 2.0).powi(2);
-        // The FGM bound is on ½UᵀHU + fᵀU; J of method §2.3 is twice that (plus a constant).
-        2.0 * linear.min(sublinear) * self.cold_start_gap
+    /// The cold-start gap of method §2.6 (+∞ for an unbounded box).
+    pub fn cold_start_gap(&self) -> f64 {
+        self.cold_start_gap
     }
 }
 
@@ -254,11 +305,7 @@ impl Backend for CoreBackend {
                 report.status
             )));
         }
-        // Δx as the controller saw it: zero at the first sample after a (re)start.
-        let dx = match &self.x_prev {
-            Some(prev) => DVector::from_iterator(x.len(), x.iter().zip(prev).map(|(a, b)| a - b)),
-            None => DVector::zeros(x.len()),
-        };
+        let dx = state_change(x, self.x_prev.as_ref());
         self.x_prev = Some(x.to_vec());
         let cost = self.design.full_cost(
             &dx,
@@ -267,18 +314,19 @@ impl Backend for CoreBackend {
             &u_prev,
             &DVector::from_vec(self.controller.planned_moves()),
         );
-        let proved = report.status == Status::Converged && report.polish_rounds > 0;
         Ok(BackendOutput {
             input: self.controller.input().to_vec(),
             status: report.status,
             iterations: report.iterations,
             cost,
-            suboptimality_bound: if proved {
+            // Zero only when the finish verified the KKT conditions (not for an FGM early exit,
+            // nor for a finish that ran out of rounds).
+            suboptimality_bound: if report.proved_optimal {
                 0.0
             } else {
-                self.bound(report.iterations)
+                a_priori_bound(&self.design, self.cold_start_gap, report.iterations)
             },
-            model_weights: Vec::new(),
+            model_weights: vec![1.0],
         })
     }
     fn restart(&mut self, input: &[f64]) {
@@ -302,8 +350,16 @@ mod tests {
         let mut b = in_process(&ControllerSpec::default_for(PlantKind::Ph), &[q0]).unwrap();
         let out = b.step(&x, &[7.0], &[4.5]).unwrap();
         assert!((out.model_weights.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        assert_eq!(out.model_weights.len(), 6);
         assert!(out.input[0] >= 0.0 && out.input[0] <= 0.5);
         assert!(out.input[0] < q0, "less base to go acid");
+        // SolverStats.msg: the blended plan's blended cost, finite; no a priori bound.
+        assert!(out.cost.is_finite() && out.cost >= 0.0, "{}", out.cost);
+        assert_eq!(out.suboptimality_bound, f64::INFINITY);
+        // At the set-point and at rest nothing is left to pay for; a step costs more.
+        let mut rest = in_process(&ControllerSpec::default_for(PlantKind::Ph), &[q0]).unwrap();
+        let settled = rest.step(&x, &[7.0], &[7.0]).unwrap();
+        assert!(settled.cost < 1e-9 * out.cost.max(1.0), "{}", settled.cost);
     }
 
     #[test]
@@ -316,7 +372,9 @@ mod tests {
         let out = b.step(&s.x0, &y, &s.reference).unwrap();
         // method §3.1: bounded optimum J* = 8.4927705; the default solver finishes exactly.
         assert!((out.cost - 8.4927705).abs() < 1e-6, "{}", out.cost);
-        assert!(out.suboptimality_bound >= 0.0);
+        // The finish proved the optimum: bound 0; one model: weights [1].
+        assert_eq!(out.suboptimality_bound, 0.0);
+        assert_eq!(out.model_weights, vec![1.0]);
         let (lo, hi) = b.input_bounds();
         assert!(out
             .input

@@ -34,11 +34,13 @@ pub struct Decision {
     pub status: u8,
     /// FGM iterations (0 when nothing was solved).
     pub iterations: u32,
-    /// Full cost J (NaN when nothing was solved).
+    /// Full cost J of the applied plan; NaN when nothing was solved (a held command is no
+    /// solution), see `mpc_msgs/msg/SolverStats.msg`.
     pub cost: f64,
-    /// Bound on J − J* (NaN when nothing was solved).
+    /// Bound on J − J*: +∞ (unknown) when nothing was solved, never NaN.
     pub suboptimality_bound: f64,
-    /// Model validities.
+    /// Normalised model validities (`[1]` for one model); empty when nothing was solved (no
+    /// model made the held command).
     pub model_weights: Vec<f64>,
     /// Why a safe command is held (for rosout), if it is.
     pub reason: Option<String>,
@@ -177,7 +179,7 @@ impl<B: Backend> Supervisor<B> {
             status,
             iterations: 0,
             cost: f64::NAN,
-            suboptimality_bound: f64::NAN,
+            suboptimality_bound: f64::INFINITY,
             model_weights: Vec::new(),
             reason: Some(reason),
             repeat: false,
@@ -362,7 +364,12 @@ impl<B: Backend> Supervisor<B> {
                     status,
                     iterations: out.iterations,
                     cost: out.cost,
-                    suboptimality_bound: out.suboptimality_bound,
+                    // A bound the backend could not state is unknown: +∞, never NaN.
+                    suboptimality_bound: if out.suboptimality_bound.is_nan() {
+                        f64::INFINITY
+                    } else {
+                        out.suboptimality_bound
+                    },
                     model_weights: out.model_weights,
                     reason,
                     repeat: false,

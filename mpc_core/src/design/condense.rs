@@ -278,12 +278,7 @@ impl Design {
         let p = &self.problem;
         let (nu, ny) = (p.model.nu(), p.model.ny());
         let (np, nc) = (p.prediction_horizon, p.control_horizon);
-        let mut x_aug = DVector::zeros(dx.len() + ny);
-        x_aug.rows_mut(0, dx.len()).copy_from(dx);
-        x_aug.rows_mut(dx.len(), ny).copy_from(y);
-        let du = move_difference_matrix(nu, nc)
-            * (u_moves - DVector::from_fn(nc * nu, |i, _| u_prev[i % nu]));
-        let yhat = &self.k * x_aug + &self.l * &du;
+        let (yhat, du) = self.predict(dx, y, u_prev, u_moves);
         let mut j = 0.0;
         for i in 0..np {
             let e = yhat.rows(i * ny, ny) - reference;
@@ -294,6 +289,55 @@ impl Design {
             j += d.dot(&(&p.input_rate_weight * d));
         }
         j
+    }
+
+    /// The two terms of [`Self::full_cost`] separately: the output tracking ‖Y − Yr‖²_Q̄ and
+    /// the move penalty ‖ΔU‖²_R̄ with this problem's R_Δu (for a controller that scales R_Δu
+    /// online, as the fuzzy MPC does with its validity).
+    pub fn cost_terms(
+        &self,
+        dx: &DVector<f64>,
+        y: &DVector<f64>,
+        reference: &DVector<f64>,
+        u_prev: &DVector<f64>,
+        u_moves: &DVector<f64>,
+    ) -> (f64, f64) {
+        let p = &self.problem;
+        let (nu, ny) = (p.model.nu(), p.model.ny());
+        let (np, nc) = (p.prediction_horizon, p.control_horizon);
+        let (yhat, du) = self.predict(dx, y, u_prev, u_moves);
+        let mut tracking = 0.0;
+        for i in 0..np {
+            let e = yhat.rows(i * ny, ny) - reference;
+            tracking += e.dot(&(&p.output_weight * &e));
+        }
+        let mut moves = 0.0;
+        for i in 0..nc {
+            let d = du.rows(i * nu, nu);
+            moves += d.dot(&(&p.input_rate_weight * d));
+        }
+        (tracking, moves)
+    }
+
+    /// Predicted outputs Y = K x̃ + L ΔU and the moves ΔU = T⁻¹ (U − 1⊗u(k−1)) of absolute
+    /// moves `u_moves`.
+    fn predict(
+        &self,
+        dx: &DVector<f64>,
+        y: &DVector<f64>,
+        u_prev: &DVector<f64>,
+        u_moves: &DVector<f64>,
+    ) -> (DVector<f64>, DVector<f64>) {
+        let p = &self.problem;
+        let (nu, ny) = (p.model.nu(), p.model.ny());
+        let nc = p.control_horizon;
+        let mut x_aug = DVector::zeros(dx.len() + ny);
+        x_aug.rows_mut(0, dx.len()).copy_from(dx);
+        x_aug.rows_mut(dx.len(), ny).copy_from(y);
+        let du = move_difference_matrix(nu, nc)
+            * (u_moves - DVector::from_fn(nc * nu, |i, _| u_prev[i % nu]));
+        let yhat = &self.k * x_aug + &self.l * &du;
+        (yhat, du)
     }
 
     /// The QP of one sample in unscaled U, with the constant that makes its cost the full J.

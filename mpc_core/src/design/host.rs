@@ -58,4 +58,23 @@ impl<'a, R: Real> HostFuzzy<'a, R> {
     pub fn validities(&self) -> &[R] {
         self.state.validities()
     }
+
+    /// The blended plan of the last step in absolute moves, `U = Σⱼ ωʲ Uʲ` over the valid
+    /// models (`Uʲ = Dʲ zʲ`, n = Nc·NU values): eq 38 applied to every move of the horizon, so
+    /// its first move is the applied u(k) (up to the rounding the runtime's clamp guards).
+    pub fn blended_moves(&self) -> Vec<R> {
+        let p = self.data.parts();
+        let n = self.data.n();
+        let mut out = vec![R::ZERO; n];
+        for (j, &omega) in self.validities().iter().enumerate() {
+            if omega <= R::ZERO {
+                continue;
+            }
+            let d = &p.scaling[j * n..(j + 1) * n];
+            for ((o, z), d) in out.iter_mut().zip(self.state.solution(j)).zip(d) {
+                *o += omega * (*d * *z);
+            }
+        }
+        out
+    }
 }

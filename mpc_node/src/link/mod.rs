@@ -24,21 +24,35 @@
 //! y = C x itself); the pH law takes the 3 concentrations followed by the measured pH (the pH is
 //! no state: the sensor measures the charge-balance root), see `firmware/src/ph.rs`.
 //!
-//! The board computes in f32: inputs are f32 values widened to f64. Its `cost` is the scaled QP
-//! objective without the measurement-dependent constant, so the backend reports the full J as
-//! NaN (like the fuzzy in-process backend, whose blended move has no single QP cost either).
+//! The board computes in f32: inputs are f32 values widened to f64. The `SolverStats` figures
+//! (see `mpc_msgs/msg/SolverStats.msg`) come from the board's answer and the host's copy of the
+//! design:
+//! - quadrotor law: the board's `cost` is its QP objective `½ zᵀHz + fᵀz` without the constant
+//!   of method §2.3, so the backend adds the constant c₀ = J(U = 0), evaluated on the host in f64
+//!   from the measurement as the board received it (f32 values), and reports that full J. It
+//!   carries the f32 rounding of the board's objective, about 1e-7 of c₀ (≈ 1e-4 for the
+//!   quadrotor: J is accurate in a transient, rounding noise, clamped at 0, at hover); the bound
+//!   is the a priori bound of the iterations run (the board does not say whether its exact
+//!   finish proved optimality); weights `[1]`.
+//! - pH fuzzy law: the board reports no plan and no cost, so `cost` is NaN (the one solved step
+//!   whose cost is unknown), the bound +∞; the weights are the normalised memberships of the
+//!   scheduling value the board computes them from, evaluated on the host.
 
 pub mod transport;
 
 pub use transport::{default_qemu_image, parse_spec, qemu_link_args, LinkSpec};
 
-use crate::backend::{in_process, Backend, BackendError, BackendOutput};
+use crate::backend::{
+    a_priori_bound, in_process, Backend, BackendError, BackendOutput, CoreBackend, FuzzyBackend,
+};
 use mpc_core::design::codegen;
-use mpc_core::design::ControllerSpec;
+use mpc_core::design::fuzzy::FuzzyDesign;
+use mpc_core::design::{ControllerSpec, Design};
 use mpc_core::link::{
     encode, Command, Decoder, Endpoint, Hello, Measurement, Message, Vector, MAX_ENCODED,
 };
 use mpc_core::status::Status;
+use nalgebra::DVector;
 use std::io::Write;
 use std::process::Child;
 use std::sync::mpsc;
@@ -49,6 +63,15 @@ use std::time::{Duration, Instant};
 enum Law {
     Quadrotor,
     Ph,
+}
+
+/// The host's copy of the board's design, for the figures the board does not send.
+enum HostDesign {
+    Linear {
+        design: Box<Design>,
+        cold_start_gap: f64,
+    },
+    Fuzzy(Box<FuzzyDesign>),
 }
 
 /// The board's controller as a [`Backend`].
@@ -65,6 +88,11 @@ pub struct LinkBackend {
     ny: usize,
     /// (input bounds, reference bounds) of the host's design.
     bounds: (Bounds, Bounds),
+    design: HostDesign,
+    /// The state of the board's last step (f32 values), for Δx; `None` after a restart.
+    x_prev: Option<Vec<f64>>,
+    /// The board's u(k−1) (f32 values).
+    u_prev: Vec<f64>,
 }
 
 /// Lower and upper bounds.
@@ -100,8 +128,23 @@ pub fn connect(
     };
     let hash = codegen::controller_hash(controller)
         .map_err(|e| BackendError(format!("controller data: {e}")))?;
-    // The host-side design gives the dimensions and bounds the supervisor checks against.
-    let local = in_process(controller, u_initial)?;
+    // The host-side design gives the dimensions and bounds the supervisor checks against, and
+    // the cost terms the board does not compute.
+    let (local, design): (Box<dyn Backend>, HostDesign) = match controller {
+        ControllerSpec::Linear(c) => {
+            let b = CoreBackend::new(c, u_initial)?;
+            let design = HostDesign::Linear {
+                design: Box::new(b.design().clone()),
+                cold_start_gap: b.cold_start_gap(),
+            };
+            (Box::new(b), design)
+        }
+        ControllerSpec::PhFuzzy(c) => {
+            let b = FuzzyBackend::new(c, u_initial)?;
+            let design = HostDesign::Fuzzy(Box::new(b.design().clone()));
+            (Box::new(b), design)
+        }
+    };
     let bounds = (local.input_bounds(), local.reference_bounds());
     let (nx, ny) = (local.state_dim(), local.output_dim());
     let nu = bounds.0 .0.len();
@@ -133,6 +176,9 @@ pub fn connect(
         nx,
         ny,
         bounds,
+        design,
+        x_prev: None,
+        u_prev: widen(&narrow(u_initial)),
     };
     // A leading delimiter flushes whatever partial frame the board holds.
     link.write(&[0])?;
@@ -278,6 +324,10 @@ fn narrow(v: &[f64]) -> Vec<f32> {
     v.iter().map(|&x| x as f32).collect()
 }
 
+fn widen(v: &[f32]) -> Vec<f64> {
+    v.iter().map(|&x| f64::from(x)).collect()
+}
+
 impl Backend for LinkBackend {
     fn state_dim(&self) -> usize {
         self.nx
@@ -327,13 +377,60 @@ impl Backend for LinkBackend {
                 input.len()
             )));
         }
+        // The measurement as the board received it; Δx as it formed it (0 after a restart).
+        let (x, y, reference) = (
+            widen(&narrow(x)),
+            widen(&narrow(y)),
+            widen(&narrow(reference)),
+        );
+        let dx = DVector::from_iterator(
+            x.len(),
+            match &self.x_prev {
+                Some(prev) => x.iter().zip(prev).map(|(a, b)| a - b).collect::<Vec<_>>(),
+                None => vec![0.0; x.len()],
+            },
+        );
+        let iterations = u32::from(c.iterations);
+        let (cost, suboptimality_bound, model_weights) = match &self.design {
+            HostDesign::Linear {
+                design,
+                cold_start_gap,
+            } => {
+                // J = (½ zᵀHz + fᵀz) + c₀ with c₀ = J(U = 0) (method §2.3).
+                let constant = design.full_cost(
+                    &dx,
+                    &DVector::from_column_slice(&y),
+                    &DVector::from_column_slice(&reference),
+                    &DVector::from_column_slice(&self.u_prev),
+                    &DVector::zeros(design.n()),
+                );
+                // The sum cancels (c₀ ≈ 1e3 against J → 0 at hover), so it carries the board's
+                // f32 rounding, ≈ 1e-7·c₀; J ≥ 0 is a sum of squares, so a negative sum is
+                // rounding and 0 the closer value.
+                (
+                    (f64::from(c.cost) + constant).max(0.0),
+                    a_priori_bound(design, *cold_start_gap, iterations),
+                    vec![1.0],
+                )
+            }
+            HostDesign::Fuzzy(design) => {
+                let (o, alpha) = (
+                    design.schedule_output,
+                    design.config.schedule_reference_weight,
+                );
+                let phi = (1.0 - alpha) * y[o] + alpha * reference[o];
+                (f64::NAN, f64::INFINITY, design.memberships.validities(phi))
+            }
+        };
+        self.x_prev = Some(x);
+        self.u_prev = input.clone();
         Ok(BackendOutput {
             input,
             status: st,
-            iterations: u32::from(c.iterations),
-            cost: f64::NAN,
-            suboptimality_bound: f64::NAN,
-            model_weights: Vec::new(),
+            iterations,
+            cost,
+            suboptimality_bound,
+            model_weights,
         })
     }
 
@@ -342,5 +439,13 @@ impl Backend for LinkBackend {
             // Not answered; a failure shows as a fault or a timeout at the next step.
             let _ = self.send(&Message::Restart(v));
         }
+        // The board clamps u(k−1) into its (f32) bounds and forgets Δx.
+        let (lo, hi) = &self.bounds.0;
+        self.u_prev = input
+            .iter()
+            .zip(lo.iter().zip(hi))
+            .map(|(u, (l, h))| f64::from((*u as f32).max(*l as f32).min(*h as f32)))
+            .collect();
+        self.x_prev = None;
     }
 }

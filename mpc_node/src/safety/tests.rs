@@ -35,7 +35,7 @@ impl Backend for Scripted {
             iterations: 7,
             cost: 1.5,
             suboptimality_bound: 0.1,
-            model_weights: vec![],
+            model_weights: vec![1.0],
         })
     }
     fn restart(&mut self, input: &[f64]) {
@@ -77,6 +77,12 @@ fn non_finite_and_invalid_states_hold_the_last_command() {
     let d = s.on_state(t(1), MS50, Err(StateFault::NonFinite("x".into())));
     assert_eq!(d.status, SolverStats::STATUS_NON_FINITE_INPUT);
     assert_eq!(d.input, vec![0.7]);
+    // A held step says it solved nothing, as SolverStats.msg defines it.
+    let m = d.stats(0.0);
+    assert_eq!(m.iterations, 0);
+    assert!(m.cost.is_nan());
+    assert_eq!(m.suboptimality_bound, f64::INFINITY);
+    assert!(m.model_weights.is_empty());
     assert!(d.reason.unwrap().contains("holding the last command"));
     let d = s.on_state(t(2), 2 * MS50, Err(StateFault::Invalid("q".into())));
     assert_eq!(d.status, SolverStats::STATUS_INVALID_STATE);

@@ -126,6 +126,23 @@ impl LocalDesign {
         r2.is_finite()
             .then(|| iteration_bound(l, mu, 0.5 * l * r2, epsilon))
     }
+
+    /// The full cost Jʲ (method §2.3, constant included) of absolute moves `u_moves` under this
+    /// model's QP at validity `omega`: its own prediction and output weight, and the move weight
+    /// λʲ = ωʲ wʲ the runtime solves with (eq 46).
+    pub fn full_cost(
+        &self,
+        omega: f64,
+        dx: &DVector<f64>,
+        y: &DVector<f64>,
+        reference: &DVector<f64>,
+        u_prev: &DVector<f64>,
+        u_moves: &DVector<f64>,
+    ) -> f64 {
+        // The nominal design's R_Δu is w·I, so the move penalty at λ = ω w is ω times its own.
+        let (tracking, moves) = self.nominal.cost_terms(dx, y, reference, u_prev, u_moves);
+        tracking + omega * moves
+    }
 }
 
 /// A designed fuzzy controller.
@@ -339,6 +356,28 @@ impl FuzzyDesign {
         let (ns, ni, no) = (model.nx(), model.nu(), model.ny());
         let (np, nc) = (self.config.prediction_horizon, self.config.control_horizon);
         self.locals.len() * bytes_per_number * np * no * (np * no + ns + nc * ni)
+    }
+
+    /// The full cost of the blended controller (the `cost` of `mpc_msgs/SolverStats`): the
+    /// validity-weighted sum `J = Σⱼ ωʲ Jʲ(U)` of the local models' full costs
+    /// ([`LocalDesign::full_cost`]) at absolute moves `u_moves`, i.e. the cost of the blended QP
+    /// `Σⱼ ωʲ QPʲ` the validities make of the local ones. With one valid model it is that
+    /// model's J; it is finite for finite data and ≥ 0. `weights` are the validities ωʲ (m).
+    pub fn full_cost(
+        &self,
+        weights: &[f64],
+        dx: &DVector<f64>,
+        y: &DVector<f64>,
+        reference: &DVector<f64>,
+        u_prev: &DVector<f64>,
+        u_moves: &DVector<f64>,
+    ) -> f64 {
+        self.locals
+            .iter()
+            .zip(weights)
+            .filter(|(_, w)| **w > 0.0)
+            .map(|(l, w)| w * l.full_cost(*w, dx, y, reference, u_prev, u_moves))
+            .sum()
     }
 }
 
