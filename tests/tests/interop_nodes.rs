@@ -162,6 +162,24 @@ impl Proc {
         panic!("{}: no line {want} within {timeout:?}", self.name);
     }
 
+    /// Waits for a stdout line for which `done` holds (called on every line, in order).
+    fn wait_for_line(&mut self, timeout: Duration, mut done: impl FnMut(&str) -> bool) {
+        let start = Instant::now();
+        while start.elapsed() < timeout {
+            if let Ok(line) = self.lines.recv_timeout(Duration::from_millis(50)) {
+                let found = done(&line);
+                self.seen.push(line);
+                if found {
+                    return;
+                }
+            }
+        }
+        panic!(
+            "{}: the awaited line did not come within {timeout:?}",
+            self.name
+        );
+    }
+
     fn wait(&mut self, timeout: Duration) -> ExitStatus {
         let start = Instant::now();
         loop {
@@ -297,8 +315,19 @@ fn run_loop(plant: &str, sim_params: &[&str], peer_extra: &[&str]) -> LoopRun {
     let mut sim = Proc::node(&bins.sim, &params);
     let sim_status = sim.wait(Duration::from_secs(90));
     assert!(sim_status.success(), "sim_node failed: {sim_status}");
-    // The last command and stats may still be on their way to the peer.
-    std::thread::sleep(Duration::from_millis(500));
+    let sim = summary(&sim.output(), "SIM_SUMMARY ");
+    // The last command and stats may still be on their way to the peer: wait for both (they
+    // are reliable, and the newest sample of a topic is never dropped from a writer's history).
+    let last = Time::from_secs_f64(sim["final_time_s"].as_f64().unwrap());
+    let mut pending = vec![format!("rt/{plant}/cmd"), format!("rt/{plant}/mpc/stats")];
+    peer.wait_for_line(Duration::from_secs(30), |line| {
+        if let Ok(v) = serde_json::from_str::<Value>(line) {
+            if v["msg"]["header"]["stamp"] == serde_json::to_value(last).unwrap() {
+                pending.retain(|t| v["topic"].as_str() != Some(t.as_str()));
+            }
+        }
+        pending.is_empty()
+    });
     mpc.interrupt();
     let mpc_status = mpc.wait(Duration::from_secs(10));
     assert!(mpc_status.success(), "mpc_node failed: {mpc_status}");
@@ -308,7 +337,6 @@ fn run_loop(plant: &str, sim_params: &[&str], peer_extra: &[&str]) -> LoopRun {
         peer_status.success(),
         "the Cyclone peer failed: {peer_status}"
     );
-    let sim = summary(&sim.output(), "SIM_SUMMARY ");
     let mpc = summary(&mpc.output(), "MPC_SUMMARY ");
     LoopRun {
         watched: watched(&peer.output(), plant),
@@ -379,16 +407,15 @@ fn check_pairing(
             .iter()
             .map(|w| w.as_f64().unwrap())
             .collect();
-        if fuzzy {
-            // The fuzzy pH law reports its model validities (they sum to one), not one cost.
-            let sum: f64 = weights.iter().sum();
-            assert!(
-                weights.iter().all(|w| *w >= 0.0) && (sum - 1.0).abs() <= 1e-9,
-                "{v}"
-            );
-        } else {
-            assert!(v["cost"].as_f64().is_some_and(f64::is_finite), "{v}");
-        }
+        // SolverStats.msg: the validities of the local models (sum one; [1] for one model) and
+        // the applied plan's full cost, finite on a solved step (the fuzzy blend's too).
+        let sum: f64 = weights.iter().sum();
+        assert!(
+            weights.iter().all(|w| *w >= 0.0) && (sum - 1.0).abs() <= 1e-9,
+            "{v}"
+        );
+        assert_eq!(weights.len(), if fuzzy { 6 } else { 1 }, "{v}");
+        assert!(v["cost"].as_f64().is_some_and(f64::is_finite), "{v}");
         reported.insert(stamp);
     }
     let last = commands.last().copied().unwrap_or(0) / ts_ns;
@@ -702,8 +729,8 @@ fn mpc_node_follows_a_clock_that_cyclone_publishes() {
                 "report_solve_time:=false".into(),
             ],
         );
-        let mut peer = Proc::peer(&["clock", "60"]);
-        let peer_status = peer.wait(Duration::from_secs(60));
+        let mut peer = Proc::peer(&["clock", "120"]);
+        let peer_status = peer.wait(Duration::from_secs(120));
         mpc.interrupt();
         let mpc_status = mpc.wait(Duration::from_secs(10));
         assert!(
@@ -715,11 +742,13 @@ fn mpc_node_follows_a_clock_that_cyclone_publishes() {
         let mpc = summary(&mpc.output(), "MPC_SUMMARY ");
         let base = 1_000_000_000_000;
         let at = |k: i64| base + k * QUAD_TS_NS;
-        let phase = |name: &str| -> Vec<(&str, i64, &Value)> {
+        // The peer's phases are wall-time windows in which messages *arrived*; a message is
+        // judged by its stamp instead (a late one is still the answer to its step).
+        let stamped = |from: i64, to: i64| -> Vec<(&str, i64, &Value)> {
             received
                 .iter()
-                .filter(|(_, p, _)| p == name)
                 .map(|(topic, _, m)| (topic.as_str(), ns(typed(&m["header"]["stamp"])), m))
+                .filter(|(_, s, _)| (at(from)..=at(to)).contains(s))
                 .collect()
         };
         let (lo, hi) = {
@@ -727,6 +756,9 @@ fn mpc_node_follows_a_clock_that_cyclone_publishes() {
             (p.input_lower(), p.input_upper())
         };
         for (topic, _, m) in &received {
+            let stamp = ns(typed(&m["header"]["stamp"]));
+            // Node time is the Cyclone clock's: every stamp is one of its ticks.
+            assert!(published.contains(&stamp), "{topic} stamped {stamp}");
             if topic == "cmd" {
                 let u = convert::input_from_wrench(&typed::<WrenchStamped>(m));
                 for i in 0..quadrotor::NU {
@@ -735,14 +767,15 @@ fn mpc_node_follows_a_clock_that_cyclone_publishes() {
             }
         }
 
-        // Before the first /clock the node's time has not started: it says nothing.
-        assert!(
-            phase("before_clock").is_empty(),
-            "{:?}",
-            phase("before_clock")
-        );
-        // Clock and state together: every command and report carries the Cyclone clock's time.
-        let control = phase("control");
+        // Before the first /clock the node's time has not started: it says nothing (nothing
+        // sent then could be an answer to anything).
+        let early: Vec<_> = received
+            .iter()
+            .filter(|(_, p, _)| p == "before_clock")
+            .collect();
+        assert!(early.is_empty(), "{early:?}");
+        // Clock and state together: every step has its command and report, solved.
+        let control = stamped(0, 19);
         for k in 0..20 {
             for topic in ["cmd", "stats"] {
                 assert!(
@@ -751,39 +784,48 @@ fn mpc_node_follows_a_clock_that_cyclone_publishes() {
                 );
             }
         }
-        for (topic, stamp, m) in &control {
-            assert!(published.contains(stamp), "{topic} stamped {stamp}");
+        for (topic, _, m) in &control {
             if *topic == "stats" {
                 assert!(m["status"].as_u64().unwrap() <= 1, "{m}");
             }
         }
-        // The clock runs on without a state: STALE_STATE reports and the safe (hover) input,
-        // stamped with the clock's time, once the last state is 3 periods old.
-        let stale = phase("stale");
-        let reports: Vec<i64> = stale
-            .iter()
-            .filter(|(t, _, m)| {
-                *t == "stats"
-                    && m["status"].as_u64() == Some(SolverStats::STATUS_STALE_STATE.into())
-            })
-            .map(|(_, s, _)| *s)
-            .collect();
-        assert!(reports.len() >= 10, "stale reports at {reports:?}");
-        assert!(reports
-            .iter()
-            .all(|s| published.contains(s) && *s > at(19 + 3)));
+        // The clock runs on without a state: STALE_STATE reports with the safe (hover) input,
+        // stamped with the clock's time, once per tick from the first tick more than 3 periods
+        // after the last state (the peer waited for each of those), and nothing else.
+        let stale = stamped(20, 39);
+        let mut reports: Vec<i64> = vec![];
         let hover = QuadrotorParams::default().hover_input();
         for (topic, stamp, m) in &stale {
-            assert!(published.contains(stamp));
             if *topic == "cmd" {
                 assert_eq!(convert::input_from_wrench(&typed(m)), hover);
+            } else {
+                assert_eq!(
+                    m["status"].as_u64(),
+                    Some(SolverStats::STATUS_STALE_STATE.into()),
+                    "{m}"
+                );
+                reports.push(*stamp);
             }
         }
-        // The clock pauses for 1 s of wall time: node time stops, so nothing is reported (on
-        // the wall clock the node would have reported STALE_STATE 20 times).
-        assert!(phase("paused").is_empty(), "{:?}", phase("paused"));
+        reports.sort_unstable();
+        // The node's time of the last state is that of tick 19, or of tick 18 when the state
+        // overtook its /clock (separate best-effort topics): stale from tick 23, or 22.
+        assert!(
+            reports.iter().all(|s| *s >= at(18 + 4)),
+            "stale reports at {reports:?}"
+        );
+        for k in 23..40 {
+            assert!(reports.contains(&at(k)), "no STALE_STATE at tick {k}");
+        }
+        // One report per tick: while the clock pauses (1 s of wall time) node time stops, so
+        // nothing more is reported (on the wall clock the node would have reported STALE_STATE
+        // 20 times, at other stamps).
+        assert!(
+            reports.windows(2).all(|w| w[0] < w[1]),
+            "stale reports at {reports:?}"
+        );
         // Clock and state again: control resumes at the new time.
-        let resumed = phase("resumed");
+        let resumed = stamped(40, 40);
         assert!(
             resumed.iter().any(|(t, s, m)| *t == "stats"
                 && *s == at(40)
