@@ -39,24 +39,33 @@ pub fn box_qp(
     } else {
         vec![SupportedConeT::NonnegativeConeT(b.len())]
     };
-    let settings = DefaultSettings {
-        verbose: false,
-        tol_gap_abs: 1e-12,
-        tol_gap_rel: 1e-12,
-        tol_feas: 1e-12,
-        tol_ktratio: 1e-10,
-        ..DefaultSettings::default()
-    };
     let q: Vec<f64> = f.iter().copied().collect();
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
-        .map_err(|e| format!("clarabel setup: {e:?}"))?;
-    solver.solve();
-    match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(DVector::from_fn(n, |i, _| {
-            solver.solution.x[i].clamp(lb[i], ub[i])
-        })),
-        other => Err(format!("clarabel: {other:?}")),
+    // Tight tolerances first; Clarabel can stall short of 1e-12 on an ill-conditioned case
+    // (InsufficientProgress), and then 1e-10 is asked for, still two orders below what the tests
+    // compare against (1e-8 relative).
+    let mut last = String::new();
+    for tolerance in [1e-12, 1e-10] {
+        let settings = DefaultSettings {
+            verbose: false,
+            tol_gap_abs: tolerance,
+            tol_gap_rel: tolerance,
+            tol_feas: tolerance,
+            tol_ktratio: 1e-10,
+            ..DefaultSettings::default()
+        };
+        let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
+            .map_err(|e| format!("clarabel setup: {e:?}"))?;
+        solver.solve();
+        match solver.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                return Ok(DVector::from_fn(n, |i, _| {
+                    solver.solution.x[i].clamp(lb[i], ub[i])
+                }))
+            }
+            other => last = format!("clarabel: {other:?}"),
+        }
     }
+    Err(last)
 }
 
 /// Why the oracle gave no solution.
