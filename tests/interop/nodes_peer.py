@@ -256,14 +256,18 @@ def clock(timeout):
     def is_stale(topic, sample):
         return topic == "stats" and sample.status == STATUS_STALE_STATE
 
-    def step(k):
+    def is_solved(topic, sample):
+        # CONVERGED or MAX_ITERATIONS: a control step, not a report the clock alone caused.
+        return topic == "stats" and sample.status <= 1
+
+    def step(k, stats=is_stats):
         def resend():
             # The first state can be lost while the peers finish matching (the node answers a
             # repeated stamp with the same command).
             publish_clock(k)
             state.write(odometry(sim_time(k)))
 
-        if until(k, [is_cmd, is_stats], resend):
+        if until(k, [is_cmd, stats], resend):
             return True
         print(f"timeout: no command and stats for step {k}", file=sys.stderr)
         return False
@@ -288,7 +292,9 @@ def clock(timeout):
         drain()
         time.sleep(0.01)
     phase = "resumed"
-    if not step(40):
+    # The new clock tick can reach the node before the state does; it then reports STALE_STATE
+    # at that tick first. Control has resumed once a solved step is reported at it.
+    if not step(40, is_solved):
         return 1
     drain()
     return 0
