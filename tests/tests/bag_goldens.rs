@@ -25,20 +25,8 @@ const CDR_LE: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
 /// Method §6: each golden bag stays small.
 const MAX_BAG_BYTES: u64 = 5 * 1024 * 1024;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
 fn goldens() -> Vec<PathBuf> {
-    let mut bags: Vec<PathBuf> = std::fs::read_dir(root().join("bags"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .collect();
-    bags.sort();
+    let bags = fgmpc_tests::golden_bags();
     for name in ["quadrotor_hover.mcap", "ph_setpoints.mcap"] {
         assert!(
             bags.iter().any(|b| b.file_name().unwrap() == name),
@@ -65,7 +53,7 @@ fn golden_bags_decode_in_python_readers_and_follow_spec6() {
             bag_path.display()
         );
         let out = Command::new(fgmpc_tests::python::python_path())
-            .arg(root().join("tests/interop/bag_check.py"))
+            .arg(fgmpc_tests::repo_root().join("tests/interop/bag_check.py"))
             .arg(&bag_path)
             .output()
             .expect("run the venv's python (./run-tests creates it)");
@@ -163,8 +151,8 @@ fn linear(c: &mut ControllerSpec) -> &mut ControllerConfig {
 
 #[test]
 fn replay_fails_on_a_controller_changed_on_purpose() {
-    let quad = root().join("bags/quadrotor_hover.mcap");
-    let ph = root().join("bags/ph_setpoints.mcap");
+    let quad = fgmpc_tests::repo_root().join("bags/quadrotor_hover.mcap");
+    let ph = fgmpc_tests::repo_root().join("bags/ph_setpoints.mcap");
     // Other weights: twice the position weights.
     let d = changed(&quad, |c| {
         for w in &mut linear(c).output_weights[..3] {
@@ -248,7 +236,7 @@ fn error_chain(e: &impl std::fmt::Display) -> String {
 #[test]
 fn bad_bags_get_clear_errors_and_no_panic() {
     let dir = temp_dir("bad");
-    let golden = std::fs::read(root().join("bags/quadrotor_hover.mcap")).unwrap();
+    let golden = std::fs::read(fgmpc_tests::repo_root().join("bags/quadrotor_hover.mcap")).unwrap();
     let replay_err = |p: &Path| error_chain(&replay(p, &ReplayOptions::default()).unwrap_err());
 
     // Empty file.
@@ -367,7 +355,7 @@ fn fgmpc_binary() -> PathBuf {
             "--target-dir",
         ])
         .arg(target_dir)
-        .current_dir(root());
+        .current_dir(fgmpc_tests::repo_root());
     if profile_dir.file_name().is_some_and(|n| n == "release") {
         build.arg("--release");
     }
@@ -600,7 +588,7 @@ fn play_republishes_a_golden_bag_that_record_captures_unchanged() {
         || {
             let dir = temp_dir("play");
             let copy = dir.join("copy.mcap");
-            let golden = root().join("bags/quadrotor_hover.mcap");
+            let golden = fgmpc_tests::repo_root().join("bags/quadrotor_hover.mcap");
             // The recorder runs until play has finished (SIGINT), not for a fixed wall time: on
             // a loaded machine play may take longer than planned.
             let mut rec = Command::new(&fgmpc)

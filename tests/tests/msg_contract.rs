@@ -26,7 +26,7 @@
 //! first.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use mpc_bag::Bag;
 use mpc_core::design::ControllerSpec;
@@ -40,25 +40,6 @@ use mpc_ros::msgdef;
 
 /// Σ ω = 1 for the normalised weights: f64 rounding of a division by the sum and m ≤ 64 terms.
 const WEIGHT_SUM_TOLERANCE: f64 = 1e-12;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-fn bags() -> Vec<PathBuf> {
-    let mut bags: Vec<PathBuf> = std::fs::read_dir(root().join("bags"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .collect();
-    bags.sort();
-    // bags/ is part of the repository: none means a broken checkout, not a pass.
-    assert!(!bags.is_empty(), "no bags in bags/");
-    bags
-}
 
 /// Violations by rule: how often, and the first place (log time in s, detail).
 #[derive(Default)]
@@ -533,7 +514,7 @@ fn check_message(
 /// Checks one bag; returns the violations report (empty: none) and the messages checked.
 fn check_bag(path: &Path) -> (String, usize) {
     let name = path
-        .strip_prefix(root())
+        .strip_prefix(fgmpc_tests::repo_root())
         .unwrap_or(path)
         .display()
         .to_string();
@@ -629,7 +610,7 @@ fn check_bag(path: &Path) -> (String, usize) {
 #[test]
 fn every_recorded_message_obeys_its_definition() {
     let mut failures = vec![];
-    for path in bags() {
+    for path in fgmpc_tests::golden_bags() {
         let (report, checked) = check_bag(&path);
         let name = path.file_name().unwrap().to_string_lossy().to_string();
         if report.is_empty() {
@@ -651,7 +632,7 @@ fn every_recorded_message_obeys_its_definition() {
 #[test]
 fn the_checks_catch_broken_messages() {
     use mpc_bag::{BagWriter, TopicSpec, WriterOptions};
-    let golden = root().join("bags/quadrotor_hover.mcap");
+    let golden = fgmpc_tests::repo_root().join("bags/quadrotor_hover.mcap");
     let bag = Bag::open(&golden).unwrap();
     let dir = std::env::temp_dir().join(format!("fgmpc_msg_contract_{}", std::process::id()));
     let path = dir.join("tampered.mcap");

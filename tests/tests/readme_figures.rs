@@ -25,7 +25,7 @@
 //! their ELF files (the rule of `firmware/memory-report.sh`).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use fgmpc::qemu_bench::{parse_bench, parse_link_stack_high_water, qemu_bench_output};
 use fgmpc::simulate::{self, hover_settled, PhRuns, QuadrotorRuns};
@@ -164,13 +164,6 @@ struct Marker {
     written: Option<Written>,
 }
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("repository root")
-        .to_path_buf()
-}
-
 const OPEN: &str = "<!--";
 const CLOSE: &str = "-->";
 
@@ -259,7 +252,7 @@ fn markers_in(file: &'static str, text: &str) -> Vec<Marker> {
 fn all_markers() -> Vec<Marker> {
     let mut out = vec![];
     for file in BOTH {
-        let path = root().join(file);
+        let path = fgmpc_tests::repo_root().join(file);
         let text = std::fs::read_to_string(&path)
             .unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
         out.extend(markers_in(file, &text));
