@@ -20,6 +20,8 @@
 
 use crate::fgm::{self, BoxQp, FgmSettings, FgmWork, PolishOutcome, PolishWork, SetupError};
 use crate::law::{Buffer, ControlLaw, Dims, Report};
+use crate::qp::dual::{QpSettings, QpStatus};
+use crate::qp::mpc::{MpcConstraints, MpcMeasurement, MpcWork};
 use crate::real::{all_finite, Real};
 use core::marker::PhantomData;
 
@@ -45,6 +47,7 @@ pub struct ControllerData<'a, R> {
     u_max: &'a [R],
     reference_min: &'a [R],
     reference_max: &'a [R],
+    constraints: Option<MpcConstraints<'a, R>>,
 }
 
 /// The slices a [`ControllerData`] is built from (see the field docs for their shapes).
@@ -166,7 +169,36 @@ impl<'a, R: Real> ControllerData<'a, R> {
             u_max: p.u_max,
             reference_min: p.reference_min,
             reference_max: p.reference_max,
+            constraints: None,
         })
+    }
+
+    /// Adds input-rate bounds and soft output limits (method §2.4.3): the step then solves the
+    /// constrained QP with the dual active-set method ([`crate::qp`]) instead of the FGM, and
+    /// needs the longer state and workspace of [`state_len_constrained`] and
+    /// [`workspace_len_constrained`].
+    ///
+    /// # Errors
+    /// [`SetupError::Dimension`] when the constraints were designed for other dimensions, or
+    /// [`SetupError::Value`] when their scaling or input box is not this controller's.
+    pub fn with_constraints(mut self, c: MpcConstraints<'a, R>) -> Result<Self, SetupError> {
+        if (c.nx(), c.nu(), c.ny(), c.n()) != (self.nx, self.nu, self.ny, self.n()) {
+            return Err(SetupError::Dimension(
+                "constraints designed for other NX, NU, NY or n",
+            ));
+        }
+        if c.scaling() != self.scaling || c.input_box() != (self.u_min, self.u_max) {
+            return Err(SetupError::Value(
+                "constraints designed with another scaling or input box",
+            ));
+        }
+        self.constraints = Some(c);
+        Ok(self)
+    }
+
+    /// The constraints beyond the box, if any.
+    pub fn constraints(&self) -> Option<&MpcConstraints<'a, R>> {
+        self.constraints.as_ref()
     }
 
     /// Adds H⁻¹ of the scaled Hessian (n × n, computed offline), which enables the exact
@@ -369,8 +401,12 @@ pub struct ControllerState<R, B> {
     nx: usize,
     nu: usize,
     n: usize,
+    /// Rows of the constrained QP (0: box only).
+    m: usize,
     started: bool,
     solution_valid: bool,
+    /// Working-set size of the last constrained solve (its warm start), if usable.
+    warm_rows: Option<usize>,
 }
 
 /// Floats a [`ControllerState`] needs for NX states, NU inputs and n decision variables.
@@ -384,12 +420,49 @@ pub const fn workspace_len(nx: usize, ny: usize, n: usize) -> usize {
     3 * n + nx + ny + n * n + 4 * n
 }
 
+/// Floats a [`ControllerState`] needs with constraints of m rows: [`state_len`] plus the warm
+/// start of the dual solver, the working set's multipliers (n) and its indices, one per row
+/// and per working-set slot (m + n, stored as exact small integers in the scalar type).
+pub const fn state_len_constrained(nx: usize, nu: usize, n: usize, m: usize) -> usize {
+    state_len(nx, nu, n) + n + m + n
+}
+
+/// Floats a [`Workspace`] needs with constraints of m rows over NYC constrained outputs: the
+/// linear term, the error, Δx and the constrained solve's work
+/// (`n² + 8n + 2m + NYC + NX + NY`).
+pub const fn workspace_len_constrained(
+    nx: usize,
+    ny: usize,
+    n: usize,
+    m: usize,
+    nyc: usize,
+) -> usize {
+    n + ny + nx + MpcWork::<f64>::floats_len(n, m, nyc)
+}
+
+/// [`state_len`] or [`state_len_constrained`], as `data` needs.
+fn state_len_of<R: Real>(data: &ControllerData<'_, R>) -> usize {
+    match &data.constraints {
+        Some(c) => state_len_constrained(data.nx, data.nu, data.n(), c.m()),
+        None => state_len(data.nx, data.nu, data.n()),
+    }
+}
+
+/// [`workspace_len`] or [`workspace_len_constrained`], as `data` needs.
+fn workspace_len_of<R: Real>(data: &ControllerData<'_, R>) -> usize {
+    match &data.constraints {
+        Some(c) => workspace_len_constrained(data.nx, data.ny, data.n(), c.m(), c.nyc()),
+        None => workspace_len(data.nx, data.ny, data.n()),
+    }
+}
+
 impl<R, B> ControllerState<R, B> {
     /// Forgets the previous state and warm start (the next step uses the k = 0 rest
     /// convention, Δx = 0); keeps the previous input.
     pub fn restart(&mut self) {
         self.started = false;
         self.solution_valid = false;
+        self.warm_rows = None;
     }
 }
 
@@ -406,9 +479,9 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> ControllerState<R, B> {
         u_initial: &[R],
     ) -> Result<Self, SetupError> {
         let (nx, nu, n) = (data.nx, data.nu, data.n());
-        if buffer.as_ref().len() < state_len(nx, nu, n) {
+        if buffer.as_ref().len() < state_len_of(data) {
             return Err(SetupError::Dimension(
-                "state buffer shorter than NU + NX + n",
+                "state buffer shorter than the controller's state length",
             ));
         }
         check_len(u_initial, nu, "u_initial must have NU entries")?;
@@ -423,8 +496,10 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> ControllerState<R, B> {
             nx,
             nu,
             n,
+            m: data.constraints.map_or(0, |c| c.m()),
             started: false,
             solution_valid: false,
+            warm_rows: None,
         })
     }
 
@@ -453,6 +528,31 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> ControllerState<R, B> {
         let (x_prev, rest) = rest.split_at_mut(self.nx);
         (u_prev, x_prev, &mut rest[..self.n])
     }
+
+    /// The parts and, after them, the dual solver's warm start: multipliers (n) and indices
+    /// (m + n).
+    fn constrained_parts(&mut self) -> ConstrainedParts<'_, R> {
+        let (n, m) = (self.n, self.m);
+        let (u_prev, rest) = self.buffer.as_mut().split_at_mut(self.nu);
+        let (x_prev, rest) = rest.split_at_mut(self.nx);
+        let (solution, rest) = rest.split_at_mut(n);
+        let (multipliers, rest) = rest.split_at_mut(n);
+        ConstrainedParts {
+            u_prev,
+            x_prev,
+            solution,
+            multipliers,
+            indices: &mut rest[..m + n],
+        }
+    }
+}
+
+struct ConstrainedParts<'s, R> {
+    u_prev: &'s mut [R],
+    x_prev: &'s mut [R],
+    solution: &'s mut [R],
+    multipliers: &'s mut [R],
+    indices: &'s mut [R],
 }
 
 /// Scratch vectors of one step, generic over storage as [`ControllerState`].
@@ -472,7 +572,7 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> Workspace<R, B> {
     /// # Errors
     /// [`SetupError::Dimension`] if `buffer` is too short.
     pub fn new(data: &ControllerData<'_, R>, buffer: B) -> Result<Self, SetupError> {
-        if buffer.as_ref().len() < workspace_len(data.nx, data.ny, data.n()) {
+        if buffer.as_ref().len() < workspace_len_of(data) {
             return Err(SetupError::Dimension("workspace buffer too short"));
         }
         Ok(Self {
@@ -494,14 +594,118 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> Workspace<R, B> {
 pub struct LinearMpc<R> {
     /// Solver options.
     pub settings: Settings<R>,
+    /// Options of the constrained solve (data with constraints only); its `warm_start` is
+    /// `settings.warm_start`.
+    pub constrained: QpSettings<R>,
 }
 
 impl<R: Real> LinearMpc<R> {
-    /// The law with `settings`.
+    /// The law with `settings` (and the default options of the constrained solve).
     pub fn new(settings: Settings<R>) -> Self {
-        Self { settings }
+        Self {
+            settings,
+            constrained: QpSettings::default(),
+        }
+    }
+
+    /// This law with `constrained` as the options of the constrained solve.
+    pub fn with_constrained(mut self, constrained: QpSettings<R>) -> Self {
+        self.constrained = constrained;
+        self
+    }
+
+    /// The step with constraints (method §2.4.3): the linear term as for the box QP, then the
+    /// dual active-set solve warm-started from the last working set, and u(k) = its first move,
+    /// which satisfies the box and the rate bound exactly whatever the solve's status.
+    #[allow(clippy::too_many_arguments)] // the step's operands, split as in `step`
+    fn step_constrained<S: Buffer<R>, W: Buffer<R>>(
+        &self,
+        d: &ControllerData<'_, R>,
+        c: &MpcConstraints<'_, R>,
+        state: &mut ControllerState<R, S>,
+        work: &mut Workspace<R, W>,
+        x: &[R],
+        y: &[R],
+        reference: &[R],
+    ) -> Report<R> {
+        let n = d.n();
+        let started = state.started;
+        let warm = if self.settings.warm_start && state.solution_valid {
+            state.warm_rows
+        } else {
+            None
+        };
+        let p = state.constrained_parts();
+        let (f, rest) = work.buffer.as_mut().split_at_mut(n);
+        let (error, rest) = rest.split_at_mut(d.ny);
+        let (dx, floats) = rest.split_at_mut(d.nx);
+        if !started {
+            p.x_prev.copy_from_slice(x);
+        }
+        for i in 0..d.nx {
+            dx[i] = x[i] - p.x_prev[i];
+        }
+        for i in 0..d.ny {
+            error[i] = reference[i] - y[i];
+        }
+        d.linear_term(dx, error, p.u_prev, f);
+        let mut qp_work = MpcWork::resume(c, floats, p.indices, warm);
+        if warm.is_some() {
+            qp_work.warm_multipliers(n).copy_from_slice(p.multipliers);
+        }
+        let mut first_move = [R::ZERO; MAX_INPUTS];
+        let nu = d.nu.min(MAX_INPUTS);
+        let settings = QpSettings {
+            warm_start: warm.is_some(),
+            ..self.constrained
+        };
+        let meas = MpcMeasurement {
+            dx,
+            x,
+            y,
+            u_prev: p.u_prev,
+        };
+        let report = c.solve(
+            f,
+            &meas,
+            p.solution,
+            &mut first_move[..nu],
+            &mut qp_work,
+            &settings,
+        );
+        let warm_rows = qp_work.warm_rows();
+        p.multipliers.copy_from_slice(qp_work.warm_multipliers(n));
+        let status = match report.qp.status {
+            QpStatus::Converged => Status::Converged,
+            QpStatus::IterationLimit | QpStatus::Infeasible => Status::MaxIterations,
+            // Only through overflow of the right-hand sides: the input was held.
+            QpStatus::InvalidInput => {
+                state.restart();
+                return Report {
+                    constraints: Some(report),
+                    ..Report::held(Status::NonFiniteInput)
+                };
+            }
+        };
+        p.u_prev.copy_from_slice(&first_move[..nu]);
+        p.x_prev.copy_from_slice(x);
+        state.started = true;
+        state.solution_valid = true;
+        state.warm_rows = warm_rows;
+        Report {
+            status,
+            iterations: report.qp.iterations,
+            polish_rounds: 0,
+            proved_optimal: report.qp.status == QpStatus::Converged,
+            models_solved: 1,
+            gradient_map_norm: R::ZERO,
+            constraints: Some(report),
+        }
     }
 }
+
+/// Largest NU of a controller with constraints (the first move is formed on the stack).
+pub const MAX_INPUTS: usize = 16;
 
 impl<R: Real> ControlLaw for LinearMpc<R> {
     type Real = R;
@@ -527,11 +731,11 @@ impl<R: Real> ControlLaw for LinearMpc<R> {
     }
 
     fn state_len(data: &ControllerData<'_, R>) -> usize {
-        state_len(data.nx, data.nu, data.n())
+        state_len_of(data)
     }
 
     fn workspace_len(data: &ControllerData<'_, R>) -> usize {
-        workspace_len(data.nx, data.ny, data.n())
+        workspace_len_of(data)
     }
 
     fn new_state<B: Buffer<R>>(
@@ -581,6 +785,9 @@ impl<R: Real> ControlLaw for LinearMpc<R> {
             .all(|(r, (lo, hi))| r >= lo && r <= hi);
         if !in_envelope {
             return Report::held(Status::InvalidReference);
+        }
+        if let Some(c) = &d.constraints {
+            return self.step_constrained(d, c, state, work, x, y, reference);
         }
         let n = d.n();
         let started = state.started;
@@ -663,6 +870,7 @@ impl<R: Real> ControlLaw for LinearMpc<R> {
             proved_optimal,
             models_solved: 1,
             gradient_map_norm: stats.gradient_map_norm,
+            constraints: None,
         }
     }
 

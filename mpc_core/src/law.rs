@@ -25,6 +25,7 @@
 //! immutable, every mutable byte is an argument.
 
 use crate::fgm::SetupError;
+use crate::qp::mpc::MpcReport;
 use crate::real::Real;
 use crate::status::Status;
 
@@ -62,8 +63,13 @@ pub struct Report<R> {
     /// Local models solved: 1 for a solved linear step, those with `ωʲ > 0` for the fuzzy MPC,
     /// 0 when the input was held.
     pub models_solved: u32,
-    /// Gradient-map norm of the last FGM iteration (scaled variables; 0 for the fuzzy MPC).
+    /// Gradient-map norm of the last FGM iteration (scaled variables; 0 for the fuzzy MPC
+    /// and the constrained solve).
     pub gradient_map_norm: R,
+    /// With input-rate bounds or output limits (method §2.4.3): the constrained solve's status,
+    /// active-set iterations, cost and largest violations at the applied plan; `None` for the
+    /// box-only FGM.
+    pub constraints: Option<MpcReport<R>>,
 }
 
 impl<R: Real> Report<R> {
@@ -76,6 +82,7 @@ impl<R: Real> Report<R> {
             proved_optimal: false,
             models_solved: 0,
             gradient_map_norm: R::ZERO,
+            constraints: None,
         }
     }
 }

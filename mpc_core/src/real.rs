@@ -20,6 +20,7 @@ pub trait Real:
     + SubAssign
     + MulAssign
     + Default
+    + crate::qp::dual::Slot
     + 'static
 {
     /// Additive identity.

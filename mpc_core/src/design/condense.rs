@@ -108,6 +108,9 @@ pub struct Design {
     pub convexity: f64,
     /// c = (√Lh − √μ)/(√Lh + √μ), eq. 15.
     pub momentum: f64,
+    /// The constraints beyond the input box (rate bounds, soft output limits) and their dual
+    /// QP (method §2.4.3), attached by [`Design::with_constraints`]; `None`: box only, FGM.
+    pub constraints: Option<Box<super::constraints::ConstraintDesign>>,
 }
 
 /// One instance of the QP in unscaled U: cost = ½ Uᵀ H U + fᵀ U + constant = the full J.
@@ -240,7 +243,16 @@ impl Design {
             lipschitz,
             convexity,
             momentum,
+            constraints: None,
         })
+    }
+
+    /// This design with `constraints` (built from it by
+    /// [`super::constraints::ConstraintDesign::new`]): its runtime buffers then carry them and
+    /// the controller solves the constrained QP (method §2.4.3) instead of the box QP.
+    pub fn with_constraints(mut self, constraints: super::constraints::ConstraintDesign) -> Self {
+        self.constraints = Some(Box::new(constraints));
+        self
     }
 
     /// Decision variables n = Nc · NU.
@@ -426,6 +438,7 @@ impl Design {
                 .collect(),
             reference_min: to_vec(&p.reference_min),
             reference_max: to_vec(&p.reference_max),
+            constraints: self.constraints.as_ref().map(|c| c.buffers()),
         }
     }
 }
@@ -459,6 +472,8 @@ pub struct ControllerBuffers<R> {
     pub upper: Vec<R>,
     pub reference_min: Vec<R>,
     pub reference_max: Vec<R>,
+    /// The constrained QP's data (rate bounds, output limits), if the design has any.
+    pub constraints: Option<super::constraints::ConstraintBuffers<R>>,
 }
 
 impl<R: Real> ControllerBuffers<R> {
@@ -493,6 +508,10 @@ impl<R: Real> ControllerBuffers<R> {
                 d.with_hessian_inverse(&self.hessian_inverse)
             }
         })
+        .and_then(|d| match &self.constraints {
+            Some(c) => d.with_constraints(c.data()?),
+            None => Ok(d),
+        })
     }
 
     /// Scalars of constant data (what goes to flash).
@@ -510,5 +529,6 @@ impl<R: Real> ControllerBuffers<R> {
             + self.upper.len()
             + self.reference_min.len()
             + self.reference_max.len()
+            + self.constraints.as_ref().map_or(0, |c| c.constant_len())
     }
 }

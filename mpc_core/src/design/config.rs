@@ -312,6 +312,12 @@ impl ControllerConfig {
         }
     }
 
+    /// The control law of this configuration: the FGM settings and, for a design with
+    /// constraints, the constrained solve's (its warm start follows `solver.warm_start`).
+    pub fn law<R: Real>(&self) -> crate::controller::LinearMpc<R> {
+        crate::controller::LinearMpc::new(self.settings()).with_constrained(self.qp_settings())
+    }
+
     /// The constraints beyond the input box as a design-level specification (`None` without
     /// rate bounds and output limits), for a controller designed from this configuration.
     ///
@@ -660,10 +666,12 @@ impl ControllerConfig {
         };
         let design = Design::new(problem, preconditioner)
             .map_err(|e| ("model".to_string(), e.to_string()))?;
-        // The constraints are validated with the rest (their data is rebuilt on demand by
-        // `constraints`).
-        self.build_constraints(&design)?;
-        Ok(design)
+        // The constraints are validated with the rest and travel with the design (its buffers
+        // carry them to the controller).
+        Ok(match self.build_constraints(&design)? {
+            Some(c) => design.with_constraints(c),
+            None => design,
+        })
     }
 }
 

@@ -26,7 +26,20 @@ impl<'a, R: Real> HostController<'a, R> {
         settings: Settings<R>,
         u_initial: &[R],
     ) -> Result<Self, SetupError> {
-        Runner::on_heap(LinearMpc::new(settings), buffers.data()?, u_initial)
+        Self::with_law(buffers, LinearMpc::new(settings), u_initial)
+    }
+
+    /// The linear MPC of `buffers` as `law` (e.g. [`super::ControllerConfig::law`], which also
+    /// carries the constrained solve's settings) with previous input `u_initial`.
+    ///
+    /// # Errors
+    /// As [`HostController::new`].
+    pub fn with_law(
+        buffers: &'a ControllerBuffers<R>,
+        law: LinearMpc<R>,
+        u_initial: &[R],
+    ) -> Result<Self, SetupError> {
+        Runner::on_heap(law, buffers.data()?, u_initial)
     }
 
     /// The planned absolute moves U = D z of the last solve.

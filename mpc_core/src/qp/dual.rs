@@ -29,6 +29,51 @@ const SATURATED_LOWER: u16 = 4;
 /// Largest number of rows (indices are stored as `u16`).
 pub const MAX_ROWS: usize = u16::MAX as usize;
 
+/// One entry of the solver's integer workspace (a row's state or a working-set index, all
+/// below 2¹⁶): a `u16`, or a scalar of the law itself — every integer below 2¹⁶ is exact in f32
+/// and f64 — so that a control law can keep the working set in its own float state between
+/// samples (the warm start) without a second kind of storage.
+pub trait Slot: Copy {
+    /// The stored index.
+    fn get(self) -> u16;
+    /// Stores an index.
+    fn put(value: u16) -> Self;
+}
+
+impl Slot for u16 {
+    #[inline(always)]
+    fn get(self) -> u16 {
+        self
+    }
+    #[inline(always)]
+    fn put(value: u16) -> Self {
+        value
+    }
+}
+
+impl Slot for f32 {
+    #[inline(always)]
+    fn get(self) -> u16 {
+        // Saturating: a corrupted entry becomes some index < 2¹⁶, which every use bounds-checks.
+        self as u16
+    }
+    #[inline(always)]
+    fn put(value: u16) -> Self {
+        f32::from(value)
+    }
+}
+
+impl Slot for f64 {
+    #[inline(always)]
+    fn get(self) -> u16 {
+        self as u16
+    }
+    #[inline(always)]
+    fn put(value: u16) -> Self {
+        f64::from(value)
+    }
+}
+
 /// The slices a [`DualQp`] is built from.
 #[derive(Clone, Copy, Debug)]
 pub struct DualQpParts<'a, R> {
@@ -255,14 +300,14 @@ impl<R: Real> QpReport<R> {
 /// # Memory
 /// [`QpWork::floats_len`]`(n) = n² + 7n` scalars and [`QpWork::indices_len`]`(n, m) = m + n`
 /// `u16` (quadrotor with rate and angle limits, n = 12, m = 60: 228 floats and 72 indices).
-pub struct QpWork<'a, R> {
+pub struct QpWork<'a, R, I = u16> {
     floats: &'a mut [R],
-    indices: &'a mut [u16],
+    indices: &'a mut [I],
     count: usize,
     valid: bool,
 }
 
-impl<'a, R: Real> QpWork<'a, R> {
+impl<'a, R: Real, I: Slot> QpWork<'a, R, I> {
     /// Scalars needed for n variables: the Cholesky factor of the working set's Gram matrix
     /// (n²) and seven n-vectors.
     pub const fn floats_len(n: usize) -> usize {
@@ -275,7 +320,7 @@ impl<'a, R: Real> QpWork<'a, R> {
     }
 
     /// Wraps the buffers (their lengths are checked by [`solve`]).
-    pub fn new(floats: &'a mut [R], indices: &'a mut [u16]) -> Self {
+    pub fn new(floats: &'a mut [R], indices: &'a mut [I]) -> Self {
         Self {
             floats,
             indices,
@@ -295,6 +340,26 @@ impl<'a, R: Real> QpWork<'a, R> {
         &mut self.floats[start..start + n]
     }
 
+    /// Declares the buffers to hold the working set of `warm` rows left by an earlier solve
+    /// (`None`: nothing usable). A warm start checks every entry before using it, so stale
+    /// or corrupted buffers cost iterations, never correctness.
+    pub fn resume(&mut self, warm: Option<usize>) {
+        self.valid = warm.is_some();
+        self.count = warm.unwrap_or(0);
+    }
+
+    /// The working set's size after the last solve, `None` before any.
+    pub fn warm_rows(&self) -> Option<usize> {
+        self.valid.then_some(self.count)
+    }
+
+    /// The working set's multipliers (n entries, the first [`QpWork::warm_rows`] meaningful).
+    pub fn warm_multipliers(&mut self, n: usize) -> &mut [R] {
+        let start = (n * n + 2 * n).min(self.floats.len());
+        let end = (start + n).min(self.floats.len());
+        &mut self.floats[start..end]
+    }
+
     /// Forgets the working set (the next solve starts cold even with `warm_start`).
     pub fn reset(&mut self) {
         self.valid = false;
@@ -312,15 +377,15 @@ impl<'a, R: Real> QpWork<'a, R> {
         let (state, active) = self.indices.split_at(m);
         let mu = &self.floats[n * n + 2 * n..n * n + 3 * n]; // after v and w_fixed
         for r in 0..m {
-            out[r] = match state[r] {
+            out[r] = match state[r].get() {
                 SATURATED_UPPER => qp.cap(r).unwrap_or(R::ZERO),
                 SATURATED_LOWER => -qp.cap(r).unwrap_or(R::ZERO),
                 _ => R::ZERO,
             };
         }
         for a in 0..self.count {
-            let r = usize::from(active[a]);
-            out[r] = if state[r] == ACTIVE_LOWER {
+            let r = usize::from(active[a].get());
+            out[r] = if state[r].get() == ACTIVE_LOWER {
                 -mu[a]
             } else {
                 mu[a]
@@ -401,23 +466,26 @@ fn bounds_valid<R: Real>(lo: &[R], hi: &[R]) -> bool {
 
 /// The factorisation state of the working set: `factor` holds the lower Cholesky factor of
 /// G = M̃_W M̃_Wᵀ with row stride n.
-struct Working<'w, 'q, R> {
+struct Working<'w, 'q, R, I> {
     qp: &'w DualQp<'q, R>,
     factor: &'w mut [R],
-    state: &'w mut [u16],
-    active: &'w mut [u16],
+    state: &'w mut [I],
+    active: &'w mut [I],
     mu: &'w mut [R],
     count: usize,
     /// Relative pivot threshold for linear independence.
     pivot: R,
 }
 
-impl<R: Real> Working<'_, '_, R> {
+impl<R: Real, I: Slot> Working<'_, '_, R, I> {
     /// G_ab = s_a s_b M_ra · M_rb.
     fn gram(&self, a: usize, b: usize) -> R {
-        let (ra, rb) = (usize::from(self.active[a]), usize::from(self.active[b]));
+        let (ra, rb) = (
+            usize::from(self.active[a].get()),
+            usize::from(self.active[b].get()),
+        );
         let g = dot(self.qp.row(ra), self.qp.row(rb));
-        if (self.state[ra] == ACTIVE_LOWER) == (self.state[rb] == ACTIVE_LOWER) {
+        if (self.state[ra].get() == ACTIVE_LOWER) == (self.state[rb].get() == ACTIVE_LOWER) {
             g
         } else {
             -g
@@ -452,8 +520,8 @@ impl<R: Real> Working<'_, '_, R> {
             if ok {
                 a += 1;
             } else {
-                let r = usize::from(self.active[a]);
-                self.state[r] = FREE;
+                let r = usize::from(self.active[a].get());
+                self.state[r] = I::put(FREE);
                 self.remove_slot(a);
             }
         }
@@ -465,9 +533,9 @@ impl<R: Real> Working<'_, '_, R> {
         let (n, k) = (self.qp.n, self.count);
         self.factor[k * n..k * n + k].copy_from_slice(l);
         self.factor[k * n + k] = schur.sqrt();
-        self.active[k] = c as u16;
+        self.active[k] = I::put(c as u16);
         self.mu[k] = value;
-        self.state[c] = side;
+        self.state[c] = I::put(side);
         self.count += 1;
     }
 
@@ -482,8 +550,8 @@ impl<R: Real> Working<'_, '_, R> {
 
     /// Removes slot `a`, puts its row in `new_state`, and refactors.
     fn remove(&mut self, a: usize, new_state: u16) {
-        let r = usize::from(self.active[a]);
-        self.state[r] = new_state;
+        let r = usize::from(self.active[a].get());
+        self.state[r] = I::put(new_state);
         self.remove_slot(a);
         self.refactor_from(a);
     }
@@ -560,15 +628,15 @@ impl<R: Real> Working<'_, '_, R> {
             return;
         }
         for a in 0..k {
-            let row = usize::from(self.active[a]);
-            let s = self.state[row];
+            let row = usize::from(self.active[a].get());
+            let s = self.state[row].get();
             r[a] = oriented_bound(s, lo[row], hi[row]) - sign::<R>(s) * dot(qp.row(row), u);
         }
         self.solve_gram(&mut r[..k]);
         t.fill(R::ZERO);
         for a in 0..k {
-            let row = usize::from(self.active[a]);
-            axpy_row(qp, row, sign::<R>(self.state[row]) * r[a], t);
+            let row = usize::from(self.active[a].get());
+            axpy_row(qp, row, sign::<R>(self.state[row].get()) * r[a], t);
         }
         solve_upper(qp.factor, t, w, n);
         for (zi, d) in z.iter_mut().zip(w.iter()) {
@@ -581,8 +649,8 @@ impl<R: Real> Working<'_, '_, R> {
     fn point(&self, w_fixed: &[R], w: &mut [R]) {
         w.copy_from_slice(w_fixed);
         for a in 0..self.count {
-            let r = usize::from(self.active[a]);
-            axpy_row(self.qp, r, sign::<R>(self.state[r]) * self.mu[a], w);
+            let r = usize::from(self.active[a].get());
+            axpy_row(self.qp, r, sign::<R>(self.state[r].get()) * self.mu[a], w);
         }
     }
 }
@@ -612,13 +680,13 @@ fn axpy_row<R: Real>(qp: &DualQp<'_, R>, r: usize, scale: R, w: &mut [R]) {
 ///
 /// Work per iteration, at most 3m·n + 9n² + ⅔n³ multiply-adds (the slacks of all rows, the
 /// refinement, a refactorisation when a row leaves W); no allocation, no panics.
-pub fn solve<R: Real>(
+pub fn solve<R: Real, I: Slot>(
     qp: &DualQp<'_, R>,
     f: &[R],
     lo: &[R],
     hi: &[R],
     z: &mut [R],
-    work: &mut QpWork<'_, R>,
+    work: &mut QpWork<'_, R, I>,
     settings: &QpSettings<R>,
 ) -> QpReport<R> {
     let (n, m) = (qp.n, qp.m);
@@ -626,8 +694,8 @@ pub fn solve<R: Real>(
         || lo.len() != m
         || hi.len() != m
         || z.len() != n
-        || work.floats.len() < QpWork::<R>::floats_len(n)
-        || work.indices.len() < QpWork::<R>::indices_len(n, m)
+        || work.floats.len() < QpWork::<R, I>::floats_len(n)
+        || work.indices.len() < QpWork::<R, I>::indices_len(n, m)
     {
         return QpReport::invalid();
     }
@@ -651,7 +719,7 @@ pub fn solve<R: Real>(
     if warm {
         count = sanitise_warm_start(qp, lo, hi, state, active, mu, work.count);
     } else {
-        state.fill(FREE);
+        state.fill(I::put(FREE));
     }
     work.valid = false;
     let tolerance = settings.tolerance;
@@ -677,8 +745,8 @@ pub fn solve<R: Real>(
         let k = ws.count;
         // (a) Equality-constrained multipliers of W: G μ* = −(b̃_W + M̃_W w_fixed).
         for a in 0..k {
-            let r = usize::from(ws.active[a]);
-            let s = ws.state[r];
+            let r = usize::from(ws.active[a].get());
+            let s = ws.state[r].get();
             target[a] = -(oriented_bound(s, lo[r], hi[r]) + sign::<R>(s) * dot(qp.row(r), w_fixed));
         }
         ws.solve_gram(&mut target[..k]);
@@ -686,7 +754,7 @@ pub fn solve<R: Real>(
         let mut blocking: Option<(usize, u16)> = None;
         for a in 0..k {
             let (now, next) = (ws.mu[a], target[a]);
-            let r = usize::from(ws.active[a]);
+            let r = usize::from(ws.active[a].get());
             if next < R::ZERO {
                 let t = now / (now - next);
                 if t < alpha {
@@ -698,7 +766,7 @@ pub fn solve<R: Real>(
                     let t = (cap - now) / (next - now);
                     if t < alpha {
                         alpha = t;
-                        blocking = Some((a, saturated_state(ws.state[r])));
+                        blocking = Some((a, saturated_state(ws.state[r].get())));
                     }
                 }
             }
@@ -731,8 +799,8 @@ pub fn solve<R: Real>(
         let row_c = qp.row(c);
         // g = M̃_W M̃_cᵀ, l = L⁻¹ g (in tmp), Schur complement ‖M_c‖² − ‖l‖².
         for a in 0..k {
-            let r = usize::from(ws.active[a]);
-            tmp[a] = sign::<R>(ws.state[r]) * sc * dot(qp.row(r), row_c);
+            let r = usize::from(ws.active[a].get());
+            tmp[a] = sign::<R>(ws.state[r].get()) * sc * dot(qp.row(r), row_c);
         }
         ws.forward(&mut tmp[..k]);
         let norm = dot(row_c, row_c);
@@ -763,7 +831,7 @@ pub fn solve<R: Real>(
         let noise = ws.noise_level(&direction[..k]);
         for a in 0..k {
             let (p, now) = (direction[a], ws.mu[a]);
-            let r = usize::from(ws.active[a]);
+            let r = usize::from(ws.active[a].get());
             if p.abs() <= noise {
                 continue;
             }
@@ -778,7 +846,7 @@ pub fn solve<R: Real>(
                     let t = (cap - now) / p;
                     if t < step {
                         step = t;
-                        block = Some((a, saturated_state(ws.state[r])));
+                        block = Some((a, saturated_state(ws.state[r].get())));
                     }
                 }
             }
@@ -798,25 +866,25 @@ pub fn solve<R: Real>(
         }
         let step = if step > R::ZERO { step } else { R::ZERO };
         for a in 0..k {
-            let cap = qp.cap(usize::from(ws.active[a])).unwrap_or(inf);
+            let cap = qp.cap(usize::from(ws.active[a].get())).unwrap_or(inf);
             ws.mu[a] = (ws.mu[a] + step * direction[a]).clamp_to(R::ZERO, cap);
         }
         match block {
             // Row c ran through its own range: saturated (added) or inactive (released).
             None => {
-                ws.state[c] = if releasing {
+                ws.state[c] = I::put(if releasing {
                     FREE
                 } else {
                     saturated_state(side)
-                };
+                });
             }
             // A row of W reached its boundary and leaves; c takes its place (independent now).
             Some((a, new_state)) => {
                 ws.remove(a, new_state);
                 let k = ws.count;
-                ws.active[k] = c as u16;
+                ws.active[k] = I::put(c as u16);
                 ws.mu[k] = start + d * step;
-                ws.state[c] = side;
+                ws.state[c] = I::put(side);
                 ws.count += 1;
                 ws.refactor_from(k);
             }
@@ -833,7 +901,7 @@ pub fn solve<R: Real>(
     let saturated = ws
         .state
         .iter()
-        .filter(|&&s| s == SATURATED_UPPER || s == SATURATED_LOWER)
+        .filter(|s| matches!(s.get(), SATURATED_UPPER | SATURATED_LOWER))
         .count() as u16;
     let e = evaluate(qp, f, lo, hi, z, tmp);
     QpReport {
@@ -852,9 +920,9 @@ pub fn solve<R: Real>(
 /// The row to add or release judged from an accurate z: `u` = R z (n). Free rows violated by
 /// more than τ(1 + |b̃|), saturated rows satisfied by more than that (plus the round-off of
 /// M_r u in both cases).
-fn exact_candidate<R: Real>(
+fn exact_candidate<R: Real, I: Slot>(
     qp: &DualQp<'_, R>,
-    ws: &Working<'_, '_, R>,
+    ws: &Working<'_, '_, R, I>,
     lo: &[R],
     hi: &[R],
     u: &[R],
@@ -863,7 +931,7 @@ fn exact_candidate<R: Real>(
     let mut best = R::ZERO;
     let mut candidate = None;
     for r in 0..qp.m {
-        let s = ws.state[r];
+        let s = ws.state[r].get();
         if s == ACTIVE_UPPER || s == ACTIVE_LOWER {
             continue;
         }
@@ -925,10 +993,10 @@ fn active_state(s: u16) -> u16 {
 
 /// `w_fixed = v + Σ_saturated ±ρ_r M_rᵀ`: the unconstrained part and the fixed forces of the
 /// saturated soft rows.
-fn fixed_force<R: Real>(qp: &DualQp<'_, R>, state: &[u16], v: &[R], w_fixed: &mut [R]) {
+fn fixed_force<R: Real, I: Slot>(qp: &DualQp<'_, R>, state: &[I], v: &[R], w_fixed: &mut [R]) {
     w_fixed.copy_from_slice(v);
     for r in qp.hard_rows..qp.m {
-        let s = state[r];
+        let s = state[r].get();
         if s == SATURATED_UPPER || s == SATURATED_LOWER {
             axpy_row(qp, r, sign::<R>(s) * qp.penalty[r - qp.hard_rows], w_fixed);
         }
@@ -937,19 +1005,19 @@ fn fixed_force<R: Real>(qp: &DualQp<'_, R>, state: &[u16], v: &[R], w_fixed: &mu
 
 /// Keeps what is usable of the previous working set for a warm start: valid states, bounds
 /// still finite on the active side, multipliers inside their range (clamped). Returns |W|.
-fn sanitise_warm_start<R: Real>(
+fn sanitise_warm_start<R: Real, I: Slot>(
     qp: &DualQp<'_, R>,
     lo: &[R],
     hi: &[R],
-    state: &mut [u16],
-    active: &mut [u16],
+    state: &mut [I],
+    active: &mut [I],
     mu: &mut [R],
     previous: usize,
 ) -> usize {
     let m = qp.m;
     let inf = R::from_f64(f64::INFINITY);
     for r in 0..m {
-        let s = state[r];
+        let s = state[r].get();
         let ok = match s {
             FREE => true,
             ACTIVE_UPPER => hi[r] < inf,
@@ -959,14 +1027,14 @@ fn sanitise_warm_start<R: Real>(
             _ => false,
         };
         if !ok {
-            state[r] = FREE;
+            state[r] = I::put(FREE);
         }
     }
     let mut count = 0;
     for a in 0..previous.min(active.len()) {
-        let r = usize::from(active[a]);
-        let listed = active[..count].iter().any(|&x| usize::from(x) == r);
-        if r < m && !listed && (state[r] == ACTIVE_UPPER || state[r] == ACTIVE_LOWER) {
+        let r = usize::from(active[a].get());
+        let listed = active[..count].iter().any(|x| usize::from(x.get()) == r);
+        if r < m && !listed && (state[r].get() == ACTIVE_UPPER || state[r].get() == ACTIVE_LOWER) {
             let cap = qp.cap(r).unwrap_or(inf);
             let value = if mu[a].is_finite() { mu[a] } else { R::ZERO };
             active[count] = active[a];
@@ -975,10 +1043,10 @@ fn sanitise_warm_start<R: Real>(
         }
     }
     for r in 0..m {
-        if (state[r] == ACTIVE_UPPER || state[r] == ACTIVE_LOWER)
-            && !active[..count].iter().any(|&x| usize::from(x) == r)
+        if (state[r].get() == ACTIVE_UPPER || state[r].get() == ACTIVE_LOWER)
+            && !active[..count].iter().any(|x| usize::from(x.get()) == r)
         {
-            state[r] = FREE;
+            state[r] = I::put(FREE);
         }
     }
     count

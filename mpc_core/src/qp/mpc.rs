@@ -33,7 +33,7 @@
 // Index loops mirror the matrix algebra (rows of row-major slices).
 #![allow(clippy::needless_range_loop)]
 
-use super::dual::{self, DualQp, DualQpParts, QpReport, QpSettings, QpStatus, QpWork};
+use super::dual::{self, DualQp, DualQpParts, QpReport, QpSettings, QpStatus, QpWork, Slot};
 use crate::fgm::SetupError;
 use crate::real::{all_finite, Real};
 
@@ -237,6 +237,22 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
     pub fn nu(&self) -> usize {
         self.nu
     }
+    /// Plant states NX.
+    pub fn nx(&self) -> usize {
+        self.nx
+    }
+    /// Measured outputs NY.
+    pub fn ny(&self) -> usize {
+        self.ny
+    }
+    /// Diagonal scaling D (n).
+    pub fn scaling(&self) -> &'a [R] {
+        self.scaling
+    }
+    /// Input box (u_min, u_max), NU each.
+    pub fn input_box(&self) -> (&'a [R], &'a [R]) {
+        (self.u_min, self.u_max)
+    }
     /// Constrained outputs NYC.
     pub fn nyc(&self) -> usize {
         self.nyc
@@ -419,13 +435,13 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
     /// interval (`z` holds that move over the horizon).
     ///
     /// Work: m·(NX + NU) for the right-hand sides, the dual solve, n² + m·n for the report.
-    pub fn solve(
+    pub fn solve<I: Slot>(
         &self,
         f: &[R],
         meas: &MpcMeasurement<'_, R>,
         z: &mut [R],
         first_move: &mut [R],
-        work: &mut MpcWork<'_, R>,
+        work: &mut MpcWork<'_, R, I>,
         settings: &QpSettings<R>,
     ) -> MpcReport<R> {
         let (n, nu) = (self.n(), self.nu);
@@ -544,25 +560,25 @@ pub struct MpcReport<R> {
 /// [`MpcWork::floats_len`]`(n, m, NYC) = n² + 7n + 2m + NYC` scalars and
 /// [`MpcWork::indices_len`]`(n, m) = m + n` `u16` (quadrotor with rate and angle limits,
 /// n = 12, m = 60, NYC = 6: 354 floats and 72 indices).
-pub struct MpcWork<'a, R> {
+pub struct MpcWork<'a, R, I = u16> {
     rhs: &'a mut [R],
-    qp: QpWork<'a, R>,
+    qp: QpWork<'a, R, I>,
 }
 
-impl<'a, R: Real> MpcWork<'a, R> {
+impl<'a, R: Real, I: Slot> MpcWork<'a, R, I> {
     /// Scalars needed.
     pub const fn floats_len(n: usize, m: usize, nyc: usize) -> usize {
-        QpWork::<R>::floats_len(n) + 2 * m + nyc
+        QpWork::<R, I>::floats_len(n) + 2 * m + nyc
     }
 
     /// Indices needed.
     pub const fn indices_len(n: usize, m: usize) -> usize {
-        QpWork::<R>::indices_len(n, m)
+        QpWork::<R, I>::indices_len(n, m)
     }
 
     /// Splits the buffers for `data` (lengths are checked by [`MpcConstraints::solve`], which
     /// refuses a workspace that is too short).
-    pub fn new(data: &MpcConstraints<'_, R>, floats: &'a mut [R], indices: &'a mut [u16]) -> Self {
+    pub fn new(data: &MpcConstraints<'_, R>, floats: &'a mut [R], indices: &'a mut [I]) -> Self {
         let split = (2 * data.m() + data.nyc).min(floats.len());
         let (rhs, rest) = floats.split_at_mut(split);
         Self {
@@ -571,13 +587,38 @@ impl<'a, R: Real> MpcWork<'a, R> {
         }
     }
 
+    /// As [`MpcWork::new`], over buffers that a previous solve left with a working set of
+    /// `warm` rows (from [`MpcWork::warm_rows`]): a caller that keeps the indices and the
+    /// multipliers between samples but not the wrapper warm-starts from them.
+    pub fn resume(
+        data: &MpcConstraints<'_, R>,
+        floats: &'a mut [R],
+        indices: &'a mut [I],
+        warm: Option<usize>,
+    ) -> Self {
+        let mut w = Self::new(data, floats, indices);
+        w.qp.resume(warm);
+        w
+    }
+
+    /// The working set's size after the last solve, `None` before any (see [`MpcWork::resume`]).
+    pub fn warm_rows(&self) -> Option<usize> {
+        self.qp.warm_rows()
+    }
+
+    /// The multipliers of the working set (n; only the first [`MpcWork::warm_rows`] mean
+    /// anything): with the indices, what a warm start needs.
+    pub fn warm_multipliers(&mut self, n: usize) -> &mut [R] {
+        self.qp.warm_multipliers(n)
+    }
+
     /// Forgets the working set (the next solve starts cold).
     pub fn reset(&mut self) {
         self.qp.reset();
     }
 
     /// The dual solver's workspace (multipliers of the last solve).
-    pub fn qp(&self) -> &QpWork<'a, R> {
+    pub fn qp(&self) -> &QpWork<'a, R, I> {
         &self.qp
     }
 

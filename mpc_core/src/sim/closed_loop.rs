@@ -28,6 +28,25 @@ pub struct ControlReport {
     pub polish_rounds: u32,
     /// Model validities `ωʲ` (empty for a single linear controller).
     pub validities: Vec<f64>,
+    /// The constrained solve's outcome (rate bounds or output limits configured), else `None`.
+    pub constraints: Option<ConstraintOutcome>,
+}
+
+/// What the constrained solve of one sample reported (method §2.4.3), in f64.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConstraintOutcome {
+    /// The dual active-set method's status.
+    pub status: crate::qp::QpStatus,
+    /// Its iterations.
+    pub iterations: u32,
+    /// ½zᵀHz + fᵀz + ρ·Σ violations at the applied plan (without the constant of method §2.3).
+    pub cost: f64,
+    /// Largest output-limit violation of the plan (output units).
+    pub soft_violation: f64,
+    /// Largest hard-row violation of the plan (0 but for rounding).
+    pub hard_violation: f64,
+    /// Moves whose box the relaxation rule widened (0 normally).
+    pub relaxed_moves: u32,
 }
 
 /// One control step of `controller` in the loop's f64: the measurement and reference are
@@ -58,6 +77,14 @@ where
             .iter()
             .map(|w| w.to_f64())
             .collect(),
+        constraints: report.constraints.map(|c| ConstraintOutcome {
+            status: c.qp.status,
+            iterations: c.qp.iterations,
+            cost: c.qp.cost.to_f64(),
+            soft_violation: c.qp.soft_violation.to_f64(),
+            hard_violation: c.qp.hard_violation.to_f64(),
+            relaxed_moves: c.relaxed_moves,
+        }),
     }
 }
 
