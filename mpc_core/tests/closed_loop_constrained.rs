@@ -181,6 +181,64 @@ fn quadrotor_limited_closed_loop() {
     assert_eq!(*iterations.iter().max().unwrap(), 24);
 }
 
+/// The board's precision on the same loop: f32 data and arithmetic, the loop in f64.
+#[test]
+fn quadrotor_limited_closed_loop_f32() {
+    let config = example("quadrotor_limited.yaml");
+    let design = config.design().unwrap();
+    let (b32, b64) = (design.buffers::<f32>(), design.buffers::<f64>());
+    let params = QuadrotorParams::default();
+    let scenario = paper_scenario(&params);
+    let u0: Vec<f32> = scenario.u_prev.iter().map(|v| *v as f32).collect();
+    let reference = scenario.reference.to_vec();
+    let options = LoopOptions {
+        steps: 160,
+        sample_time_s: config.sample_time,
+        measure_time: false,
+    };
+    let mut plant = QuadrotorPlant::new(params);
+    plant.set_state(&scenario.x0).unwrap();
+    let mut c32 = HostController::with_law(&b32, config.law(), &u0).unwrap();
+    let t32 = run(
+        &mut plant,
+        &mut c32,
+        &mut Observer::FullState,
+        &|_| reference.clone(),
+        options,
+    )
+    .unwrap();
+    let mut plant = QuadrotorPlant::new(params);
+    plant.set_state(&scenario.x0).unwrap();
+    let mut c64 = HostController::with_law(&b64, config.law(), &scenario.u_prev).unwrap();
+    let t64 = run(
+        &mut plant,
+        &mut c64,
+        &mut Observer::FullState,
+        &|_| reference.clone(),
+        options,
+    )
+    .unwrap();
+    let delta = config.input_rate_max.as_deref().unwrap();
+    let u0_wide: Vec<f64> = u0.iter().map(|v| f64::from(*v)).collect();
+    let rate = worst_rate_ratio(&t32, &u0_wide, delta);
+    let deviation = t32.max_input_deviation(&t64);
+    let statuses_ok = t32.samples.iter().all(|s| {
+        s.control
+            .constraints
+            .as_ref()
+            .is_some_and(|c| c.status == QpStatus::Converged)
+    });
+    println!(
+        "quadrotor limited, f32: worst |Δu|/δ = {rate:.9}, input deviation from f64 {deviation:?}"
+    );
+    assert!(statuses_ok);
+    assert!(rate <= 1.0, "a move broke its rate bound: {rate}");
+    assert!(t32.inputs_within(&b64.u_min, &b64.u_max));
+    for (d, delta) in deviation.iter().zip(delta) {
+        assert!(*d <= 0.01 * delta, "f32 inputs {deviation:?} from f64");
+    }
+}
+
 #[test]
 fn afti16_closed_loop() {
     let config = example("afti16.yaml");
