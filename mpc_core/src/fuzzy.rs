@@ -42,6 +42,10 @@ use crate::controller::{
 };
 use crate::fgm::{self, BoxQp, FgmWork, SetupError};
 use crate::law::{Buffer, ControlLaw, Dims, Report};
+use crate::qp::{
+    DualQpParts, MpcConstraintParts, MpcConstraints, MpcMeasurement, MpcReport, MpcWork, QpReport,
+    QpSettings, QpStatus,
+};
 use crate::real::{all_finite, Real};
 use crate::status::Status;
 use core::marker::PhantomData;
@@ -119,6 +123,8 @@ pub struct FuzzyParts<'a, R> {
 #[derive(Clone, Copy, Debug)]
 pub struct FuzzyData<'a, R> {
     p: FuzzyParts<'a, R>,
+    /// Hard input-rate bounds δ (NU), or empty: the box-only FGM path.
+    rate_max: &'a [R],
 }
 
 fn check_len<R>(s: &[R], len: usize, what: &'static str) -> Result<(), SetupError> {
@@ -334,7 +340,56 @@ impl<'a, R: Real> FuzzyData<'a, R> {
                 "reference_min must not exceed reference_max",
             ));
         }
-        Ok(Self { p })
+        Ok(Self { p, rate_max: &[] })
+    }
+
+    /// Adds hard input-rate bounds |u(k+i) − u(k+i−1)| ≤ δ over the control horizon, u(k−1)
+    /// included (method §2.4.3): every local QP is then solved with the dual active-set method
+    /// ([`crate::qp::dual`]) on the box and rate rows, its Hessian factorised online (see
+    /// [`FuzzyMpc`]). Empty `rate_max` leaves the box-only FGM path.
+    ///
+    /// # Errors
+    /// [`SetupError::Dimension`] unless `rate_max` has NU entries (or none),
+    /// [`SetupError::Value`] for an entry that is NaN or ≤ 0 (+∞ = no bound on that input).
+    pub fn with_input_rate_max(mut self, rate_max: &'a [R]) -> Result<Self, SetupError> {
+        if !(rate_max.is_empty() || rate_max.len() == self.p.nu) {
+            return Err(SetupError::Dimension(
+                "input_rate_max must have NU entries or none",
+            ));
+        }
+        if !rate_max.iter().all(|d| *d > R::ZERO) {
+            return Err(SetupError::Value(
+                "input_rate_max entries must be > 0 (or +∞)",
+            ));
+        }
+        self.rate_max = rate_max;
+        Ok(self)
+    }
+
+    /// The hard input-rate bounds δ (NU), empty without them.
+    pub fn input_rate_max(&self) -> &'a [R] {
+        self.rate_max
+    }
+
+    /// Hard rows of each local QP with rate bounds: the n box rows and the (NC−1)·NU rate rows
+    /// (0 without rate bounds).
+    pub fn hard_rows(&self) -> usize {
+        if self.rate_max.is_empty() {
+            0
+        } else {
+            self.n() + (self.p.nc - 1) * self.p.nu
+        }
+    }
+
+    /// Floats the workspace needs: [`fuzzy_workspace_len`], or [`fuzzy_rate_workspace_len`]
+    /// with rate bounds.
+    pub fn workspace_len(&self) -> usize {
+        let p = &self.p;
+        if self.rate_max.is_empty() {
+            fuzzy_workspace_len(p.nx, p.nu, p.ny, self.n())
+        } else {
+            fuzzy_rate_workspace_len(p.nx, p.nu, p.ny, self.n())
+        }
     }
 
     /// The parts (checked).
@@ -371,6 +426,25 @@ pub const fn fuzzy_state_len(nx: usize, nu: usize, models: usize, n: usize) -> u
 /// time, so the workspace does not grow with m).
 pub const fn fuzzy_workspace_len(nx: usize, nu: usize, ny: usize, n: usize) -> usize {
     3 * n + n * n + n * nu + ny + nx
+}
+
+/// Floats a [`FuzzyWorkspace`] needs with hard input-rate bounds: [`fuzzy_workspace_len`] (its
+/// `H(λ)` becomes the factor R in place) plus, for the one local QP solved at a time with
+/// m = 2n − NU hard rows, the rows M = A R⁻¹ (m·n), the infinite output limits of "no soft
+/// rows" (2·NY), the blended plan (n), one first move (NU), a copy of the hard rows' bounds
+/// (2m), [`MpcWork::floats_len`]`(n, m, NY)` = n² + 7n + 2m + NY and the dual solver's
+/// working set and row states, m + n indices held as floats. The pH MPC (n = 10, m = 19):
+/// 144 + 190 + 2 + 10 + 1 + 38 + 209 + 29 = 623 floats (2 492 bytes in f32).
+pub const fn fuzzy_rate_workspace_len(nx: usize, nu: usize, ny: usize, n: usize) -> usize {
+    let m = 2 * n - nu;
+    fuzzy_workspace_len(nx, nu, ny, n)
+        + m * n
+        + 2 * ny
+        + n
+        + nu
+        + 2 * m
+        + MpcWork::<f64, f64>::floats_len(n, m, ny)
+        + MpcWork::<f64, f64>::indices_len(n, m)
 }
 
 /// Mutable state: previous input, previous plant state, last validities, and every model's last
@@ -483,8 +557,7 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> FuzzyWorkspace<R, B> {
     /// # Errors
     /// [`SetupError::Dimension`] for a short buffer.
     pub fn new(data: &FuzzyData<'_, R>, buffer: B) -> Result<Self, SetupError> {
-        let p = &data.p;
-        if buffer.as_ref().len() < fuzzy_workspace_len(p.nx, p.nu, p.ny, data.n()) {
+        if buffer.as_ref().len() < data.workspace_len() {
             return Err(SetupError::Dimension("fuzzy workspace buffer too short"));
         }
         Ok(Self {
@@ -508,12 +581,207 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> FuzzyWorkspace<R, B> {
 pub struct FuzzyMpc<R> {
     /// FGM budget, tolerance and warm start of every local solve.
     pub settings: Settings<R>,
+    /// Iteration cap and tolerance of every local dual active-set solve when the data has
+    /// input-rate bounds (always cold-started: each local Hessian changes every sample).
+    pub constrained: QpSettings<R>,
 }
 
 impl<R: Real> FuzzyMpc<R> {
-    /// The law with `settings`.
+    /// The law with `settings` (and the default [`QpSettings`] for rate-limited data).
     pub fn new(settings: Settings<R>) -> Self {
-        Self { settings }
+        Self {
+            settings,
+            constrained: QpSettings::default(),
+        }
+    }
+
+    /// This law with `constrained` as the options of the local constrained solves (data with
+    /// input-rate bounds only; always cold-started, whatever its `warm_start` says).
+    pub fn with_constrained(mut self, constrained: QpSettings<R>) -> Self {
+        self.constrained = constrained;
+        self
+    }
+
+    /// One step with hard input-rate bounds (measurement and reference already checked): each
+    /// valid model's QP in U with the box and rate rows, `H(λ)` factorised online, solved by
+    /// [`MpcConstraints::solve`] (right-hand sides and relaxation rule, [`crate::qp::dual`],
+    /// exact clamp of the first move); then the blend of the first moves, clamped again into
+    /// the first move's hard interval.
+    fn step_rate_limited<'d, S: Buffer<R>, W: Buffer<R>>(
+        &self,
+        data: &FuzzyData<'d, R>,
+        state: &mut FuzzyState<R, S>,
+        work: &mut FuzzyWorkspace<R, W>,
+        x: &[R],
+        y: &[R],
+        reference: &[R],
+    ) -> Report<R> {
+        let p = &data.p;
+        let (m, n, nx, nu, ny) = (p.models, data.n(), p.nx, p.nu, p.ny);
+        let rows_count = data.hard_rows();
+        let started = state.started;
+        let mut valid = state.solution_valid;
+        let (u_prev, rest) = state.buffer.as_mut().split_at_mut(nu);
+        let (x_prev, rest) = rest.split_at_mut(nx);
+        let (weights, solutions) = rest.split_at_mut(m);
+        let (f, rest) = work.buffer.as_mut().split_at_mut(n);
+        // The FGM's two vectors are not used on this path.
+        let (_, rest) = rest.split_at_mut(2 * n);
+        let (factor, rest) = rest.split_at_mut(n * n);
+        let (input_gain, rest) = rest.split_at_mut(n * nu);
+        let (error, rest) = rest.split_at_mut(ny);
+        let (dx, rest) = rest.split_at_mut(nx);
+        let (rows, rest) = rest.split_at_mut(rows_count * n);
+        let (no_limits, rest) = rest.split_at_mut(2 * ny);
+        let (plan, rest) = rest.split_at_mut(n);
+        let (first_move, rest) = rest.split_at_mut(nu);
+        let (bounds, rest) = rest.split_at_mut(2 * rows_count);
+        let (qp_floats, rest) = rest.split_at_mut(MpcWork::<R, R>::floats_len(n, rows_count, ny));
+        // The working set and row states as floats (qp::dual::Slot): one kind of storage.
+        let qp_indices = &mut rest[..MpcWork::<R, R>::indices_len(n, rows_count)];
+        if !started {
+            x_prev.copy_from_slice(x);
+        }
+        for i in 0..nx {
+            dx[i] = x[i] - x_prev[i];
+        }
+        for i in 0..ny {
+            error[i] = reference[i] - y[i];
+        }
+        // No output limits: y_c = y, all limits infinite (and no soft rows).
+        let (no_min, no_max) = no_limits.split_at_mut(ny);
+        no_min.fill(R::from_f64(f64::NEG_INFINITY));
+        no_max.fill(R::from_f64(f64::INFINITY));
+        let (o, alpha) = (p.schedule_output, p.schedule_reference_weight);
+        data.validities((R::ONE - alpha) * y[o] + alpha * reference[o], weights);
+        let settings = QpSettings {
+            warm_start: false,
+            ..self.constrained
+        };
+        let mut blended = [R::ZERO; fgm::POLISH_MAX_VARIABLES];
+        // The first move's hard interval (the same for every model): holding u(k−1) until a
+        // model's constraints say more (u(k−1) is always inside it).
+        let mut interval = [(R::ZERO, R::ZERO); fgm::POLISH_MAX_VARIABLES];
+        for i in 0..nu {
+            interval[i] = (u_prev[i], u_prev[i]);
+        }
+        let mut have_bounds = false;
+        plan.fill(R::ZERO);
+        let mut report = Report::held(Status::Converged);
+        let mut summary = BlendSummary::<R>::new();
+        for j in 0..m {
+            let omega = weights[j];
+            if omega <= R::ZERO {
+                valid &= !(1u64 << j);
+                continue;
+            }
+            let lambda = omega * p.rate_weight[j];
+            let block = |s: &'d [R], size: usize| &s[j * size..(j + 1) * size];
+            let (h0, hm) = (block(p.hessian_base, n * n), block(p.hessian_rate, n * n));
+            for i in 0..n * n {
+                factor[i] = h0[i] + lambda * hm[i];
+            }
+            let (pb, pr) = (
+                block(p.input_gain_base, n * nu),
+                block(p.input_gain_rate, n * nu),
+            );
+            for i in 0..n * nu {
+                input_gain[i] = pb[i] + lambda * pr[i];
+            }
+            let gains = LinearGains {
+                state: block(p.state_gain, n * nx),
+                error: block(p.error_gain, n * ny),
+                input: &input_gain[..n * nu],
+            };
+            assemble_linear_term(&gains, n, &dx[..nx], &error[..ny], &u_prev[..nu], f);
+            let d = block(p.scaling, n);
+            let z = &mut solutions[j * n..(j + 1) * n];
+            // H(λ) = RᵀR and M = A R⁻¹ of this sample (A: the box and rate rows in z).
+            let formed = cholesky_upper(factor, n) && dual_rows(factor, d, nu, rows);
+            let constraints = if formed {
+                MpcConstraints::new(MpcConstraintParts {
+                    nx,
+                    nu,
+                    ny,
+                    nc: p.nc,
+                    qp: DualQpParts {
+                        n,
+                        factor,
+                        rows,
+                        hard_rows: rows_count,
+                        penalty: &[],
+                    },
+                    scaling: d,
+                    u_min: p.u_min,
+                    u_max: p.u_max,
+                    rate_max: data.rate_max,
+                    output_map: &[],
+                    output_min: no_min,
+                    output_max: no_max,
+                    output_index: &[],
+                    output_state_gain: &[],
+                    output_input_gain: &[],
+                })
+                .ok()
+            } else {
+                None
+            };
+            let meas = MpcMeasurement { dx, x, y, u_prev };
+            if let Some(c) = constraints {
+                let mut qp_work = MpcWork::new(&c, qp_floats, qp_indices);
+                let r = c.solve(f, &meas, z, first_move, &mut qp_work, &settings);
+                summary.add(omega, &r);
+                if !have_bounds && r.qp.status != QpStatus::InvalidInput {
+                    let (lo, hi) = qp_work.bounds(&c);
+                    if lo.len() == rows_count {
+                        bounds[..rows_count].copy_from_slice(lo);
+                        bounds[rows_count..].copy_from_slice(hi);
+                        have_bounds = true;
+                    }
+                }
+                for i in 0..nu {
+                    if let Some(iv) = c.first_move_interval(i, u_prev[i]) {
+                        interval[i] = iv;
+                    }
+                }
+            } else {
+                // Unreachable with checked data (H(λ) ≻ 0 and finite): the model proposes
+                // "hold", u(k−1) over the horizon, inside every move's hard interval.
+                cold_start_moves(&u_prev[..nu], d, nu, z);
+                first_move.copy_from_slice(&u_prev[..nu]);
+                summary.failed();
+            }
+            report.models_solved += 1;
+            valid |= 1u64 << j;
+            for i in 0..n {
+                // The first move as applied (exactly inside its hard interval), the rest U = D z.
+                let u = if i < nu { first_move[i] } else { d[i] * z[i] };
+                plan[i] += omega * u;
+            }
+            for i in 0..nu {
+                blended[i] += omega * (first_move[i] - u_prev[i]);
+            }
+        }
+        for i in 0..nu {
+            // Σ ωʲ Uʲ₀ is a convex combination of points of the first move's hard interval;
+            // the clamp makes the applied input satisfy the hard bounds exactly after rounding.
+            let (lo, hi) = interval[i];
+            let u = (u_prev[i] + blended[i]).clamp_to(lo, hi);
+            plan[i] = u;
+            first_move[i] = u;
+        }
+        if have_bounds {
+            let (lo, hi) = bounds.split_at(rows_count);
+            summary.hard_violation = hard_violation(plan, lo, hi, nu);
+        }
+        report.constraints = Some(summary.report());
+        u_prev.copy_from_slice(&first_move[..nu]);
+        report.status = summary.status();
+        report.iterations = summary.iterations;
+        x_prev.copy_from_slice(x);
+        state.started = true;
+        state.solution_valid = valid;
+        report
     }
 }
 
@@ -547,8 +815,7 @@ impl<R: Real> ControlLaw for FuzzyMpc<R> {
     }
 
     fn workspace_len(data: &FuzzyData<'_, R>) -> usize {
-        let p = &data.p;
-        fuzzy_workspace_len(p.nx, p.nu, p.ny, data.n())
+        data.workspace_len()
     }
 
     fn new_state<B: Buffer<R>>(
@@ -598,6 +865,9 @@ impl<R: Real> ControlLaw for FuzzyMpc<R> {
             .all(|(r, (lo, hi))| r >= lo && r <= hi);
         if !in_envelope {
             return Report::held(Status::InvalidReference);
+        }
+        if !data.rate_max.is_empty() {
+            return self.step_rate_limited(data, state, work, x, y, reference);
         }
         let (m, n, nx, nu, ny) = (p.models, data.n(), p.nx, p.nu, p.ny);
         let started = state.started;
@@ -726,6 +996,175 @@ impl<R: Real> ControlLaw for FuzzyMpc<R> {
 
     fn model_weights<'s, S: Buffer<R>>(&self, state: &'s FuzzyState<R, S>) -> &'s [R] {
         state.validities()
+    }
+}
+
+/// In place: the upper Cholesky factor R (H = RᵀR) of the symmetric n × n matrix in `a`
+/// (row-major), written over the upper triangle; the lower triangle keeps H (the dual solver
+/// reads only the upper one). `false` if a pivot is not positive and finite. n³/6 multiply-adds.
+fn cholesky_upper<R: Real>(a: &mut [R], n: usize) -> bool {
+    for i in 0..n {
+        let mut pivot = a[i * n + i];
+        for k in 0..i {
+            pivot -= a[k * n + i] * a[k * n + i];
+        }
+        if !(pivot > R::ZERO && pivot.is_finite()) {
+            return false;
+        }
+        let diagonal = pivot.sqrt();
+        a[i * n + i] = diagonal;
+        for j in i + 1..n {
+            let mut acc = a[i * n + j];
+            for k in 0..i {
+                acc -= a[k * n + i] * a[k * n + j];
+            }
+            a[i * n + j] = acc / diagonal;
+        }
+    }
+    true
+}
+
+/// The hard rows in the dual metric, M = A R⁻¹ (m × n into `rows`), for the box rows
+/// a_i = D_i e_iᵀ (i < n) and the rate rows a_{n+q} = a_{q+NU} − a_q: each box row by one
+/// forward substitution with Rᵀ (zero before column i), each rate row as the difference of two
+/// box rows. `false` if an entry is not finite. n³/6 + (m − n)·n operations.
+fn dual_rows<R: Real>(r: &[R], d: &[R], nu: usize, rows: &mut [R]) -> bool {
+    let n = d.len();
+    let m = rows.len() / n;
+    for i in 0..n {
+        let row = &mut rows[i * n..(i + 1) * n];
+        for v in row[..i].iter_mut() {
+            *v = R::ZERO;
+        }
+        row[i] = d[i] / r[i * n + i];
+        for k in i + 1..n {
+            let mut acc = R::ZERO;
+            for l in i..k {
+                acc += r[l * n + k] * row[l];
+            }
+            row[k] = -acc / r[k * n + k];
+        }
+    }
+    for q in 0..m - n {
+        let (box_rows, rate_rows) = rows.split_at_mut(n * n);
+        let (upper, lower) = (
+            &box_rows[(q + nu) * n..(q + nu + 1) * n],
+            &box_rows[q * n..(q + 1) * n],
+        );
+        for k in 0..n {
+            rate_rows[q * n + k] = upper[k] - lower[k];
+        }
+    }
+    all_finite(rows)
+}
+
+/// Largest violation of the hard rows by a plan U in physical units (n): the box rows (the
+/// first move's merged with its rate bound) and the rate rows U_i − U_{i−NU}, against their
+/// right-hand sides `lo`, `hi` (m each).
+fn hard_violation<R: Real>(plan: &[R], lo: &[R], hi: &[R], nu: usize) -> R {
+    let n = plan.len();
+    let mut worst = R::ZERO;
+    for r in 0..lo.len() {
+        let activity = if r < n {
+            plan[r]
+        } else {
+            let i = r - n + nu;
+            plan[i] - plan[i - nu]
+        };
+        let v = if activity > hi[r] {
+            activity - hi[r]
+        } else if activity < lo[r] {
+            lo[r] - activity
+        } else {
+            R::ZERO
+        };
+        if v > worst {
+            worst = v;
+        }
+    }
+    worst
+}
+
+/// What the local constrained solves of one step add up to ([`Report::constraints`] of the
+/// fuzzy MPC).
+struct BlendSummary<R> {
+    status: QpStatus,
+    iterations: u32,
+    cost: R,
+    objective: R,
+    hard_violation: R,
+    active: u16,
+    relaxed_moves: u32,
+    failed: bool,
+}
+
+impl<R: Real> BlendSummary<R> {
+    fn new() -> Self {
+        Self {
+            status: QpStatus::Converged,
+            iterations: 0,
+            cost: R::ZERO,
+            objective: R::ZERO,
+            hard_violation: R::ZERO,
+            active: 0,
+            relaxed_moves: 0,
+            failed: false,
+        }
+    }
+
+    /// One local solve at validity `omega`.
+    fn add(&mut self, omega: R, r: &MpcReport<R>) {
+        let q = &r.qp;
+        self.iterations = self.iterations.saturating_add(q.iterations);
+        // The worst status: InvalidInput > Infeasible > IterationLimit > Converged.
+        let rank = |s: QpStatus| match s {
+            QpStatus::Converged => 0,
+            QpStatus::IterationLimit => 1,
+            QpStatus::Infeasible => 2,
+            QpStatus::InvalidInput => 3,
+        };
+        if rank(q.status) > rank(self.status) {
+            self.status = q.status;
+        }
+        self.cost += omega * q.cost;
+        self.objective += omega * q.objective;
+        self.active = self.active.max(q.active);
+        self.relaxed_moves = self.relaxed_moves.max(r.relaxed_moves);
+    }
+
+    /// A model that could not be set up (it held u(k−1)).
+    fn failed(&mut self) {
+        self.failed = true;
+    }
+
+    /// The step's status: `Converged` when every solved model's QP converged.
+    fn status(&self) -> Status {
+        if self.failed || self.status != QpStatus::Converged {
+            Status::MaxIterations
+        } else {
+            Status::Converged
+        }
+    }
+
+    fn report(&self) -> MpcReport<R> {
+        MpcReport {
+            qp: QpReport {
+                status: if self.failed && self.status == QpStatus::Converged {
+                    QpStatus::InvalidInput
+                } else {
+                    self.status
+                },
+                iterations: self.iterations,
+                cost: self.cost,
+                objective: self.objective,
+                penalty: R::ZERO,
+                hard_violation: self.hard_violation,
+                soft_violation: R::ZERO,
+                active: self.active,
+                saturated: 0,
+            },
+            relaxed_moves: self.relaxed_moves,
+        }
     }
 }
 

@@ -23,7 +23,9 @@
 //! ```
 
 use super::condense::{Design, Preconditioner, Problem};
-use super::constraints::{ConstraintDesign, ConstraintSpec, OutputLimits, DEFAULT_OUTPUT_PENALTY};
+use super::constraints::{
+    check_input_rate_max, ConstraintDesign, ConstraintSpec, OutputLimits, DEFAULT_OUTPUT_PENALTY,
+};
 use super::model::{discretise_zoh, DiscreteModel};
 use super::quadrotor;
 use crate::controller::Settings;
@@ -377,40 +379,12 @@ impl ControllerConfig {
             return Ok(None);
         }
         let p = &design.problem;
-        let (nx, nu, ny) = (p.model.nx(), p.model.nu(), p.model.ny());
+        let (nx, ny) = (p.model.nx(), p.model.ny());
         let input_rate_max = match &self.input_rate_max {
             None => None,
-            Some(v) => {
-                if v.len() != nu {
-                    return err(
-                        "input_rate_max",
-                        format!("must have {nu} entries (one per input), got {}", v.len()),
-                    );
-                }
-                for (i, &d) in v.iter().enumerate() {
-                    let field = format!("input_rate_max[{i}]");
-                    if d.is_nan() || d <= 0.0 {
-                        return err(&field, format!("must be > 0 (or .inf for none), got {d}"));
-                    }
-                    // The board computes u(k−1) ± δ in f32: a δ below 64 ulps of the input's
-                    // magnitude would be lost to rounding, so the bound could not be met.
-                    let magnitude = [p.u_min[i], p.u_max[i]]
-                        .iter()
-                        .filter(|x| x.is_finite())
-                        .fold(0.0_f64, |a, x| a.max(x.abs()));
-                    let floor = 64.0 * f64::from(f32::EPSILON) * magnitude;
-                    if d < floor {
-                        return err(
-                            &field,
-                            format!(
-                                "{d} cannot be met in f32 (the board's precision): it must be at \
-                                 least 64 ulps of the input's magnitude {magnitude}, i.e. ≥ {floor:.3e}"
-                            ),
-                        );
-                    }
-                }
-                Some(DVector::from_row_slice(v))
-            }
+            Some(v) => Some(
+                check_input_rate_max(v, &p.u_min, &p.u_max).map_err(|e| (e.field, e.message))?,
+            ),
         };
         let output_limits = match &self.output_limits {
             None => None,

@@ -76,6 +76,49 @@ fn error<T>(field: impl Into<String>, message: impl Into<String>) -> Result<T, C
     })
 }
 
+/// Checks hard input-rate bounds δ against the input box, as a configuration gives them (the
+/// linear `ControllerConfig::input_rate_max` and the fuzzy `FuzzyConfig::input_rate_max`): NU
+/// entries, each > 0 (`.inf` = none) and at least 64 f32 ulps of the input's magnitude (the
+/// board computes u(k−1) ± δ in f32, so a smaller δ would be lost to rounding and the bound
+/// could not be met).
+///
+/// # Errors
+/// [`ConstraintError`] naming `input_rate_max` or `input_rate_max[i]` and the rule.
+pub fn check_input_rate_max(
+    rate: &[f64],
+    u_min: &DVector<f64>,
+    u_max: &DVector<f64>,
+) -> Result<DVector<f64>, ConstraintError> {
+    let nu = u_min.len();
+    if rate.len() != nu {
+        return error(
+            "input_rate_max",
+            format!("must have {nu} entries (one per input), got {}", rate.len()),
+        );
+    }
+    for (i, &d) in rate.iter().enumerate() {
+        let field = format!("input_rate_max[{i}]");
+        if d.is_nan() || d <= 0.0 {
+            return error(field, format!("must be > 0 (or .inf for none), got {d}"));
+        }
+        let magnitude = [u_min[i], u_max[i]]
+            .iter()
+            .filter(|x| x.is_finite())
+            .fold(0.0_f64, |a, x| a.max(x.abs()));
+        let floor = 64.0 * f64::from(f32::EPSILON) * magnitude;
+        if d < floor {
+            return error(
+                field,
+                format!(
+                    "{d} cannot be met in f32 (the board's precision): it must be at \
+                     least 64 ulps of the input's magnitude {magnitude}, i.e. ≥ {floor:.3e}"
+                ),
+            );
+        }
+    }
+    Ok(DVector::from_row_slice(rate))
+}
+
 /// A strictly convex QP with general rows in the dual solver's form (f64): H = Rᵀ R and
 /// M = A R⁻¹.
 #[derive(Clone, Debug, PartialEq)]

@@ -2,7 +2,9 @@
 //! what [`crate::fuzzy::FuzzyData`] borrows.
 
 use crate::fgm::SetupError;
-use crate::fuzzy::{fuzzy_state_len, fuzzy_workspace_len, FuzzyData, FuzzyParts};
+use crate::fuzzy::{
+    fuzzy_rate_workspace_len, fuzzy_state_len, fuzzy_workspace_len, FuzzyData, FuzzyParts,
+};
 use crate::real::Real;
 
 /// Owned runtime data of a fuzzy controller (field meanings as in [`FuzzyParts`]).
@@ -37,6 +39,8 @@ pub struct FuzzyBuffers<R> {
     pub u_max: Vec<R>,
     pub reference_min: Vec<R>,
     pub reference_max: Vec<R>,
+    /// Hard input-rate bounds δ (NU), empty without (see [`FuzzyData::with_input_rate_max`]).
+    pub rate_max: Vec<R>,
 }
 
 impl<R: Real> FuzzyBuffers<R> {
@@ -74,7 +78,8 @@ impl<R: Real> FuzzyBuffers<R> {
             u_max: &self.u_max,
             reference_min: &self.reference_min,
             reference_max: &self.reference_max,
-        })
+        })?
+        .with_input_rate_max(&self.rate_max)
     }
 
     /// Scalars of constant data (flash).
@@ -101,6 +106,7 @@ impl<R: Real> FuzzyBuffers<R> {
             &self.u_max,
             &self.reference_min,
             &self.reference_max,
+            &self.rate_max,
         ]
         .iter()
         .map(|v| v.len())
@@ -110,7 +116,11 @@ impl<R: Real> FuzzyBuffers<R> {
     /// Scalars of mutable data (RAM): the state plus one workspace.
     pub fn mutable_len(&self) -> usize {
         let n = self.nc * self.nu;
-        fuzzy_state_len(self.nx, self.nu, self.models, n)
-            + fuzzy_workspace_len(self.nx, self.nu, self.ny, n)
+        let work = if self.rate_max.is_empty() {
+            fuzzy_workspace_len(self.nx, self.nu, self.ny, n)
+        } else {
+            fuzzy_rate_workspace_len(self.nx, self.nu, self.ny, n)
+        };
+        fuzzy_state_len(self.nx, self.nu, self.models, n) + work
     }
 }

@@ -5,6 +5,7 @@
 use super::{FuzzyBuffers, FuzzyDesignError, Memberships};
 use crate::design::bounds::{iteration_bound, spectrum};
 use crate::design::condense::{Design, Preconditioner, Problem};
+use crate::design::constraints::check_input_rate_max;
 use crate::design::model::DiscreteModel;
 use crate::design::predict::move_difference_matrix;
 use crate::real::Real;
@@ -56,6 +57,12 @@ pub struct FuzzyConfig {
     pub centres: Option<Vec<f64>>,
     /// α of the scheduling variable `φ = (1 − α)·y + α·yʳ` (see [`crate::fuzzy`]).
     pub schedule_reference_weight: f64,
+    /// Hard input-rate bounds |u(k+i) − u(k+i−1)| ≤ δ per sample over the control horizon,
+    /// u(k−1) included (NU entries, > 0; `.inf` = none for that input; method §2.4.3). Each
+    /// local QP is then solved by the dual active-set method with its factor formed online
+    /// (see [`crate::fuzzy::FuzzyMpc`]); omitted: the box-only FGM of the paper.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input_rate_max: Option<Vec<f64>>,
 }
 
 impl Default for FuzzyConfig {
@@ -70,6 +77,7 @@ impl Default for FuzzyConfig {
             rate_weight_scale: 1.0,
             centres: None,
             schedule_reference_weight: 0.5,
+            input_rate_max: None,
         }
     }
 }
@@ -219,6 +227,10 @@ impl FuzzyDesign {
             )));
         }
         locals.memberships.check()?;
+        if let Some(rate) = &config.input_rate_max {
+            check_input_rate_max(rate, &locals.u_min, &locals.u_max)
+                .map_err(|e| FuzzyDesignError::Invalid(e.to_string()))?;
+        }
         let mut designed = Vec::with_capacity(m);
         for (j, (model, operating_input)) in locals.models.iter().enumerate() {
             let (nu, ny) = (model.nu(), model.ny());
@@ -314,6 +326,13 @@ impl FuzzyDesign {
             u_max: self.u_max.iter().map(|v| r(*v)).collect(),
             reference_min: self.reference_min.iter().map(|v| r(*v)).collect(),
             reference_max: self.reference_max.iter().map(|v| r(*v)).collect(),
+            rate_max: self
+                .config
+                .input_rate_max
+                .iter()
+                .flatten()
+                .map(|v| r(*v))
+                .collect(),
             ..FuzzyBuffers::default()
         };
         for l in &self.locals {
