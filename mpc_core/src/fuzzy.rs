@@ -606,7 +606,8 @@ impl<R: Real> FuzzyMpc<R> {
     /// valid model's QP in U with the box and rate rows, `H(λ)` factorised online, solved by
     /// [`MpcConstraints::solve`] (right-hand sides and relaxation rule, [`crate::qp::dual`],
     /// exact clamp of the first move); then the blend of the first moves, clamped again into
-    /// the first move's hard interval.
+    /// the first move's hard interval. Not inlined: the box-only step keeps its own frame.
+    #[inline(never)]
     fn step_rate_limited<'d, S: Buffer<R>, W: Buffer<R>>(
         &self,
         data: &FuzzyData<'d, R>,
@@ -659,12 +660,7 @@ impl<R: Real> FuzzyMpc<R> {
             ..self.constrained
         };
         let mut blended = [R::ZERO; fgm::POLISH_MAX_VARIABLES];
-        // The first move's hard interval (the same for every model): holding u(k−1) until a
-        // model's constraints say more (u(k−1) is always inside it).
-        let mut interval = [(R::ZERO, R::ZERO); fgm::POLISH_MAX_VARIABLES];
-        for i in 0..nu {
-            interval[i] = (u_prev[i], u_prev[i]);
-        }
+        // The hard rows' right-hand sides of the first solve (the same for every model).
         let mut have_bounds = false;
         plan.fill(R::ZERO);
         let mut report = Report::held(Status::Converged);
@@ -739,11 +735,6 @@ impl<R: Real> FuzzyMpc<R> {
                         have_bounds = true;
                     }
                 }
-                for i in 0..nu {
-                    if let Some(iv) = c.first_move_interval(i, u_prev[i]) {
-                        interval[i] = iv;
-                    }
-                }
             } else {
                 // Unreachable with checked data (H(λ) ≻ 0 and finite): the model proposes
                 // "hold", u(k−1) over the horizon, inside every move's hard interval.
@@ -763,9 +754,14 @@ impl<R: Real> FuzzyMpc<R> {
             }
         }
         for i in 0..nu {
-            // Σ ωʲ Uʲ₀ is a convex combination of points of the first move's hard interval;
-            // the clamp makes the applied input satisfy the hard bounds exactly after rounding.
-            let (lo, hi) = interval[i];
+            // Σ ωʲ Uʲ₀ is a convex combination of points of the first move's hard interval (its
+            // box row, merged with the rate bound); the clamp makes the applied input satisfy
+            // the hard bounds exactly after rounding. Without any solve: hold u(k−1).
+            let (lo, hi) = if have_bounds {
+                (bounds[i], bounds[rows_count + i])
+            } else {
+                (u_prev[i], u_prev[i])
+            };
             let u = (u_prev[i] + blended[i]).clamp_to(lo, hi);
             plan[i] = u;
             first_move[i] = u;
