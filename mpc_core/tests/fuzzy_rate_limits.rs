@@ -295,11 +295,29 @@ fn fig9_with_rate_limited_base_pump() {
             config,
             PhFuzzyConfig::default().preconditioner(),
             Settings::plain(50),
-            false,
+            true,
         )
         .unwrap()
     };
     let (free, limited) = (run(None), run(Some(RATE)));
+    let iterations: Vec<u32> = limited
+        .samples
+        .iter()
+        .map(|s| s.control.iterations)
+        .collect();
+    let median = |t: &Trajectory| {
+        let mut v: Vec<u64> = t.timing.iter().map(|s| s.control_ns).collect();
+        v.sort_unstable();
+        v[v.len() / 2] as f64 / 1e3
+    };
+    eprintln!(
+        "active-set iterations per step (summed over the valid models): mean {:.2}, max {}; \
+         host median per step {:.1} µs (FGM box-only: {:.1} µs, debug or release as built)",
+        f64::from(iterations.iter().sum::<u32>()) / iterations.len() as f64,
+        iterations.iter().max().unwrap(),
+        median(&limited),
+        median(&free)
+    );
     let p = PhParams::default();
     let q0 = p.base_flow_for_ph(PH_PROGRAMME[0].0).unwrap();
     let mut previous = q0;
@@ -320,7 +338,19 @@ fn fig9_with_rate_limited_base_pump() {
     }
     let segments = limited.reference_segments();
     assert_eq!(segments.len(), PH_PROGRAMME.len());
-    eprintln!("largest |ΔqB| per sample: {largest:.6} L/min (bound {RATE})");
+    let mut free_largest = 0.0f64;
+    let mut q = q0;
+    for s in &free.samples {
+        free_largest = free_largest.max((s.input[0] - q).abs());
+        q = s.input[0];
+    }
+    eprintln!(
+        "largest |ΔqB| per sample: {largest:.6} L/min (bound {RATE}; {free_largest:.4} without)"
+    );
+    assert!(
+        free_largest > 2.0 * RATE,
+        "the box-only loop was expected to break the bound"
+    );
     eprintln!("step            qB change  samples ≥   settle (free)  settle (|ΔqB| ≤ 0.02)");
     let mut needed = vec![];
     for k in 1..segments.len() {
@@ -421,4 +451,24 @@ fn rate_bound_errors_name_the_field() {
     let back = ControllerSpec::from_yaml(&spec.to_yaml(), "round trip").unwrap();
     assert_eq!(back, spec);
     assert!(spec.to_yaml().contains("input_rate_max"));
+}
+
+#[test]
+fn the_example_file_is_this_scenario() {
+    use mpc_core::design::ControllerSpec;
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/ph_rate_limited.yaml"
+    );
+    let text = std::fs::read_to_string(path).unwrap();
+    let ControllerSpec::PhFuzzy(c) = ControllerSpec::from_yaml(&text, path).unwrap() else {
+        panic!("{path} is not a fuzzy pH file");
+    };
+    let expected = FuzzyConfig {
+        input_rate_max: Some(vec![RATE]),
+        ..FuzzyConfig::default()
+    };
+    assert_eq!(c.fuzzy, expected);
+    assert_eq!(c.solver.iterations, 50);
+    assert_eq!(c.preconditioner(), Preconditioner::Jacobi);
 }
