@@ -6,8 +6,8 @@ use crate::plot::{Figure, Panel, Series, Stroke};
 use anyhow::{anyhow, Context, Result};
 use mpc_core::controller::Settings;
 use mpc_core::design::fuzzy::{ph_fuzzy_design, FuzzyConfig, HostFuzzy};
-use mpc_core::design::PhFuzzyConfig;
 use mpc_core::design::Preconditioner;
+use mpc_core::design::{ControllerSpec, PhFuzzyConfig};
 use mpc_core::fgm::FgmSettings;
 use mpc_core::kalman_design::QuadrotorNoise;
 use mpc_core::plant::quadrotor::{QuadrotorParams, NU, NX, NY};
@@ -358,8 +358,17 @@ pub struct PhRuns {
 /// # Errors
 /// Design or simulation errors.
 pub fn ph_runs(iterations: u32, measure_time: bool) -> Result<PhRuns> {
+    ph_runs_with(&PhFuzzyConfig::default(), iterations, measure_time)
+}
+
+/// As [`ph_runs`] with the fuzzy controller of `spec` (its fuzzy section, input-rate bounds
+/// included, and its preconditioner); the baseline is designed with the same horizons and
+/// weights (box only).
+///
+/// # Errors
+/// Design or simulation errors.
+pub fn ph_runs_with(spec: &PhFuzzyConfig, iterations: u32, measure_time: bool) -> Result<PhRuns> {
     let settings = Settings::plain(iterations);
-    let spec = PhFuzzyConfig::default();
     let (config, pre) = (spec.fuzzy.clone(), spec.preconditioner());
     let run = |controller| {
         ph_fig9(controller, config.clone(), pre, settings, measure_time).map_err(|e| anyhow!("{e}"))
@@ -377,25 +386,69 @@ pub fn ph_runs(iterations: u32, measure_time: bool) -> Result<PhRuns> {
 /// # Errors
 /// Design, simulation or file errors.
 pub fn ph(options: &SimulateOptions) -> Result<String> {
+    ph_with_config(options, None)
+}
+
+/// As [`ph`] with the fuzzy controller of the configuration file `config` (`fgmpc simulate ph
+/// --config FILE`: a fuzzy pH file, e.g. `examples/ph_rate_limited.yaml`; its fuzzy section,
+/// input-rate bounds included, and its preconditioner; `options.iterations` still sets the FGM
+/// budget), or the default one.
+///
+/// # Errors
+/// As [`ph`], and [`load_ph_config`]'s.
+pub fn ph_with_config(options: &SimulateOptions, config: Option<&Path>) -> Result<String> {
+    let spec = match config {
+        None => PhFuzzyConfig::default(),
+        Some(path) => load_ph_config(path)?,
+    };
     let PhRuns {
         fuzzy,
         linear,
         config,
-    } = ph_runs(options.iterations, true)?;
+    } = ph_runs_with(&spec, options.iterations, true)?;
     let p = PhParams::default();
     let mut out = String::new();
     writeln!(
         out,
         "pH neutralisation (paper Fig. 9, method §3.3): exact plant, Ts = 30 s, {} samples ({:.1} h); \
-         FGM {} iterations per local model, cold start, Jacobi scaling; Np = Nc = {}, ρ = {}, \
+         {}, cold start, {:?} scaling; Np = Nc = {}, ρ = {}, \
          scheduling φ = (1 − α)·pH + α·pHʳ with α = {}.",
         fuzzy.samples.len(),
         fuzzy.samples.len() as f64 * 0.5 / 60.0,
-        options.iterations,
+        if config.input_rate_max.is_some() {
+            "the fuzzy MPC's local QPs by the dual active-set method (the baseline: FGM "
+                .to_string()
+                + &format!("{} iterations)", options.iterations)
+        } else {
+            format!("FGM {} iterations per local model", options.iterations)
+        },
+        spec.preconditioner(),
         config.prediction_horizon,
         config.rate_weight_scale,
         config.schedule_reference_weight
     )?;
+    if let Some(rate) = &config.input_rate_max {
+        // The largest move of each loop, from the initial input (the plant's at pH 7).
+        let q0 = p
+            .base_flow_for_ph(mpc_core::sim::closed_loop::PH_PROGRAMME[0].0)
+            .unwrap_or(0.0);
+        let largest = |t: &Trajectory| {
+            let mut previous = q0;
+            t.samples.iter().fold(0.0f64, |m, s| {
+                let d = (s.input[0] - previous).abs();
+                previous = s.input[0];
+                m.max(d)
+            })
+        };
+        writeln!(
+            out,
+            "fuzzy: hard |ΔqB| ≤ {} L/min per sample (dual active-set solves, method §2.4.3): \
+             largest |ΔqB| {:.6} (the linear baseline, box only: {:.4})",
+            rate[0],
+            largest(&fuzzy),
+            largest(&linear)
+        )?;
+    }
     writeln!(
         out,
         "{:<12} | {:>8} {:>9} {:>10} {:>10} | {:>8} {:>9} {:>10} {:>10}",
@@ -532,6 +585,23 @@ pub fn ph(options: &SimulateOptions) -> Result<String> {
         }
     )?;
     Ok(out)
+}
+
+/// A fuzzy pH configuration file (`fuzzy:` and `solver:` keys, validated and designed once).
+///
+/// # Errors
+/// The file cannot be read, does not validate, or is a linear controller's.
+pub fn load_ph_config(path: &Path) -> Result<PhFuzzyConfig> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    match ControllerSpec::from_yaml(&text, &path.display().to_string())? {
+        ControllerSpec::PhFuzzy(c) => Ok(c),
+        ControllerSpec::Linear(_) => Err(anyhow!(
+            "{}: a linear controller's file; `fgmpc simulate ph --config` takes a fuzzy pH file \
+             (top-level `fuzzy:` key, e.g. examples/ph_rate_limited.yaml)",
+            path.display()
+        )),
+    }
 }
 
 /// The fuzzy pH design: centres, gains, per-model Lh, μ, κ and iteration bounds, and the memory
