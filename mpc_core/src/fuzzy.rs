@@ -577,6 +577,18 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> FuzzyWorkspace<R, B> {
 /// Its [`Report`]: `Converged` if every solved model met the early-exit tolerance,
 /// `MaxIterations` otherwise, the hold statuses as for the linear MPC; `iterations` summed over
 /// the solved models, `models_solved` those with `ωʲ > 0`.
+///
+/// **With input-rate bounds** ([`FuzzyData::with_input_rate_max`], method §2.4.3) each valid
+/// model's QP in absolute moves carries the box and rate rows and is solved by the dual
+/// active-set method ([`MpcConstraints::solve`], options `constrained`, cold start): `H(λ)` is
+/// factorised in the workspace (H = RᵀR, n³/6) and the rows M = A R⁻¹ formed from R (n³/6 +
+/// (m − n)·n), since λ changes them every sample. Each model's first move is clamped into the
+/// first move's hard interval, so is their convex blend, and the applied input is clamped into
+/// it once more: |u(k) − u(k−1)| ≤ δ holds exactly. Then `Converged` means every local QP
+/// converged, `iterations` sums their active-set iterations, and [`Report::constraints`]
+/// carries the worst local status, that sum, the ω-weighted local costs and the largest hard
+/// violation of the blended plan Σ ωʲ Uʲ (first move as applied). Without rate bounds
+/// `constraints` is `None` and the step is the FGM path above.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FuzzyMpc<R> {
     /// FGM budget, tolerance and warm start of every local solve.
@@ -1184,6 +1196,30 @@ mod tests {
             validities(phi, &left, &peak, &right, &mut w);
             assert_eq!(w, expect, "phi = {phi}");
         }
+    }
+
+    #[test]
+    fn rate_bounds_are_checked_and_factors_formed() {
+        // H = [[4, 2], [2, 3]]: R = [[2, 1], [0, √2]] (upper), RᵀR = H.
+        let mut h = [4.0, 2.0, 2.0, 3.0];
+        assert!(cholesky_upper(&mut h, 2));
+        let r = [h[0], h[1], 0.0, h[3]];
+        assert_eq!((r[0], r[1]), (2.0, 1.0));
+        assert!((r[3] - 2f64.sqrt()).abs() < 1e-15);
+        // Box rows D e_iᵀ and one rate row (NU = 1, NC = 2): M = A R⁻¹, so M R = A.
+        let d = [0.5, 2.0];
+        let mut m = [0.0; 6];
+        assert!(dual_rows(&h, &d, 1, &mut m));
+        let a = [[0.5, 0.0], [0.0, 2.0], [-0.5, 2.0]];
+        for (row, want) in m.chunks(2).zip(a) {
+            let back = [row[0] * r[0], row[0] * r[1] + row[1] * r[3]];
+            assert!((back[0] - want[0]).abs() < 1e-15 && (back[1] - want[1]).abs() < 1e-15);
+        }
+        let mut not_pd = [1.0, 2.0, 2.0, 1.0];
+        assert!(!cholesky_upper(&mut not_pd, 2));
+        // Only the largest violation of the hard rows counts.
+        let v = hard_violation(&[0.3, 0.6], &[0.0, 0.0, -0.2], &[0.5, 0.5, 0.2], 1);
+        assert!((v - 0.1).abs() < 1e-15, "{v}");
     }
 
     #[test]

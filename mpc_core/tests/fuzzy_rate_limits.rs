@@ -472,3 +472,62 @@ fn the_example_file_is_this_scenario() {
     assert_eq!(c.solver.iterations, 50);
     assert_eq!(c.preconditioner(), Preconditioner::Jacobi);
 }
+
+#[test]
+fn fixed_arrays_f32_keep_the_bound_exactly_over_a_run() {
+    use mpc_core::fuzzy::FuzzyMpc;
+    use mpc_core::fuzzy::{fuzzy_rate_workspace_len, fuzzy_state_len, fuzzy_workspace_len};
+    use mpc_core::law::{ControlLaw, Runner};
+    const N: usize = 10;
+    const S: usize = fuzzy_state_len(3, 1, 6, N);
+    const W: usize = fuzzy_rate_workspace_len(3, 1, 1, N);
+    assert_eq!(W, 623);
+    let buffers = design_with(Some(RATE)).buffers::<f32>();
+    let data = buffers.data().unwrap();
+    assert_eq!(FuzzyMpc::<f32>::workspace_len(&data), W);
+    assert_eq!(data.input_rate_max(), &[RATE as f32]);
+    let settings = Settings::<f32>::plain(50);
+    // The box-only workspace is too short for rate-limited data.
+    assert!(Runner::with_storage(
+        FuzzyMpc::new(settings),
+        data,
+        [0f32; S],
+        [0f32; fuzzy_workspace_len(3, 1, 1, N)],
+        &[0.3]
+    )
+    .is_err());
+    let mut arrays =
+        Runner::with_storage(FuzzyMpc::new(settings), data, [0f32; S], [0f32; W], &[0.3]).unwrap();
+    let mut on_heap = HostFuzzy::new(&buffers, settings, &[0.3]).unwrap();
+    let p = PhParams::default();
+    let mut plant = p.steady_state(0.3).unwrap();
+    let mut previous = 0.3f32;
+    let mut at_bound = 0;
+    for k in 0..80 {
+        let reference = if k < 40 { 4.5f32 } else { 7.3 };
+        let x: Vec<f32> = plant.iter().map(|v| *v as f32).collect();
+        let y = [p.ph(&plant).unwrap() as f32];
+        let a = arrays.step(&x, &y, &[reference]);
+        let b = on_heap.step(&x, &y, &[reference]);
+        assert_eq!(a, b);
+        assert!(a.status.solved(), "{a:?}");
+        let q = arrays.input()[0];
+        assert_eq!(q.to_bits(), on_heap.input()[0].to_bits());
+        // Exactly, in f32: the clamp into [u(k−1) − t, u(k−1) + t] with t < δ.
+        assert!(
+            (q - previous).abs() <= RATE as f32,
+            "k = {k}: {previous} → {q}"
+        );
+        if (q - previous).abs() >= 0.99 * RATE as f32 {
+            at_bound += 1;
+        }
+        previous = q;
+        // The reactor over one sample at this input (quasi-steady: the state moves a tenth of
+        // the way to the new steady state), enough to move the validities.
+        let target = p.steady_state(f64::from(q)).unwrap();
+        for (s, t) in plant.iter_mut().zip(target.iter()) {
+            *s += 0.1 * (t - *s);
+        }
+    }
+    assert!(at_bound >= 5, "only {at_bound} moves at the bound");
+}
