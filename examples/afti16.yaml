@@ -36,3 +36,10 @@ output_limits:
   max: [0.5, null]
 solver: { warm_start: true }
 constraint_solver: { iterations: 200 }
+# The closed-loop scenario of `fgmpc run` (not part of the controller: a bag stores the
+# controller without it, the nodes ignore it; see mpc_core::design::Scenario): from rest, a
+# pitch step to 10° with the attack angle held at 0, for 10 s.
+scenario:
+  duration: 10
+  references:
+    - { time: 0, value: [0, 10] }

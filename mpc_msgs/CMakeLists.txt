@@ -9,6 +9,10 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PhState.msg"
   "msg/FlowCommand.msg"
   "msg/SolverStats.msg"
+  "msg/LinearState.msg"
+  "msg/InputVector.msg"
+  "msg/ReferenceVector.msg"
+  "msg/ConstraintStats.msg"
   DEPENDENCIES std_msgs
 )
 

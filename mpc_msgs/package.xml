@@ -3,7 +3,7 @@
 <package format="3">
   <name>mpc_msgs</name>
   <version>0.1.0</version>
-  <description>Messages of fgmpc: pH-reactor state and command, and the MPC solver report.</description>
+  <description>Messages of fgmpc: pH-reactor state and command, a linear plant's state, input and reference vectors, and the MPC solver and constraint reports.</description>
   <maintainer email="fgmpc@example.com">fgmpc</maintainer>
   <license>MIT OR Apache-2.0</license>
 

@@ -43,13 +43,14 @@ enum VariantName {
 #[derive(Subcommand)]
 enum Command {
     /// The closed loop over ROS 2: sim_node and mpc_node as separate processes in a loopback-only
-    /// network namespace, the plant's scenario (quadrotor: method §3.1, pH: Fig. 9 set-points),
+    /// network namespace, the plant's scenario (quadrotor: method §3.1, pH: Fig. 9 set-points;
+    /// linear: the `model:` block of `--config FILE` as the plant, the file's `scenario` section),
     /// optionally recorded as a rosbag2 MCAP bag; prints the control summary and DDS figures.
     Run {
         /// Which plant.
-        #[arg(value_parser = ["quadrotor", "ph"])]
+        #[arg(value_parser = ["quadrotor", "ph", "linear"])]
         plant: String,
-        /// Simulated seconds (default: the scenario's length, 10 s / 180 min).
+        /// Simulated seconds (default: the scenario's length, 10 s / 180 min / the file's or 10 s).
         #[arg(long)]
         duration: Option<f64>,
         /// Write every topic of the loop to this bag.

@@ -35,8 +35,8 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{bail, Context, Result};
 use mpc_bag::{BagWriter, ChannelId, TopicSpec, WriterOptions, ROSBAG2_METADATA_VERSION};
 use mpc_ros::msg::{
-    to_cdr, Clock, Float64, FlowCommand, Odometry, PhState, PoseStamped, RosMessage, SolverStats,
-    WrenchStamped,
+    to_cdr, Clock, ConstraintStats, Float64, FlowCommand, InputVector, LinearState, Odometry,
+    PhState, PoseStamped, ReferenceVector, RosMessage, SolverStats, WrenchStamped,
 };
 use mpc_ros::node::{NodeConfig, RosNode, Subscription};
 use mpc_ros::qos;
@@ -82,6 +82,13 @@ pub fn known_topics() -> Vec<(&'static str, String, QosProfile)> {
         row::<FlowCommand>("/ph/cmd", qos::command()),
         row::<Float64>("/ph/reference", qos::reference()),
         row::<SolverStats>("/ph/mpc/stats", qos::stats()),
+        // Appended, so the tie-break order of the topics above is unchanged.
+        row::<LinearState>("/linear/state", qos::state()),
+        row::<InputVector>("/linear/cmd", qos::command()),
+        row::<ReferenceVector>("/linear/reference", qos::reference()),
+        row::<SolverStats>("/linear/mpc/stats", qos::stats()),
+        row::<ConstraintStats>("/quadrotor/mpc/constraints", qos::stats()),
+        row::<ConstraintStats>("/linear/mpc/constraints", qos::stats()),
     ]
 }
 
@@ -179,6 +186,14 @@ fn subscribe(node: &mut RosNode, topic: &str) -> Result<Box<dyn Tap>> {
         "/ph/state" => tap::<PhState>(node, topic, &q, |m| Some(m.header.stamp.to_nanos())),
         "/ph/cmd" => tap::<FlowCommand>(node, topic, &q, |m| Some(m.header.stamp.to_nanos())),
         "/ph/reference" => tap::<Float64>(node, topic, &q, |_| None),
+        "/linear/state" => tap::<LinearState>(node, topic, &q, |m| Some(m.header.stamp.to_nanos())),
+        "/linear/cmd" => tap::<InputVector>(node, topic, &q, |m| Some(m.header.stamp.to_nanos())),
+        "/linear/reference" => {
+            tap::<ReferenceVector>(node, topic, &q, |m| Some(m.header.stamp.to_nanos()))
+        }
+        t if t.ends_with("/mpc/constraints") => {
+            tap::<ConstraintStats>(node, topic, &q, |m| Some(m.header.stamp.to_nanos()))
+        }
         _ => tap::<SolverStats>(node, topic, &q, |m| Some(m.header.stamp.to_nanos())),
     }
 }

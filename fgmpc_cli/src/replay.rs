@@ -27,12 +27,12 @@ use std::path::Path;
 use anyhow::{anyhow, bail, Context, Result};
 use mpc_bag::Bag;
 use mpc_core::plant::{quadrotor, PhParams, QuadrotorParams};
-use mpc_core::sim::{Disturbed, PhPlant, Plant, QuadrotorPlant};
+use mpc_core::sim::{Disturbed, LinearPlant, PhPlant, Plant, QuadrotorPlant};
 use mpc_ros::args::RosArgs;
 use mpc_ros::convert::{self, PlantKind};
 use mpc_ros::msg::{
-    from_cdr, Clock, Float64, FlowCommand, Odometry, PhState, PoseStamped, SolverStats, Time,
-    WrenchStamped,
+    from_cdr, Clock, Float64, FlowCommand, InputVector, LinearState, Odometry, PhState,
+    PoseStamped, ReferenceVector, SolverStats, Time, WrenchStamped,
 };
 use sim_node::config::SimConfig;
 
@@ -221,6 +221,10 @@ impl Event {
 struct Recording {
     plant: PlantKind,
     controller: ControllerSpec,
+    /// (NX, NU, NY) of the controller.
+    dims: (usize, usize, usize),
+    /// The `initial_input` the run gave the nodes (metadata key), if any.
+    initial_input: Option<Vec<f64>>,
     /// (stamp ns, event) in node order.
     events: Vec<(i64, Event)>,
     /// Recorded commands by stamp.
@@ -248,6 +252,11 @@ fn quadrotor_measurement(m: &Odometry) -> Measurement {
     convert::state_from_odometry(m)
         .map(|x| (x.to_vec(), QuadrotorParams::output(&x).to_vec()))
         .map_err(|e| StateFault::from(&e))
+}
+
+/// The node's decoding of a linear plant's state message.
+fn linear_measurement(m: &LinearState, (nx, _, ny): (usize, usize, usize)) -> Measurement {
+    convert::linear_state_from_message(m, nx, ny).map_err(|e| StateFault::from(&e))
 }
 
 /// The node's decoding of a pH state message.
@@ -288,6 +297,16 @@ fn read(path: &Path, controller: Option<&ControllerSpec>) -> Result<Recording> {
             &format!("{} metadata 'fgmpc' key controller", path.display()),
         )?,
     };
+    let dims = controller.dimensions()?;
+    let initial_input = match meta.entries.get("initial_input") {
+        None => None,
+        Some(text) => Some(serde_yaml::from_str::<Vec<f64>>(text).map_err(|e| {
+            anyhow!(
+                "replay {}: metadata 'fgmpc' key initial_input: {e}",
+                path.display()
+            )
+        })?),
+    };
     let p = plant.name();
     let (state_topic, cmd_topic, ref_topic, stats_topic) = (
         format!("/{p}/state"),
@@ -306,12 +325,19 @@ fn read(path: &Path, controller: Option<&ControllerSpec>) -> Result<Recording> {
             "mpc_msgs/msg/FlowCommand",
             "std_msgs/msg/Float64",
         ),
+        PlantKind::Linear => (
+            "mpc_msgs/msg/LinearState",
+            "mpc_msgs/msg/InputVector",
+            "mpc_msgs/msg/ReferenceVector",
+        ),
     };
     bag.require_topic(&state_topic, state_type)?;
     bag.require_topic(&cmd_topic, cmd_type)?;
     let mut rec = Recording {
         plant,
         controller,
+        dims,
+        initial_input,
         events: vec![],
         commands: BTreeMap::new(),
         stats: BTreeMap::new(),
@@ -334,6 +360,10 @@ fn read(path: &Path, controller: Option<&ControllerSpec>) -> Result<Recording> {
                     let s: PhState = decode(topic, m.log_time, m.data)?;
                     (s.header.stamp.to_nanos(), ph_measurement(&s))
                 }
+                PlantKind::Linear => {
+                    let s: LinearState = decode(topic, m.log_time, m.data)?;
+                    (s.header.stamp.to_nanos(), linear_measurement(&s, dims))
+                }
             };
             if let Ok((x, _)) = &measurement {
                 rec.states.entry(stamp).or_insert(x.clone());
@@ -351,6 +381,10 @@ fn read(path: &Path, controller: Option<&ControllerSpec>) -> Result<Recording> {
                 PlantKind::Ph => {
                     let c: FlowCommand = decode(topic, m.log_time, m.data)?;
                     (c.header.stamp.to_nanos(), vec![c.base_flow])
+                }
+                PlantKind::Linear => {
+                    let c: InputVector = decode(topic, m.log_time, m.data)?;
+                    (c.header.stamp.to_nanos(), c.u)
                 }
             };
             rec.commands.entry(stamp).or_insert(u);
@@ -378,6 +412,14 @@ fn read(path: &Path, controller: Option<&ControllerSpec>) -> Result<Recording> {
                         Some(rec.unstamped),
                     )
                 }
+                PlantKind::Linear => {
+                    let r: ReferenceVector = decode(topic, m.log_time, m.data)?;
+                    (
+                        r.header.stamp.to_nanos(),
+                        convert::reference_from_vector(&r, dims.2).map_err(|e| e.to_string()),
+                        None,
+                    )
+                }
             };
             rec.unstamped += usize::from(id.is_some());
             rec.events.push((stamp, Event::Reference(r, id)));
@@ -401,15 +443,24 @@ fn read(path: &Path, controller: Option<&ControllerSpec>) -> Result<Recording> {
 
 fn supervisor(rec: &Recording) -> Result<Supervisor<Box<dyn mpc_node::backend::Backend>>> {
     // As `fgmpc run` starts mpc_node: the plant's defaults, this controller, simulated time.
-    let mut options = NodeOptions::defaults(rec.plant);
-    options.controller = rec.controller.clone();
+    let mut options = match rec.plant {
+        PlantKind::Linear => NodeOptions::with_controller(rec.plant, rec.controller.clone()),
+        _ => {
+            let mut o = NodeOptions::defaults(rec.plant);
+            o.controller = rec.controller.clone();
+            o
+        }
+    };
+    if let Some(u) = &rec.initial_input {
+        options.initial_input = u.clone();
+    }
     options.use_sim_time = true;
     options.report_solve_time = false;
     options.supervisor()
 }
 
-fn input_names(plant: PlantKind) -> Vec<&'static str> {
-    match plant {
+fn input_names(plant: PlantKind, nu: usize) -> Vec<String> {
+    let fixed: Vec<&str> = match plant {
         PlantKind::Quadrotor => vec![
             "u1 thrust (force.z)",
             "u2 pitch torque (torque.y)",
@@ -417,29 +468,33 @@ fn input_names(plant: PlantKind) -> Vec<&'static str> {
             "u4 yaw torque (torque.z)",
         ],
         PlantKind::Ph => vec!["qB base flow (base_flow)"],
-    }
+        PlantKind::Linear => return (0..nu).map(|i| format!("u{i} (u[{i}])")).collect(),
+    };
+    fixed.into_iter().map(String::from).collect()
 }
 
-fn state_names(plant: PlantKind) -> Vec<&'static str> {
-    match plant {
+fn state_names(plant: PlantKind, nx: usize) -> Vec<String> {
+    let fixed: Vec<&str> = match plant {
         PlantKind::Quadrotor => vec![
             "x", "x rate", "y", "y rate", "z", "z rate", "θ pitch", "θ rate", "φ roll", "φ rate",
             "ψ yaw", "ψ rate",
         ],
         PlantKind::Ph => vec!["[A⁻] acid", "[B⁺] base", "[X⁻] buffer"],
-    }
+        PlantKind::Linear => return (0..nx).map(|i| format!("x{i} (x[{i}])")).collect(),
+    };
+    fixed.into_iter().map(String::from).collect()
 }
 
 /// Largest |a − b| per component over stamps present in both; (deviations, paired, unpaired).
 fn compare(
-    names: &[&str],
+    names: &[String],
     computed: &BTreeMap<i64, Vec<f64>>,
     recorded: &BTreeMap<i64, Vec<f64>>,
 ) -> (Vec<ChannelDeviation>, usize, usize) {
     let mut out: Vec<ChannelDeviation> = names
         .iter()
         .map(|n| ChannelDeviation {
-            name: (*n).to_string(),
+            name: n.clone(),
             max_abs: 0.0,
             at_ns: 0,
         })
@@ -491,9 +546,16 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport> {
     } else {
         (commands, stats) = replay_events(&rec, None)?;
     }
-    let (inputs, compared, unpaired) = compare(&input_names(rec.plant), &commands, &rec.commands);
+    let (nx, nu, _) = rec.dims;
+    let (inputs, compared, unpaired) =
+        compare(&input_names(rec.plant, nu), &commands, &rec.commands);
     let states = if options.resimulate {
-        compare(&state_names(rec.plant), &resimulated_states, &rec.states).0
+        compare(
+            &state_names(rec.plant, nx),
+            &resimulated_states,
+            &rec.states,
+        )
+        .0
     } else {
         vec![]
     };
@@ -604,6 +666,9 @@ fn place_unstamped_references(rec: &mut Recording, tolerance: f64) -> Result<Vec
 
 /// The simulator's plant at the start of the recorded run.
 fn initial_plant(rec: &Recording) -> Result<(Box<dyn Plant>, f64)> {
+    if rec.plant == PlantKind::Linear {
+        return initial_linear_plant(rec);
+    }
     let (_, args) = RosArgs::parse(["--ros-args", "-p", &format!("plant:={}", rec.plant.name())])?;
     let config = SimConfig::from_parameters(&args.parameters("/sim_node")?)?;
     let (first_t, first) = rec
@@ -636,6 +701,7 @@ fn initial_plant(rec: &Recording) -> Result<(Box<dyn Plant>, f64)> {
             QuadrotorPlant::new(QuadrotorParams::default()),
             disturbances,
         )?),
+        PlantKind::Linear => return initial_linear_plant(rec),
         PlantKind::Ph => {
             let params = PhParams {
                 sample_time_s: config.sample_time,
@@ -649,6 +715,33 @@ fn initial_plant(rec: &Recording) -> Result<(Box<dyn Plant>, f64)> {
     };
     plant.set_state(&x0)?;
     Ok((plant, config.sample_time))
+}
+
+/// A linear plant as the simulator builds it from the bag's controller: the recorded first
+/// state (carried exactly, as plain float64), the run's initial input (zero by default).
+fn initial_linear_plant(rec: &Recording) -> Result<(Box<dyn Plant>, f64)> {
+    let ControllerSpec::Linear(config) = &rec.controller else {
+        bail!("--resimulate: a linear plant needs a linear controller configuration");
+    };
+    let (first_t, first) = rec
+        .states
+        .iter()
+        .next()
+        .ok_or_else(|| anyhow!("no recorded state"))?;
+    if *first_t != 0 {
+        bail!(
+            "--resimulate: the first recorded state is at t = {} s, not 0: the run's start is \
+             not in the bag",
+            *first_t as f64 * 1e-9
+        );
+    }
+    let mut plant = LinearPlant::from_config(config)?;
+    plant.set_state(first)?;
+    if let Some(u) = &rec.initial_input {
+        plant.set_input(u)?;
+    }
+    let ts = plant.sample_time_s();
+    Ok((Box::new(plant), ts))
 }
 
 /// The loop in lockstep without DDS: measure, convert as over the wire, control, step.
@@ -698,6 +791,13 @@ fn resimulate(
                 let mut y = [0.0];
                 plant.measure(&mut y)?;
                 ph_measurement(&convert::ph_state_message(&x, y[0], stamp))
+            }
+            PlantKind::Linear => {
+                let mut x = vec![0.0; plant.state_dim()];
+                plant.measure_state(&mut x)?;
+                let mut y = vec![0.0; plant.output_dim()];
+                plant.measure(&mut y)?;
+                linear_measurement(&convert::linear_state_message(&x, &y, stamp), rec.dims)
             }
         };
         if let Ok((x, _)) = &measurement {

@@ -10,9 +10,15 @@
 //! (in lockstep the node reports `solve_time_us = 0` for that reason). Repeats of one stamp on
 //! one topic (the simulator repeats step 0 until the controller answers) are stored once. The bag
 //! carries the controller configuration in a metadata record `fgmpc` (`controller`: the YAML of
-//! [`ControllerSpec`], `plant`, `mode`, `duration_s`), so `fgmpc replay` can rebuild the
-//! controller. The summary is computed from decoded copies of the stored messages, handed over by
-//! [`Recorder::poll_with`].
+//! [`ControllerSpec`], `plant`, `mode`, `duration_s`; `initial_input` when the scenario sets
+//! one), so `fgmpc replay` can rebuild the controller. The summary is computed from decoded
+//! copies of the stored messages, handed over by [`Recorder::poll_with`].
+//!
+//! `fgmpc run linear --config FILE` simulates the configuration's own `model:` block (sim_node's
+//! `linear` plant) under its controller; the file's optional `scenario` section
+//! ([`mpc_core::design::Scenario`]) sets duration (default 10 s), references (default zero),
+//! initial state and input (default zero) — for any plant. A controller with input-rate bounds
+//! or output limits also has `mpc/constraints` (`mpc_msgs/ConstraintStats`) recorded.
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
@@ -28,14 +34,15 @@ use mpc_core::sim::closed_loop::PH_PROGRAMME;
 use mpc_ros::convert::{self, PlantKind};
 use mpc_ros::latency::LatencyStats;
 use mpc_ros::msg::{
-    from_cdr, Float64, FlowCommand, Odometry, PhState, PoseStamped, SolverStats, WrenchStamped,
+    from_cdr, ConstraintStats, Float64, FlowCommand, InputVector, LinearState, Odometry, PhState,
+    PoseStamped, ReferenceVector, SolverStats, WrenchStamped,
 };
 use mpc_ros::node::{NodeConfig, RosNode};
 use mpc_ros::{netns, signals};
 use sim_node::run::SimSummary;
 
 use crate::recorder::Recorder;
-use mpc_core::design::ControllerSpec;
+use mpc_core::design::{ControllerSpec, Scenario};
 use mpc_node::node::NodeSummary;
 
 /// How simulated time runs.
@@ -94,9 +101,26 @@ pub fn sibling_binary(name: &str) -> Result<PathBuf> {
         })
 }
 
-/// The scenario: (duration s, reference times, reference values, extra sim parameters).
-fn scenario(plant: PlantKind) -> (f64, Vec<f64>, Vec<f64>) {
+/// The scenario: (duration s, reference times, reference values flattened), the file's
+/// `scenario` section where it gives them, else the plant's own (a linear plant: 10 s, a zero
+/// reference of its `ny` outputs from t = 0).
+fn scenario(plant: PlantKind, file: Option<&Scenario>, ny: usize) -> (f64, Vec<f64>, Vec<f64>) {
+    let (duration, mut times, mut values) = builtin_scenario(plant, ny);
+    if let Some(s) = file {
+        if !s.references.is_empty() {
+            times = s.references.iter().map(|r| r.time).collect();
+            values = s.references.iter().flat_map(|r| r.value.clone()).collect();
+        }
+        if let Some(d) = s.duration {
+            return (d, times, values);
+        }
+    }
+    (duration, times, values)
+}
+
+fn builtin_scenario(plant: PlantKind, ny: usize) -> (f64, Vec<f64>, Vec<f64>) {
     match plant {
+        PlantKind::Linear => (10.0, vec![0.0], vec![0.0; ny]),
         // method §3.1: from the paper's initial state to hover at (0, 0, 1), about 10 s.
         PlantKind::Quadrotor => (
             10.0,
@@ -127,26 +151,36 @@ fn list(v: &[f64]) -> String {
 }
 
 /// The topics of one plant's loop, in the order [`crate::recorder::Recorder`] breaks ties of
-/// log time with: clock, state, command, reference, stats.
-fn plant_topics(plant: PlantKind) -> Vec<String> {
+/// log time with: clock, state, command, reference, stats (and the constraint stats of a
+/// controller with constraints beyond the box).
+fn plant_topics(plant: PlantKind, constraints: bool) -> Vec<String> {
     let p = plant.name();
-    vec![
+    let mut topics = vec![
         "/clock".to_string(),
         format!("/{p}/state"),
         format!("/{p}/cmd"),
         format!("/{p}/reference"),
         format!("/{p}/mpc/stats"),
-    ]
+    ];
+    if constraints {
+        topics.push(format!("/{p}/mpc/constraints"));
+    }
+    topics
 }
 
 /// Decoded copies of the recorded messages, for the summary: state by stamp, command by stamp,
-/// solver status counts, references (time, value) in arrival order.
+/// solver status counts, references (time, value) in arrival order; a linear plant's outputs by
+/// stamp; the constraint reports (status counts, largest soft violation, most iterations).
 #[derive(Default)]
 struct Analysis {
     states: BTreeMap<i64, Vec<f64>>,
     commands: BTreeMap<i64, Vec<f64>>,
     statuses: BTreeMap<u8, u64>,
     references: Vec<(i64, Vec<f64>)>,
+    outputs: BTreeMap<i64, Vec<f64>>,
+    qp_statuses: BTreeMap<u8, u64>,
+    qp_soft_violation: f64,
+    qp_iterations: u32,
 }
 
 impl Analysis {
@@ -162,6 +196,31 @@ impl Analysis {
             (_, "/mpc/stats") => {
                 if let Ok(m) = from_cdr::<SolverStats>(cdr) {
                     *self.statuses.entry(m.status).or_default() += 1;
+                }
+            }
+            (_, "/mpc/constraints") => {
+                if let Ok(m) = from_cdr::<ConstraintStats>(cdr) {
+                    *self.qp_statuses.entry(m.qp_status).or_default() += 1;
+                    if m.qp_status != ConstraintStats::QP_NOT_SOLVED {
+                        self.qp_soft_violation = self.qp_soft_violation.max(m.soft_violation);
+                        self.qp_iterations = self.qp_iterations.max(m.iterations);
+                    }
+                }
+            }
+            (PlantKind::Linear, "/state") => {
+                if let Ok(m) = from_cdr::<LinearState>(cdr) {
+                    self.states.entry(t).or_insert(m.x);
+                    self.outputs.entry(t).or_insert(m.y);
+                }
+            }
+            (PlantKind::Linear, "/cmd") => {
+                if let Ok(m) = from_cdr::<InputVector>(cdr) {
+                    self.commands.entry(t).or_insert(m.u);
+                }
+            }
+            (PlantKind::Linear, "/reference") => {
+                if let Ok(m) = from_cdr::<ReferenceVector>(cdr) {
+                    self.references.push((t, m.values));
                 }
             }
             (PlantKind::Quadrotor, "/state") => {
@@ -295,25 +354,41 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
     let sim_bin = sibling_binary("sim_node")?;
     let mpc_bin = sibling_binary("mpc_node")?;
     let plant = options.plant;
-    let controller = match &options.config {
+    let (controller, file_scenario) = match &options.config {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading {}", path.display()))?;
-            ControllerSpec::from_yaml(&text, &path.display().to_string())?
+            ControllerSpec::from_yaml_with_scenario(&text, &path.display().to_string())?
         }
-        None => ControllerSpec::default_for(plant),
+        None => (
+            ControllerSpec::built_in(plant).ok_or_else(|| {
+                anyhow!(
+                    "fgmpc run linear: --config FILE is required (the model: block of its YAML \
+                     is the plant)"
+                )
+            })?,
+            None,
+        ),
     };
+    if plant == PlantKind::Linear && matches!(controller, ControllerSpec::PhFuzzy(_)) {
+        bail!("fgmpc run linear: a fuzzy pH configuration has no linear model to simulate");
+    }
+    let (_, _, ny) = controller.dimensions()?;
+    let limits = Limits::of(&controller)?;
+    let constraints = mpc_node::backend::has_constraints(&controller);
     let dir = std::env::temp_dir().join(format!("fgmpc-run-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let config_path = dir.join("controller.yaml");
     let yaml = controller.to_yaml();
     std::fs::write(&config_path, &yaml)?;
-    let (scenario_s, ref_times, ref_values) = scenario(plant);
+    let (scenario_s, ref_times, ref_values) = scenario(plant, file_scenario.as_ref(), ny);
+    let initial_state = file_scenario.as_ref().and_then(|s| s.initial_state.clone());
+    let initial_input = file_scenario.as_ref().and_then(|s| s.initial_input.clone());
     let duration = options.duration.unwrap_or(scenario_s);
     let lockstep = options.mode == TimeMode::Lockstep;
 
     let mut node = RosNode::new(NodeConfig::new("fgmpc_recorder", "/")?)?;
-    let topics = plant_topics(plant);
+    let topics = plant_topics(plant, constraints);
     let mut recorder = Recorder::open(&mut node, &topics, options.record.as_deref())?;
     // The simulation starts at 0: an unstamped reference sent before any /clock is logged there.
     recorder.start_clock_at(0);
@@ -321,15 +396,16 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
         TimeMode::Lockstep => "lockstep".to_string(),
         TimeMode::Realtime(f) => format!("realtime {f}"),
     };
-    recorder.add_metadata(
-        "fgmpc",
-        BTreeMap::from([
-            ("controller".to_string(), yaml.clone()),
-            ("plant".to_string(), plant.name().to_string()),
-            ("mode".to_string(), mode),
-            ("duration_s".to_string(), format!("{duration:?}")),
-        ]),
-    )?;
+    let mut metadata = BTreeMap::from([
+        ("controller".to_string(), yaml.clone()),
+        ("plant".to_string(), plant.name().to_string()),
+        ("mode".to_string(), mode),
+        ("duration_s".to_string(), format!("{duration:?}")),
+    ]);
+    if let Some(u) = &initial_input {
+        metadata.insert("initial_input".to_string(), list(u));
+    }
+    recorder.add_metadata("fgmpc", metadata)?;
     let mut analysis = Analysis::default();
 
     let p = plant.name();
@@ -347,6 +423,9 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
     }
     if let Some(b) = &options.backend {
         mpc_args.extend(["-p".into(), format!("backend:={b}")]);
+    }
+    if let Some(u) = &initial_input {
+        mpc_args.extend(["-p".into(), format!("initial_input:={}", list(u))]);
     }
     let (mut mpc, mpc_out) = spawn(&mpc_bin, &mpc_args, &dir.join("mpc_node.log"))?;
     // The recorder must hear the controller's first command: wait for its writers.
@@ -381,6 +460,15 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
         "-p".into(),
         format!("reference_values:={}", list(&ref_values)),
     ];
+    if plant == PlantKind::Linear {
+        sim_args.extend(["-p".into(), format!("config:={}", config_path.display())]);
+    }
+    if let Some(x) = &initial_state {
+        sim_args.extend(["-p".into(), format!("initial_state:={}", list(x))]);
+    }
+    if let Some(u) = &initial_input {
+        sim_args.extend(["-p".into(), format!("initial_input:={}", list(u))]);
+    }
     match options.mode {
         TimeMode::Lockstep => sim_args.extend([
             "-p".into(),
@@ -471,8 +559,50 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
         recorded,
         ..Default::default()
     };
-    report.text = summarise(plant, &analysis, &mut report, ts, options);
+    report.text = summarise(plant, &analysis, &mut report, ts, options, &limits);
     Ok(report)
+}
+
+/// What the summary checks the recorded loop against: the input box (the plant's physical one
+/// for the built-in plants, the configuration's for a linear plant), the hard input-rate bounds,
+/// the soft output limits (over the model's outputs, when they constrain them directly).
+struct Limits {
+    u_min: Vec<f64>,
+    u_max: Vec<f64>,
+    rate_max: Option<Vec<f64>>,
+    output_min: Option<Vec<f64>>,
+    output_max: Option<Vec<f64>>,
+}
+
+impl Limits {
+    fn of(controller: &ControllerSpec) -> Result<Self> {
+        let mut limits = Limits {
+            u_min: vec![],
+            u_max: vec![],
+            rate_max: None,
+            output_min: None,
+            output_max: None,
+        };
+        if let ControllerSpec::Linear(c) = controller {
+            let p = c.design()?.problem;
+            limits.u_min = p.u_min.iter().copied().collect();
+            limits.u_max = p.u_max.iter().copied().collect();
+            limits.rate_max = c.input_rate_max.as_ref().map(|v| v.to_vec());
+            if let Some(o) = c.output_limits.as_deref() {
+                if o.constrained_outputs.is_none() {
+                    let ny = p.model.ny();
+                    let fill = |v: &Option<Vec<Option<f64>>>, none: f64| {
+                        v.as_ref().map_or(vec![none; ny], |v| {
+                            v.iter().map(|x| x.unwrap_or(none)).collect()
+                        })
+                    };
+                    limits.output_min = Some(fill(&o.min, f64::NEG_INFINITY));
+                    limits.output_max = Some(fill(&o.max, f64::INFINITY));
+                }
+            }
+        }
+        Ok(limits)
+    }
 }
 
 fn summarise(
@@ -481,6 +611,7 @@ fn summarise(
     report: &mut RunReport,
     ts: f64,
     options: &RunOptions,
+    limits: &Limits,
 ) -> String {
     use std::fmt::Write;
     let mut out = String::new();
@@ -493,7 +624,21 @@ fn summarise(
             let p = PhParams::default();
             (vec![p.base_flow_min], vec![p.base_flow_max])
         }
+        PlantKind::Linear => (limits.u_min.clone(), limits.u_max.clone()),
     };
+    // The hard rate bounds, on consecutive recorded commands (rounding of u ± δ allowed).
+    let rate_violation = limits.rate_max.as_ref().map_or(0.0, |d| {
+        rec.commands
+            .values()
+            .zip(rec.commands.values().skip(1))
+            .flat_map(|(a, b)| {
+                a.iter()
+                    .zip(b)
+                    .zip(d)
+                    .map(|((a, b), d)| ((b - a).abs() - d - 1e-12 * d.max(1.0)).max(0.0))
+            })
+            .fold(0.0, f64::max)
+    });
     let violation = rec
         .commands
         .values()
@@ -503,6 +648,7 @@ fn summarise(
                 .map(|(v, (l, h))| (l - v).max(v - h).max(0.0))
         })
         .fold(0.0, f64::max);
+    let violation = violation.max(rate_violation);
     report.bound_violation = violation;
     let _ = writeln!(
         out,
@@ -596,6 +742,7 @@ fn summarise(
                 );
             }
         }
+        PlantKind::Linear => summarise_linear(&mut out, rec, limits),
     }
     let _ = writeln!(
         out,
@@ -619,6 +766,33 @@ fn summarise(
         .map(|(s, n)| format!("{} {n}", names.get(*s as usize).unwrap_or(&"?")))
         .collect();
     let _ = writeln!(out, "  solver status: {}", statuses.join(", "));
+    if !rec.qp_statuses.is_empty() {
+        let qp_names = [
+            "converged",
+            "iteration_limit",
+            "infeasible",
+            "invalid_input",
+        ];
+        let qp: Vec<String> = rec
+            .qp_statuses
+            .iter()
+            .map(|(s, n)| {
+                let name = if *s == ConstraintStats::QP_NOT_SOLVED {
+                    "not_solved"
+                } else {
+                    qp_names.get(*s as usize).unwrap_or(&"?")
+                };
+                format!("{name} {n}")
+            })
+            .collect();
+        let _ = writeln!(
+            out,
+            "  constrained QP: {}; at most {} active-set iterations; largest soft violation {:.3e}",
+            qp.join(", "),
+            rec.qp_iterations,
+            rec.qp_soft_violation
+        );
+    }
     let s = &report.sim;
     let l: &LatencyStats = &s.latency;
     let _ = writeln!(
@@ -654,6 +828,71 @@ fn summarise(
         );
     }
     out
+}
+
+/// A linear plant's summary: per output, the reference in force at the end, the final error,
+/// and when the output last left a band of 1 % of the largest reference step (settling); the
+/// largest output-limit violation at the sample instants (soft limits).
+fn summarise_linear(out: &mut String, rec: &Analysis, limits: &Limits) {
+    use std::fmt::Write;
+    let Some((_, y0)) = rec.outputs.iter().next() else {
+        return;
+    };
+    let reference_at = |t: i64| -> Option<&Vec<f64>> {
+        rec.references
+            .iter()
+            .rev()
+            .find(|(rt, _)| *rt <= t)
+            .or(rec.references.first())
+            .map(|(_, v)| v)
+    };
+    let mut step = 0.0_f64;
+    let mut previous = y0.clone();
+    for (_, r) in &rec.references {
+        for (a, b) in r.iter().zip(&previous) {
+            step = step.max((a - b).abs());
+        }
+        previous = r.clone();
+    }
+    let band = 0.01 * step;
+    for i in 0..y0.len() {
+        let errors: Vec<(i64, f64)> = rec
+            .outputs
+            .iter()
+            .filter_map(|(t, y)| Some((*t, y.get(i)? - reference_at(*t)?.get(i)?)))
+            .collect();
+        let Some((_, last)) = errors.last() else {
+            continue;
+        };
+        let settled = errors
+            .iter()
+            .rposition(|(_, e)| e.abs() > band)
+            .map_or(Some(errors[0].0), |k| errors.get(k + 1).map(|s| s.0));
+        let _ = writeln!(
+            out,
+            "  output y{i}: final error {last:.2e}; within ±{band:.3} (1 % of the largest \
+             reference step) {}",
+            settled.map_or("not within the run".to_string(), |t| format!(
+                "from {:.2} s on",
+                t as f64 * 1e-9
+            ))
+        );
+    }
+    if let (Some(lo), Some(hi)) = (&limits.output_min, &limits.output_max) {
+        let worst = rec
+            .outputs
+            .values()
+            .flat_map(|y| {
+                y.iter()
+                    .zip(lo.iter().zip(hi))
+                    .map(|(v, (l, h))| (l - v).max(v - h).max(0.0))
+            })
+            .fold(0.0, f64::max);
+        let _ = writeln!(
+            out,
+            "  output limits (soft): largest violation at the samples {worst:.3e}"
+        );
+    }
 }
 
 /// `fgmpc run PLANT [--duration S] [--record FILE] [--realtime F] [--config FILE]`:

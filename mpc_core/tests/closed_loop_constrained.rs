@@ -9,7 +9,7 @@ mod common;
 
 use common::{oracle_solve, reference_qp, Sample as QpSample};
 use mpc_core::design::quadrotor::paper_scenario;
-use mpc_core::design::{ControllerConfig, HostController};
+use mpc_core::design::{ControllerConfig, ControllerSpec, HostController};
 use mpc_core::plant::quadrotor::QuadrotorParams;
 use mpc_core::qp::QpStatus;
 use mpc_core::sim::closed_loop::{run, LoopOptions, Observer, Trajectory};
@@ -22,7 +22,11 @@ fn example(name: &str) -> ControllerConfig {
         .join("../examples")
         .join(name);
     let text = std::fs::read_to_string(&path).unwrap();
-    ControllerConfig::from_yaml(&text, &path.display().to_string()).unwrap()
+    // Through ControllerSpec: an example may carry a `scenario` section for `fgmpc run`.
+    match ControllerSpec::from_yaml(&text, &path.display().to_string()).unwrap() {
+        ControllerSpec::Linear(c) => c,
+        ControllerSpec::PhFuzzy(_) => panic!("{name}: not a linear configuration"),
+    }
 }
 
 /// Re-solves the QP of every sample with Clarabel (from the recorded x(k), x(k−1), u(k−1)) and

@@ -11,6 +11,8 @@ use mpc_core::design::{
     ControllerBuffers, ControllerConfig, ControllerSpec, Design, HostController, PhFuzzyConfig,
 };
 use mpc_core::plant::PhParams;
+use mpc_core::qp::{MpcReport, QpStatus};
+use mpc_core::real::Real;
 use mpc_core::status::Status;
 use nalgebra::DVector;
 
@@ -34,6 +36,62 @@ pub struct BackendOutput {
     pub suboptimality_bound: f64,
     /// Normalised model validities ωʲ (sum 1): `[1]` for a single linear model.
     pub model_weights: Vec<f64>,
+    /// The constrained QP's report (`mpc_msgs/ConstraintStats`), for a controller with
+    /// input-rate bounds or output limits; `None` for the box-only FGM.
+    pub constraints: Option<ConstraintReport>,
+}
+
+/// What the constrained QP of one step did, as `mpc_msgs/ConstraintStats` carries it (the
+/// core's [`MpcReport`] in f64, its status as the message's `QP_*` value).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ConstraintReport {
+    /// A `ConstraintStats::QP_*` value.
+    pub qp_status: u8,
+    /// Active-set iterations.
+    pub iterations: u32,
+    /// ½zᵀHz + fᵀz + Σρs of the returned plan (no constant term).
+    pub cost: f64,
+    /// Largest soft-row violation.
+    pub soft_violation: f64,
+    /// Largest hard-row violation.
+    pub hard_violation: f64,
+    /// Rows in the final working set.
+    pub active: u16,
+    /// Soft rows at their multiplier cap.
+    pub saturated: u16,
+    /// Moves whose box the relaxation rule widened.
+    pub relaxed_moves: u32,
+}
+
+impl ConstraintReport {
+    /// The report of the core's constrained solve.
+    pub fn from_core<R: Real>(r: &MpcReport<R>) -> Self {
+        use mpc_ros::msg::ConstraintStats as M;
+        Self {
+            qp_status: match r.qp.status {
+                QpStatus::Converged => M::QP_CONVERGED,
+                QpStatus::IterationLimit => M::QP_ITERATION_LIMIT,
+                QpStatus::Infeasible => M::QP_INFEASIBLE,
+                QpStatus::InvalidInput => M::QP_INVALID_INPUT,
+            },
+            iterations: r.qp.iterations,
+            cost: r.qp.cost.to_f64(),
+            soft_violation: r.qp.soft_violation.to_f64(),
+            hard_violation: r.qp.hard_violation.to_f64(),
+            active: r.qp.active,
+            saturated: r.qp.saturated,
+            relaxed_moves: r.relaxed_moves,
+        }
+    }
+}
+
+/// Whether `spec` configures constraints beyond the input box (input-rate bounds or output
+/// limits): then the node publishes `mpc/constraints`.
+pub fn has_constraints(spec: &ControllerSpec) -> bool {
+    match spec {
+        ControllerSpec::Linear(c) => c.input_rate_max.is_some() || c.output_limits.is_some(),
+        ControllerSpec::PhFuzzy(_) => false,
+    }
 }
 
 /// A backend failure; the node holds a safe command and reports it.
@@ -222,6 +280,7 @@ impl Backend for FuzzyBackend {
             cost,
             suboptimality_bound: f64::INFINITY,
             model_weights: weights,
+            constraints: None,
         })
     }
     fn restart(&mut self, input: &[f64]) {
@@ -251,7 +310,9 @@ impl CoreBackend {
         // The runtime borrows its constant data (it may live in flash on the board); one design
         // per node lives for the whole process.
         let buffers: &'static ControllerBuffers<f64> = Box::leak(Box::new(design.buffers()));
-        let controller = HostController::new(buffers, config.settings(), u_initial)
+        // The configuration's law: the FGM settings and, with constraints beyond the box, the
+        // constrained solve's (constraint_solver).
+        let controller = HostController::with_law(buffers, config.law(), u_initial)
             .map_err(|e| BackendError(format!("controller setup: {e:?}")))?;
         let cold_start_gap = design.cold_start_gap().unwrap_or(f64::INFINITY);
         Ok(Self {
@@ -327,6 +388,7 @@ impl Backend for CoreBackend {
                 a_priori_bound(&self.design, self.cold_start_gap, report.iterations)
             },
             model_weights: vec![1.0],
+            constraints: report.constraints.as_ref().map(ConstraintReport::from_core),
         })
     }
     fn restart(&mut self, input: &[f64]) {

@@ -1,16 +1,24 @@
 //! The controller node over DDS: state, reference and `/clock` in; command (stamped with the
-//! state's stamp) and `SolverStats` out; decisions by [`crate::safety::Supervisor`].
+//! state's stamp) and `SolverStats` out (and `ConstraintStats` on `mpc/constraints`, next to
+//! every `SolverStats`, for a controller with input-rate bounds or output limits); decisions by
+//! [`crate::safety::Supervisor`].
+//!
+//! Topics by plant (`state` / `cmd` / `reference`): quadrotor `nav_msgs/Odometry` /
+//! `geometry_msgs/WrenchStamped` / `geometry_msgs/PoseStamped`; pH `mpc_msgs/PhState` /
+//! `mpc_msgs/FlowCommand` / `std_msgs/Float64`; linear `mpc_msgs/LinearState` /
+//! `mpc_msgs/InputVector` / `mpc_msgs/ReferenceVector` (vectors of the configuration's NX, NU,
+//! NY).
 //!
 //! Parameters (`-p name:=value` / `--params-file`):
 //!
 //! | parameter | default | meaning |
 //! |---|---|---|
-//! | `plant` | `quadrotor` | `quadrotor` or `ph` (topics and default controller) |
-//! | `config` | built in | controller YAML: a `ControllerConfig`, or a fuzzy pH file (see [`mpc_core::design::PhFuzzyConfig`]) |
+//! | `plant` | `quadrotor` | `quadrotor`, `ph` or `linear` (topics and default controller) |
+//! | `config` | built in (required for `linear`) | controller YAML: a `ControllerConfig`, or a fuzzy pH file (see [`mpc_core::design::PhFuzzyConfig`]) |
 //! | `use_sim_time` | false | node time from `/clock` (rosgraph_msgs/Clock) instead of the wall clock |
-//! | `initial_input` | hover / flow of pH 7 | u(−1) |
-//! | `safe_input` | hover / flow of pH 7 | commanded when no usable state is known |
-//! | `reference` | `[0, 0, 1, 0]` / `[7.0]` | `x, y, z, yaw` or pH until a reference message arrives |
+//! | `initial_input` | hover / flow of pH 7 / zero | u(−1) |
+//! | `safe_input` | hover / flow of pH 7 / zero | commanded when no usable state is known |
+//! | `reference` | `[0, 0, 1, 0]` / `[7.0]` / zero | `x, y, z, yaw`, pH, or NY outputs until a reference message arrives |
 //! | `stale_periods` | 3 | samples without a usable state before the safe hold |
 //! | `report_solve_time` | true | false: `solve_time_us` = 0 (bit-identical bags in lockstep) |
 //! | `backend` | `inprocess` | where the controller runs: `inprocess`, `serial:DEV[@BAUD]`, `tcp:127.0.0.1:PORT` or `qemu[:IMAGE]` (the board over the link, [`crate::link`]) |
@@ -26,7 +34,8 @@ use mpc_ros::args::Parameters;
 use mpc_ros::convert::{self, PlantKind};
 use mpc_ros::latency::LatencyStats;
 use mpc_ros::msg::{
-    Clock, Float64, FlowCommand, Odometry, PhState, PoseStamped, SolverStats, Time, WrenchStamped,
+    Clock, ConstraintStats, Float64, FlowCommand, InputVector, LinearState, Odometry, PhState,
+    PoseStamped, ReferenceVector, SolverStats, Time, WrenchStamped,
 };
 use mpc_ros::node::{Publisher, RosNode, Subscription};
 use mpc_ros::qos;
@@ -69,8 +78,19 @@ fn array(p: &Parameters, name: &str, len: usize) -> Result<Option<Vec<f64>>> {
 }
 
 impl NodeOptions {
-    /// The defaults of `plant`.
+    /// The defaults of a built-in plant.
+    ///
+    /// # Panics
+    /// For [`PlantKind::Linear`], which has no built-in controller: use
+    /// [`Self::with_controller`].
     pub fn defaults(plant: PlantKind) -> Self {
+        Self::with_controller(plant, ControllerSpec::default_for(plant))
+    }
+
+    /// The defaults of `plant` with `controller`: for the built-in plants their hover / pH 7
+    /// input and reference, for a linear plant zero input and zero reference of the
+    /// controller's NU and NY (empty if it does not design: the supervisor then refuses it).
+    pub fn with_controller(plant: PlantKind, controller: ControllerSpec) -> Self {
         let (u, reference) = match plant {
             PlantKind::Quadrotor => (
                 QuadrotorParams::default().hover_input().to_vec(),
@@ -80,10 +100,14 @@ impl NodeOptions {
                 vec![PhParams::default().base_flow_for_ph(7.0).unwrap_or(0.369)],
                 vec![7.0],
             ),
+            PlantKind::Linear => {
+                let (_, nu, ny) = controller.dimensions().unwrap_or_default();
+                (vec![0.0; nu], vec![0.0; ny])
+            }
         };
         Self {
             plant,
-            controller: ControllerSpec::default_for(plant),
+            controller,
             use_sim_time: false,
             initial_input: u.clone(),
             safe_input: u,
@@ -102,12 +126,31 @@ impl NodeOptions {
         let plant = PlantKind::parse(&p.string("plant")?.unwrap_or_else(|| "quadrotor".into()))
             .map_err(anyhow::Error::msg)
             .context("parameter plant")?;
-        let mut o = Self::defaults(plant);
-        if let Some(path) = p.string("config")? {
-            let text = std::fs::read_to_string(Path::new(&path))
-                .with_context(|| format!("parameter config: reading {path}"))?;
-            o.controller = ControllerSpec::from_yaml(&text, &path)?;
-        }
+        let controller = match p.string("config")? {
+            Some(path) => {
+                let text = std::fs::read_to_string(Path::new(&path))
+                    .with_context(|| format!("parameter config: reading {path}"))?;
+                Some(ControllerSpec::from_yaml(&text, &path)?)
+            }
+            None => None,
+        };
+        let mut o = match (plant, controller) {
+            (PlantKind::Linear, None) => bail!(
+                "parameter config: required with plant:=linear (the controller YAML with the \
+                 plant's model: block)"
+            ),
+            (PlantKind::Linear, Some(ControllerSpec::PhFuzzy(_))) => {
+                bail!("parameter config: a fuzzy pH configuration cannot control plant:=linear")
+            }
+            (PlantKind::Linear, Some(c)) => Self::with_controller(plant, c),
+            (_, c) => {
+                let mut o = Self::defaults(plant);
+                if let Some(c) = c {
+                    o.controller = c;
+                }
+                o
+            }
+        };
         let nu = o.initial_input.len();
         if let Some(u) = array(p, "initial_input", nu)? {
             o.initial_input = u;
@@ -121,8 +164,8 @@ impl NodeOptions {
                     o.reference = vec![r[0], r[1], r[2], 0.0, 0.0, r[3]];
                 }
             }
-            PlantKind::Ph => {
-                if let Some(r) = array(p, "reference", 1)? {
+            PlantKind::Ph | PlantKind::Linear => {
+                if let Some(r) = array(p, "reference", o.reference.len())? {
                     o.reference = r;
                 }
             }
@@ -151,6 +194,8 @@ impl NodeOptions {
         let (want_nx, want_ny) = match self.plant {
             PlantKind::Quadrotor => (quadrotor::NX, quadrotor::NY),
             PlantKind::Ph => (3, 1),
+            // The plant is the controller's own model.
+            PlantKind::Linear => (nx, ny),
         };
         if (nx, ny) != (want_nx, want_ny) {
             bail!(
@@ -191,12 +236,19 @@ enum Io {
         reference: Subscription<Float64>,
         cmd: Publisher<FlowCommand>,
     },
+    Linear {
+        state: Subscription<LinearState>,
+        reference: Subscription<ReferenceVector>,
+        cmd: Publisher<InputVector>,
+        nx: usize,
+        ny: usize,
+    },
 }
 
 type Measurement = (Time, Result<(Vec<f64>, Vec<f64>), StateFault>);
 
 impl Io {
-    fn new(node: &mut RosNode, plant: PlantKind) -> Result<Self> {
+    fn new(node: &mut RosNode, plant: PlantKind, (nx, ny): (usize, usize)) -> Result<Self> {
         Ok(match plant {
             PlantKind::Quadrotor => Self::Quadrotor {
                 state: node.subscription("state", qos::state())?,
@@ -207,6 +259,13 @@ impl Io {
                 state: node.subscription("state", qos::state())?,
                 reference: node.subscription("reference", qos::reference())?,
                 cmd: node.publisher("cmd", qos::command())?,
+            },
+            PlantKind::Linear => Self::Linear {
+                state: node.subscription("state", qos::state())?,
+                reference: node.subscription("reference", qos::reference())?,
+                cmd: node.publisher("cmd", qos::command())?,
+                nx,
+                ny,
             },
         })
     }
@@ -225,6 +284,11 @@ impl Io {
                     .map_err(|e| StateFault::from(&e));
                 (m.header.stamp, decoded)
             }),
+            Self::Linear { state, nx, ny, .. } => state.recv_timeout(timeout)?.map(|(m, _)| {
+                let decoded = convert::linear_state_from_message(&m, *nx, *ny)
+                    .map_err(|e| StateFault::from(&e));
+                (m.header.stamp, decoded)
+            }),
         })
     }
 
@@ -240,6 +304,9 @@ impl Io {
                     .map(|r| r.to_vec())
                     .map_err(|e| e.to_string())
             }),
+            Self::Linear { reference, ny, .. } => reference
+                .take()?
+                .map(|(m, _)| convert::reference_from_vector(&m, *ny).map_err(|e| e.to_string())),
         })
     }
 
@@ -250,6 +317,7 @@ impl Io {
                 cmd.publish(convert::wrench_from_input(&u, d.stamp))?;
             }
             Self::Ph { cmd, .. } => cmd.publish(convert::flow_command(d.input[0], d.stamp))?,
+            Self::Linear { cmd, .. } => cmd.publish(convert::input_vector(&d.input, d.stamp))?,
         }
         Ok(())
     }
@@ -267,8 +335,27 @@ fn wall_ns() -> i64 {
 /// DDS failures or a controller that does not fit the plant.
 pub fn run(node: &mut RosNode, options: &NodeOptions, stop: &AtomicBool) -> Result<NodeSummary> {
     let mut supervisor = options.supervisor()?;
-    let io = Io::new(node, options.plant)?;
+    let dims = (
+        supervisor.backend().state_dim(),
+        supervisor.backend().output_dim(),
+    );
+    let io = Io::new(node, options.plant, dims)?;
     let stats: Publisher<SolverStats> = node.publisher("mpc/stats", qos::stats())?;
+    // Only a controller with constraints beyond the box has this topic (the box-only loops,
+    // and their golden bags, keep exactly the topics they had).
+    let constraint_stats: Option<Publisher<ConstraintStats>> =
+        if crate::backend::has_constraints(&options.controller) {
+            Some(node.publisher("mpc/constraints", qos::stats())?)
+        } else {
+            None
+        };
+    let publish_stats = |d: &Decision, solve_us: f64| -> Result<()> {
+        stats.publish(d.stats(solve_us))?;
+        if let Some(c) = &constraint_stats {
+            c.publish(d.constraint_stats())?;
+        }
+        Ok(())
+    };
     let clock: Subscription<Clock> = node.clock_subscription()?;
     let ts = options.controller.sample_time();
     // Wake often enough to notice staleness within a fraction of a sample.
@@ -291,8 +378,7 @@ pub fn run(node: &mut RosNode, options: &NodeOptions, stop: &AtomicBool) -> Resu
         if !d.repeat || d.status != SolverStats::STATUS_TIME_JUMP {
             io.publish(d)?;
         }
-        stats.publish(d.stats(solve_us))?;
-        Ok(())
+        publish_stats(d, solve_us)
     };
     while !stop.load(Ordering::SeqCst) {
         let state = io.next_state(slice)?;
@@ -304,7 +390,7 @@ pub fn run(node: &mut RosNode, options: &NodeOptions, stop: &AtomicBool) -> Resu
                     if let Some(why) = &d.reason {
                         node.log(LogLevel::Warn, d.stamp, why);
                     }
-                    stats.publish(d.stats(0.0))?;
+                    publish_stats(&d, 0.0)?;
                 }
             }
         }

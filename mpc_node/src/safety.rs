@@ -19,7 +19,7 @@
 //! - A backend failure or a non-finite answer (`HOLD`): the last command is held.
 
 use mpc_core::controller::Status;
-use mpc_ros::msg::{SolverStats, Time};
+use mpc_ros::msg::{ConstraintStats, SolverStats, Time};
 
 use crate::backend::{Backend, BackendError};
 
@@ -46,6 +46,9 @@ pub struct Decision {
     pub reason: Option<String>,
     /// Whether this answers a repeated state (no new solve).
     pub repeat: bool,
+    /// The constrained QP's report of a solved step (controllers with constraints beyond the
+    /// input box); `None` for a held step or the box-only FGM.
+    pub constraints: Option<crate::backend::ConstraintReport>,
 }
 
 impl Decision {
@@ -62,6 +65,28 @@ impl Decision {
             cost: self.cost,
             suboptimality_bound: self.suboptimality_bound,
             model_weights: self.model_weights.clone(),
+        }
+    }
+
+    /// The ConstraintStats message of this decision: the constrained QP's report, or
+    /// `QP_NOT_SOLVED` when none ran (a held step).
+    pub fn constraint_stats(&self) -> ConstraintStats {
+        match &self.constraints {
+            None => ConstraintStats::not_solved(self.stamp),
+            Some(c) => ConstraintStats {
+                header: mpc_ros::msg::Header {
+                    stamp: self.stamp,
+                    frame_id: String::new(),
+                },
+                qp_status: c.qp_status,
+                iterations: c.iterations,
+                cost: c.cost,
+                soft_violation: c.soft_violation,
+                hard_violation: c.hard_violation,
+                active: c.active,
+                saturated: c.saturated,
+                relaxed_moves: c.relaxed_moves,
+            },
         }
     }
 }
@@ -183,6 +208,7 @@ impl<B: Backend> Supervisor<B> {
             model_weights: Vec::new(),
             reason: Some(reason),
             repeat: false,
+            constraints: None,
         }
     }
 
@@ -373,6 +399,7 @@ impl<B: Backend> Supervisor<B> {
                     model_weights: out.model_weights,
                     reason,
                     repeat: false,
+                    constraints: out.constraints,
                 }
             }
             Ok(out) => {

@@ -9,6 +9,10 @@
 //! - pH state `[A⁻, B⁺, X⁻]` (mol/L) and pH ↔ `mpc_msgs/PhState`; base flow ↔ `FlowCommand`.
 //! - References: `PoseStamped` → `[x, y, z, 0, 0, ψ]` (outputs of the quadrotor controller),
 //!   `Float64` → `[pH]`.
+//! - A linear plant (kind `linear`): state x and output y ↔ `mpc_msgs/LinearState`, input u ↔
+//!   `mpc_msgs/InputVector`, output reference ↔ `mpc_msgs/ReferenceVector`, all in frame
+//!   `plant`, the vectors in the model's own coordinates; decoding checks their lengths
+//!   against the model's NX, NU, NY.
 //!
 //! Decoding checks what a controller must not trust: every field finite, a unit quaternion, and
 //! for the reactor non-negative concentrations and a pH inside 0 … 14.
@@ -19,9 +23,13 @@ use mpc_core::plant::quadrotor::{
 pub use mpc_core::plant::PlantKind;
 
 use crate::msg::{
-    Float64, FlowCommand, Header, Odometry, PhState, Point, Pose, PoseStamped, PoseWithCovariance,
-    Quaternion, Time, Twist, TwistWithCovariance, Vector3, Wrench, WrenchStamped,
+    Float64, FlowCommand, Header, InputVector, LinearState, Odometry, PhState, Point, Pose,
+    PoseStamped, PoseWithCovariance, Quaternion, ReferenceVector, Time, Twist, TwistWithCovariance,
+    Vector3, Wrench, WrenchStamped,
 };
+
+/// `header.frame_id` of the linear plant's messages.
+pub const LINEAR_FRAME: &str = "plant";
 
 /// How far ‖q‖ may be from 1 before a quaternion is rejected. A quaternion normalised in f32 and
 /// sent as f64 is within ≈ 1e-7 of unit length; anything past 1e-6 is not a rotation someone
@@ -43,6 +51,16 @@ pub enum MessageError {
     /// The pH is outside 0 … 14.
     #[error("ph {0} is outside 0 … 14")]
     PhOutOfRange(f64),
+    /// A vector field has the wrong number of entries for the model.
+    #[error("field {field} has {got} entries, the model has {expected}")]
+    Length {
+        /// The field.
+        field: &'static str,
+        /// Entries the model needs.
+        expected: usize,
+        /// Entries received.
+        got: usize,
+    },
 }
 
 fn finite(value: f64, field: &'static str) -> Result<f64, MessageError> {
@@ -262,6 +280,65 @@ pub fn reference_from_float(m: &Float64) -> Result<[f64; 1], MessageError> {
     Ok([finite(m.data, "data")?])
 }
 
+fn vector(v: &[f64], len: usize, field: &'static str) -> Result<Vec<f64>, MessageError> {
+    if v.len() != len {
+        return Err(MessageError::Length {
+            field,
+            expected: len,
+            got: v.len(),
+        });
+    }
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(MessageError::NonFinite(field));
+    }
+    Ok(v.to_vec())
+}
+
+/// The LinearState message of a linear plant's state `x` and measured output `y`.
+pub fn linear_state_message(x: &[f64], y: &[f64], stamp: Time) -> LinearState {
+    LinearState {
+        header: header(stamp, LINEAR_FRAME),
+        x: x.to_vec(),
+        y: y.to_vec(),
+    }
+}
+
+/// State x (`nx` values) and output y (`ny` values) of a LinearState message.
+///
+/// # Errors
+/// A vector of the wrong length or with a non-finite entry.
+pub fn linear_state_from_message(
+    m: &LinearState,
+    nx: usize,
+    ny: usize,
+) -> Result<(Vec<f64>, Vec<f64>), MessageError> {
+    Ok((vector(&m.x, nx, "x")?, vector(&m.y, ny, "y")?))
+}
+
+/// The InputVector command of input `u`.
+pub fn input_vector(u: &[f64], stamp: Time) -> InputVector {
+    InputVector {
+        header: header(stamp, LINEAR_FRAME),
+        u: u.to_vec(),
+    }
+}
+
+/// The ReferenceVector of output reference `values`.
+pub fn reference_vector(values: &[f64], stamp: Time) -> ReferenceVector {
+    ReferenceVector {
+        header: header(stamp, LINEAR_FRAME),
+        values: values.to_vec(),
+    }
+}
+
+/// The output reference (`ny` values) of a ReferenceVector.
+///
+/// # Errors
+/// The wrong length or a non-finite entry.
+pub fn reference_from_vector(m: &ReferenceVector, ny: usize) -> Result<Vec<f64>, MessageError> {
+    vector(&m.values, ny, "values")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -400,6 +477,35 @@ mod tests {
             data: f64::INFINITY
         })
         .is_err());
+    }
+
+    #[test]
+    fn linear_messages_round_trip_and_are_checked() {
+        let m = linear_state_message(&[1.0, -2.0, 3.0], &[4.0], Time::from_nanos(5));
+        assert_eq!(m.header.frame_id, "plant");
+        assert_eq!(
+            linear_state_from_message(&m, 3, 1).unwrap(),
+            (vec![1.0, -2.0, 3.0], vec![4.0])
+        );
+        assert_eq!(
+            linear_state_from_message(&m, 4, 1),
+            Err(MessageError::Length {
+                field: "x",
+                expected: 4,
+                got: 3
+            })
+        );
+        let mut bad = m;
+        bad.y[0] = f64::NAN;
+        assert_eq!(
+            linear_state_from_message(&bad, 3, 1),
+            Err(MessageError::NonFinite("y"))
+        );
+        let r = reference_vector(&[0.0, 10.0], Time::default());
+        assert_eq!(reference_from_vector(&r, 2).unwrap(), vec![0.0, 10.0]);
+        let e = reference_from_vector(&r, 3).unwrap_err().to_string();
+        assert_eq!(e, "field values has 2 entries, the model has 3");
+        assert_eq!(input_vector(&[1.5], Time::default()).u, vec![1.5]);
     }
 
     #[test]

@@ -2,28 +2,35 @@
 //!
 //! | parameter | default | meaning |
 //! |---|---|---|
-//! | `plant` | `quadrotor` | `quadrotor` or `ph` |
+//! | `plant` | `quadrotor` | `quadrotor`, `ph` or `linear` |
+//! | `config` | none | `linear` only, required: the controller YAML whose `model:` block is the plant (as mpc_node's `config`) |
 //! | `mode` | `lockstep` | `lockstep` (wait for the command of each step) or `paced` |
 //! | `real_time_factor` | 1.0 | paced mode: simulated seconds per wall second |
-//! | `sample_time` | 0.05 / 30 | Ts in s (quadrotor / pH) |
+//! | `sample_time` | 0.05 / 30 / the config's | Ts in s (quadrotor / pH / linear: only the configuration's, at which its model is discretised) |
 //! | `duration` | 0 | simulated seconds to run (0: until stopped) |
 //! | `lockstep_timeout` | 1.0 | wall seconds to wait for a command before holding the last one |
 //! | `startup_timeout` | 30.0 | wall seconds to wait for subscribers and the first command |
 //! | `wait_for_subscribers` | 1 | state subscribers (controller, recorder) to wait for |
-//! | `initial_state` | method §3.1 scenario / steady state | 12 or 3 numbers |
-//! | `initial_input` | hover / the flow of `initial_ph` | 4 or 1 numbers (ZOH before the first command) |
+//! | `initial_state` | method §3.1 scenario / steady state / zero | 12, 3 or NX numbers |
+//! | `initial_input` | hover / the flow of `initial_ph` / zero | 4, 1 or NU numbers (ZOH before the first command) |
 //! | `initial_ph` | 7.0 | pH: start at the steady state of this pH |
 //! | `reference_times` | none | simulated times (s) at which the scenario publishes a reference |
-//! | `reference_values` | none | per time: `x, y, z, yaw` (quadrotor) or a pH |
+//! | `reference_values` | none | per time: `x, y, z, yaw` (quadrotor), a pH, or NY outputs (linear) |
 //! | `input_step_time`, `input_step` | none | actuator offset from that time on |
 //! | `output_step_time`, `output_step` | none | measurement offset (NY numbers) |
 //! | `output_noise_std`, `state_noise_std`, `noise_seed` | none, none, 0 | Gaussian noise |
 //!
 //! A parameter that the configuration would not use is an error rather than ignored:
 //! `real_time_factor` without `mode:=paced`, `lockstep_timeout` with it, `initial_ph` for the
-//! quadrotor (or with both `initial_state` and `initial_input`), `noise_seed` without noise.
+//! quadrotor (or with both `initial_state` and `initial_input`), `noise_seed` without noise,
+//! `config` for the built-in plants.
+//!
+//! The linear plant ([`mpc_core::sim::LinearPlant`]) is the configuration's model as its
+//! design discretises it (zero-order hold at the configuration's `sample_time` for a
+//! continuous model), saturated at the configuration's input box.
 
 use anyhow::{bail, Context, Result};
+use mpc_core::design::{ControllerConfig, ControllerSpec};
 use mpc_core::plant::{quadrotor, PhParams, QuadrotorParams};
 use mpc_core::sim::{Disturbances, NoiseSpec, StepDisturbance};
 use mpc_ros::args::Parameters;
@@ -47,7 +54,7 @@ pub enum Mode {
 pub struct ReferenceChange {
     /// Simulated time from which it holds, s.
     pub time_s: f64,
-    /// `x, y, z, yaw` (quadrotor) or `[pH]`.
+    /// `x, y, z, yaw` (quadrotor), `[pH]`, or the NY outputs (linear).
     pub value: Vec<f64>,
 }
 
@@ -56,6 +63,9 @@ pub struct ReferenceChange {
 pub struct SimConfig {
     /// The plant.
     pub plant: PlantKind,
+    /// The linear plant's configuration (its `model:` block, sample time and input box); `None`
+    /// for the built-in plants.
+    pub model: Option<Box<ControllerConfig>>,
     /// Time mode.
     pub mode: Mode,
     /// Ts, s.
@@ -133,16 +143,40 @@ impl SimConfig {
             }
             _ => {}
         }
-        let (nx, nu, ny, ts) = match plant {
-            PlantKind::Quadrotor => (
+        let model = match (plant, p.string("config")?) {
+            (PlantKind::Linear, None) => {
+                bail!("parameter config: required with plant:=linear (the controller YAML whose model: block is the plant)")
+            }
+            (PlantKind::Linear, Some(path)) => Some(Box::new(linear_model(&path)?)),
+            (_, Some(_)) => bail!(
+                "parameter config: only used with plant:=linear (plant is {})",
+                plant.name()
+            ),
+            (_, None) => None,
+        };
+        let (nx, nu, ny, ts) = match (plant, &model) {
+            (PlantKind::Quadrotor, _) => (
                 quadrotor::NX,
                 quadrotor::NU,
                 quadrotor::NY,
                 quadrotor::SAMPLE_TIME_S,
             ),
-            PlantKind::Ph => (3, 1, 1, PhParams::default().sample_time_s),
+            (PlantKind::Ph, _) => (3, 1, 1, PhParams::default().sample_time_s),
+            (PlantKind::Linear, c) => {
+                let c = c
+                    .as_ref()
+                    .context("parameter config: required with plant:=linear")?;
+                let m = c.design().context("parameter config")?.problem.model;
+                (m.nx(), m.nu(), m.ny(), c.sample_time)
+            }
         };
         let sample_time = positive(p, "sample_time", ts)?;
+        if plant == PlantKind::Linear && sample_time != ts {
+            bail!(
+                "parameter sample_time: the linear plant is discretised at its configuration's \
+                 sample_time ({ts} s), got {sample_time}"
+            );
+        }
         let duration = match p.f64("duration")? {
             None => None,
             Some(0.0) => None,
@@ -178,12 +212,19 @@ impl SimConfig {
                     .context("parameter initial_ph: no steady state")?;
                 (x.to_vec(), vec![qb])
             }
+            PlantKind::Linear => {
+                if p.get("initial_ph").is_some() {
+                    bail!("parameter initial_ph: only used with plant:=ph");
+                }
+                (vec![0.0; nx], vec![0.0; nu])
+            }
         };
         let initial_state = array(p, "initial_state", nx)?.unwrap_or(default_state);
         let initial_input = array(p, "initial_input", nu)?.unwrap_or(default_input);
         let per_reference = match plant {
             PlantKind::Quadrotor => 4,
             PlantKind::Ph => 1,
+            PlantKind::Linear => ny,
         };
         let times = p.f64_array("reference_times")?.unwrap_or_default();
         let values = p.f64_array("reference_values")?.unwrap_or_default();
@@ -232,6 +273,7 @@ impl SimConfig {
         }
         Ok(Self {
             plant,
+            model,
             mode,
             sample_time,
             duration,
@@ -243,6 +285,20 @@ impl SimConfig {
             references,
             disturbances,
         })
+    }
+}
+
+/// The linear configuration in the file at `path` (its `scenario` section, if any, is for
+/// `fgmpc run` and ignored here).
+fn linear_model(path: &str) -> Result<ControllerConfig> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("parameter config: reading {path}"))?;
+    match ControllerSpec::from_yaml(&text, path).context("parameter config")? {
+        ControllerSpec::Linear(c) => Ok(c),
+        ControllerSpec::PhFuzzy(_) => bail!(
+            "parameter config: {path} is a fuzzy pH configuration; plant:=linear needs a \
+             configuration with a model: block"
+        ),
     }
 }
 
@@ -362,6 +418,147 @@ mod tests {
             ][..],
         ] {
             SimConfig::from_parameters(&params(args)).unwrap();
+        }
+    }
+
+    /// A two-state, two-input, one-output continuous model in a YAML file of its own.
+    fn linear_file(name: &str, extra: &str) -> String {
+        let dir = std::env::temp_dir().join(format!("sim_node_config_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(name);
+        std::fs::write(
+            &path,
+            format!(
+                "model: {{ kind: linear, a: [[0, 1], [-2, -0.5]], b: [[0, 0], [1, 0.5]], \
+                 c: [[1, 0]], time: continuous }}\nsample_time: 0.1\nprediction_horizon: 10\n\
+                 control_horizon: 2\noutput_weights: [1]\ninput_rate_weights: [0.1, 0.1]\n\
+                 input_min: [-1, -1]\ninput_max: [1, 1]\n{extra}"
+            ),
+        )
+        .unwrap();
+        path.display().to_string()
+    }
+
+    fn linear_params(path: &str, args: &[&str]) -> Parameters {
+        let config = format!("config:={path}");
+        let mut all = vec!["--ros-args", "-p", "plant:=linear", "-p", &config];
+        all.extend_from_slice(args);
+        let (_, ros) = RosArgs::parse(all).unwrap();
+        ros.parameters("/linear/sim_node").unwrap()
+    }
+
+    #[test]
+    fn the_linear_plant_reads_its_model_from_the_config() {
+        let path = linear_file("ok.yaml", "scenario: { duration: 3 }\n");
+        let c = SimConfig::from_parameters(&linear_params(
+            &path,
+            &[
+                "-p",
+                "reference_times:=[0.0, 1.0]",
+                "-p",
+                "reference_values:=[0.5, -0.5]",
+                "-p",
+                "input_step:=[0.1, 0.0]",
+                "-p",
+                "state_noise_std:=[0.01, 0.0]",
+                "-p",
+                "output_step_time:=2.0",
+                "-p",
+                "output_step:=[0.2]",
+                "-p",
+                "noise_seed:=7",
+            ],
+        ))
+        .unwrap();
+        assert_eq!(c.plant, PlantKind::Linear);
+        assert_eq!(c.sample_time, 0.1);
+        assert_eq!(
+            (c.initial_state.clone(), c.initial_input.clone()),
+            (vec![0.0; 2], vec![0.0; 2])
+        );
+        assert_eq!(c.references[1].value, vec![-0.5]);
+        assert_eq!(c.model.as_ref().unwrap().input_rate_weights, vec![0.1, 0.1]);
+        assert_eq!(c.disturbances.output_step.as_ref().unwrap().time_s, 2.0);
+        let c = SimConfig::from_parameters(&linear_params(
+            &path,
+            &[
+                "-p",
+                "initial_state:=[1.0, -1.0]",
+                "-p",
+                "initial_input:=[0.5, 0.0]",
+            ],
+        ))
+        .unwrap();
+        assert_eq!((c.initial_state[0], c.initial_input[0]), (1.0, 0.5));
+    }
+
+    #[test]
+    fn malformed_linear_parameters_are_named() {
+        let path = linear_file("named.yaml", "");
+        let bad_model = linear_file("bad.yaml", "").replace("bad.yaml", "bad_model.yaml");
+        std::fs::write(
+            &bad_model,
+            std::fs::read_to_string(&path)
+                .unwrap()
+                .replace("c: [[1, 0]]", "c: [[1, 0, 0]]"),
+        )
+        .unwrap();
+        let missing = format!("{path}.missing");
+        let cases: Vec<(Parameters, &str)> = vec![
+            (params(&["-p", "plant:=linear"]), "parameter config: required with plant:=linear"),
+            (
+                params(&["-p", &format!("config:={path}")]),
+                "parameter config: only used with plant:=linear (plant is quadrotor)",
+            ),
+            (linear_params(&missing, &[]), "parameter config: reading"),
+            (linear_params(&bad_model, &[]), "model.c: must have 2 columns"),
+            (
+                linear_params(&path, &["-p", "initial_state:=[1.0]"]),
+                "parameter initial_state: expected 2 numbers, got 1",
+            ),
+            (
+                linear_params(&path, &["-p", "initial_input:=[1.0, 2.0, 3.0]"]),
+                "parameter initial_input: expected 2 numbers, got 3",
+            ),
+            (
+                linear_params(&path, &["-p", "initial_state:=[1.0, .nan]"]),
+                "parameter initial_state: must be finite",
+            ),
+            (
+                linear_params(&path, &["-p", "sample_time:=0.05"]),
+                "parameter sample_time: the linear plant is discretised at its configuration's sample_time (0.1 s)",
+            ),
+            (
+                linear_params(
+                    &path,
+                    &["-p", "reference_times:=[0.0]", "-p", "reference_values:=[1.0, 2.0]"],
+                ),
+                "parameter reference_values: expected 1 numbers per entry",
+            ),
+            (
+                linear_params(&path, &["-p", "input_step:=[0.1]"]),
+                "parameter input_step: expected 2 numbers, got 1",
+            ),
+            (
+                linear_params(&path, &["-p", "output_noise_std:=[0.1, 0.1]"]),
+                "parameter output_noise_std: expected 1 numbers, got 2",
+            ),
+            (
+                linear_params(&path, &["-p", "state_noise_std:=[0.1]"]),
+                "parameter state_noise_std: expected 2 numbers, got 1",
+            ),
+            (
+                linear_params(&path, &["-p", "initial_ph:=7.0"]),
+                "parameter initial_ph: only used with plant:=ph",
+            ),
+            (
+                linear_params(&path, &["-p", "output_step_time:=1.0"]),
+                "parameter output_step_time given without output_step",
+            ),
+        ];
+        for (p, expected) in cases {
+            let e = format!("{:#}", SimConfig::from_parameters(&p).unwrap_err());
+            assert!(e.contains(expected), "expected {expected:?} in: {e}");
         }
     }
 }

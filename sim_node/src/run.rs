@@ -13,9 +13,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Result};
 use mpc_core::plant::{quadrotor, PhParams, QuadrotorParams};
-use mpc_core::sim::{Disturbed, PhPlant, Plant, QuadrotorPlant};
+use mpc_core::sim::{Disturbed, LinearPlant, PhPlant, Plant, QuadrotorPlant};
 use mpc_ros::msg::{
-    Clock, Float64, FlowCommand, Odometry, PhState, PoseStamped, Time, WrenchStamped,
+    Clock, Float64, FlowCommand, InputVector, LinearState, Odometry, PhState, PoseStamped,
+    ReferenceVector, Time, WrenchStamped,
 };
 use mpc_ros::node::{Publisher, RosNode, Subscription};
 use mpc_ros::qos;
@@ -56,10 +57,16 @@ enum Io {
         cmd: Subscription<FlowCommand>,
         reference: Publisher<Float64>,
     },
+    Linear {
+        state: Publisher<LinearState>,
+        cmd: Subscription<InputVector>,
+        reference: Publisher<ReferenceVector>,
+        nu: usize,
+    },
 }
 
 impl Io {
-    fn new(node: &mut RosNode, plant: PlantKind) -> Result<Self> {
+    fn new(node: &mut RosNode, plant: PlantKind, nu: usize) -> Result<Self> {
         Ok(match plant {
             PlantKind::Quadrotor => Self::Quadrotor {
                 state: node.publisher("state", qos::state())?,
@@ -70,6 +77,12 @@ impl Io {
                 state: node.publisher("state", qos::state())?,
                 cmd: node.subscription("cmd", qos::command())?,
                 reference: node.publisher("reference", qos::reference())?,
+            },
+            PlantKind::Linear => Self::Linear {
+                state: node.publisher("state", qos::state())?,
+                cmd: node.subscription("cmd", qos::command())?,
+                reference: node.publisher("reference", qos::reference())?,
+                nu,
             },
         })
     }
@@ -91,6 +104,16 @@ impl Io {
                 state,
                 cmd,
                 reference,
+            } => (
+                state.inner().get_subscription_count(n),
+                reference.inner().get_subscription_count(n),
+                cmd.inner().get_publisher_count(n),
+            ),
+            Self::Linear {
+                state,
+                cmd,
+                reference,
+                ..
             } => (
                 state.inner().get_subscription_count(n),
                 reference.inner().get_subscription_count(n),
@@ -121,6 +144,13 @@ impl Io {
                 plant.measure(&mut y)?;
                 state.publish(convert::ph_state_message(&x, y[0], stamp))?;
             }
+            Self::Linear { state, .. } => {
+                let mut x = vec![0.0; plant.state_dim()];
+                plant.measure_state(&mut x)?;
+                let mut y = vec![0.0; plant.output_dim()];
+                plant.measure(&mut y)?;
+                state.publish(convert::linear_state_message(&x, &y, stamp))?;
+            }
         }
         Ok(())
     }
@@ -133,6 +163,9 @@ impl Io {
                 stamp,
             ))?,
             Self::Ph { reference, .. } => reference.publish(Float64 { data: value[0] })?,
+            Self::Linear { reference, .. } => {
+                reference.publish(convert::reference_vector(value, stamp))?
+            }
         }
         Ok(())
     }
@@ -146,6 +179,16 @@ impl Io {
             Self::Ph { cmd, .. } => cmd
                 .recv_timeout(timeout)?
                 .map(|(m, _)| (m.header.stamp, vec![m.base_flow])),
+            // A command of the wrong length is held like a non-finite one (the plant keeps
+            // its previous input).
+            Self::Linear { cmd, nu, .. } => cmd.recv_timeout(timeout)?.map(|(m, _)| {
+                let u = if m.u.len() == *nu {
+                    m.u
+                } else {
+                    vec![f64::NAN; *nu]
+                };
+                (m.header.stamp, u)
+            }),
         })
     }
 }
@@ -168,6 +211,15 @@ fn build_plant(config: &SimConfig) -> Result<Box<dyn Plant>> {
             p.set_state(&config.initial_state)?;
             Box::new(Disturbed::new(p, d)?)
         }
+        PlantKind::Linear => {
+            let model = config
+                .model
+                .as_deref()
+                .ok_or_else(|| anyhow!("the linear plant needs its configuration"))?;
+            let mut p = LinearPlant::from_config(model)?;
+            p.set_input(&config.initial_input)?;
+            Box::new(Disturbed::new(p, d)?)
+        }
     };
     plant.set_state(&config.initial_state)?;
     Ok(plant)
@@ -178,9 +230,9 @@ fn build_plant(config: &SimConfig) -> Result<Box<dyn Plant>> {
 /// # Errors
 /// DDS failures, an integrator failure, or no controller within `startup_timeout`.
 pub fn run(node: &mut RosNode, config: &SimConfig, stop: &AtomicBool) -> Result<SimSummary> {
-    let io = Io::new(node, config.plant)?;
-    let clock = node.clock_publisher()?;
     let mut plant = build_plant(config)?;
+    let io = Io::new(node, config.plant, plant.input_dim())?;
+    let clock = node.clock_publisher()?;
     let ts_ns = (config.sample_time * 1e9).round() as i64;
     let last_step = config
         .duration
@@ -366,5 +418,24 @@ mod tests {
         config.initial_input = vec![0.3];
         let plant = build_plant(&config).unwrap();
         assert_eq!(plant.applied_input(), &[0.3]);
+        config.plant = PlantKind::Linear;
+        assert!(build_plant(&config).is_err(), "no model");
+        config.model = Some(Box::new(
+            mpc_core::design::ControllerConfig::from_yaml(
+                "model: { kind: linear, a: [[0.5, 0], [0, 0.2]], b: [[1], [0]], c: [[1, 1]], \
+                 time: discrete }\nsample_time: 0.5\nprediction_horizon: 4\ncontrol_horizon: 1\n\
+                 output_weights: [1]\ninput_rate_weights: [1]\ninput_min: [-1]\ninput_max: [1]\n",
+                "t.yaml",
+            )
+            .unwrap(),
+        ));
+        config.initial_state = vec![1.0, 2.0];
+        config.initial_input = vec![3.0];
+        config.sample_time = 0.5;
+        let mut plant = build_plant(&config).unwrap();
+        assert_eq!(plant.state(), &[1.0, 2.0]);
+        assert_eq!(plant.applied_input(), &[1.0], "clamped into the box");
+        plant.step(&[0.5], 0.5).unwrap();
+        assert_eq!(plant.state(), &[1.0, 0.4]);
     }
 }

@@ -444,6 +444,10 @@ fn replay_bag(path: &Path) {
             }
         });
     let kind = convert::PlantKind::parse(&plant).unwrap();
+    if kind == convert::PlantKind::Linear {
+        eprintln!("{name}: skipped, the firmware carries no linear plant's design");
+        return;
+    }
     let controller = match meta.and_then(|m| m.entries.get("controller")) {
         Some(yaml) => ControllerSpec::from_yaml(yaml, &name).unwrap(),
         None => ControllerSpec::default_for(kind),
@@ -459,6 +463,7 @@ fn replay_bag(path: &Path) {
     let topic = |t: &str| format!("/{plant}/{t}");
     for m in bag.messages_on(&topic("state")) {
         match kind {
+            convert::PlantKind::Linear => unreachable!("skipped above"),
             convert::PlantKind::Quadrotor => {
                 let o: Odometry = from_cdr(m.data).unwrap();
                 let x = convert::state_from_odometry(&o).unwrap();
@@ -474,6 +479,7 @@ fn replay_bag(path: &Path) {
     }
     for m in bag.messages_on(&topic("reference")) {
         let r = match kind {
+            convert::PlantKind::Linear => unreachable!("skipped above"),
             convert::PlantKind::Quadrotor => {
                 let p: PoseStamped = from_cdr(m.data).unwrap();
                 convert::reference_from_pose(&p).unwrap().to_vec()
@@ -489,6 +495,7 @@ fn replay_bag(path: &Path) {
     states.dedup_by_key(|s| s.0);
     references.sort_by_key(|r| r.0);
     let fallback = match kind {
+        convert::PlantKind::Linear => unreachable!("skipped above"),
         convert::PlantKind::Quadrotor => vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
         convert::PlantKind::Ph => vec![7.0],
     };
@@ -504,12 +511,14 @@ fn replay_bag(path: &Path) {
         })
         .collect();
     let u0 = match kind {
+        convert::PlantKind::Linear => unreachable!("skipped above"),
         convert::PlantKind::Quadrotor => QuadrotorParams::default().hover_input().to_vec(),
         convert::PlantKind::Ph => vec![PhParams::default().base_flow_for_ph(7.0).unwrap()],
     };
     let mut board = qemu_backend(&controller, &u0);
     let mut twins = Twins::new(&controller, &u0);
     let tolerance = match kind {
+        convert::PlantKind::Linear => unreachable!("skipped above"),
         convert::PlantKind::Quadrotor => QUADROTOR_F32_TOLERANCE,
         convert::PlantKind::Ph => PH_F32_TOLERANCE,
     };

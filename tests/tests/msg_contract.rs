@@ -13,6 +13,12 @@
 //!   from; WrenchStamped in `base_link` with the thrust on `force.z` only;
 //! - references: finite, a unit quaternion in `world`, inside the envelope or answered with
 //!   `STATUS_INVALID_REFERENCE`;
+//! - linear plant (`mpc_msgs/LinearState`, `InputVector`, `ReferenceVector`): frame `plant`,
+//!   finite vectors of the controller's NX and NY / NU / NY entries, the command inside the
+//!   input box, the reference inside the envelope or rejected;
+//! - ConstraintStats (only with constraints beyond the box): a declared `QP_*` status, one per
+//!   SolverStats and of its stamp; `QP_NOT_SOLVED` exactly on held steps (zero counts, NaN
+//!   cost), otherwise finite violations ≥ 0 and a finite cost;
 //! - SolverStats: a declared status; stamped like its state (node time only for holds no state
 //!   caused); one per command; on a solved step iterations ≥ 1 and within the budget (exactly
 //!   the budget for `STATUS_MAX_ITERATIONS` of one model), a finite cost J ≥ 0, a bound ≥ 0
@@ -33,8 +39,9 @@ use mpc_core::design::ControllerSpec;
 use mpc_core::plant::{PhParams, QuadrotorParams};
 use mpc_ros::convert::{self, PlantKind, UNIT_QUATERNION_TOLERANCE};
 use mpc_ros::msg::{
-    from_cdr, to_cdr, Clock, Float64, FlowCommand, Header, Odometry, PhState, PoseStamped,
-    Quaternion, RosMessage, SolverStats, Time, WrenchStamped,
+    from_cdr, to_cdr, Clock, ConstraintStats, Float64, FlowCommand, Header, InputVector,
+    LinearState, Odometry, PhState, PoseStamped, Quaternion, ReferenceVector, RosMessage,
+    SolverStats, Time, WrenchStamped,
 };
 use mpc_ros::msgdef;
 
@@ -80,6 +87,10 @@ struct Contract {
     budget: u32,
     /// The status constants declared in the bag's SolverStats schema.
     statuses: BTreeSet<u8>,
+    /// The controller's (NX, NU, NY).
+    dims: (usize, usize, usize),
+    /// The `QP_*` constants of the bag's ConstraintStats schema (empty without one).
+    qp_statuses: BTreeSet<u8>,
 }
 
 impl Contract {
@@ -96,7 +107,12 @@ impl Contract {
         let u0 = match plant {
             PlantKind::Quadrotor => QuadrotorParams::default().hover_input().to_vec(),
             PlantKind::Ph => vec![PhParams::default().base_flow_for_ph(7.0).unwrap()],
+            PlantKind::Linear => match meta.entries.get("initial_input") {
+                Some(u) => serde_json::from_str(u).unwrap(),
+                None => vec![0.0; spec.dimensions().unwrap().1],
+            },
         };
+        let dims = spec.dimensions().unwrap();
         let backend = mpc_node::backend::in_process(&spec, &u0).unwrap();
         let ((u_min, u_max), (r_min, r_max)) = (backend.input_bounds(), backend.reference_bounds());
         // The status values as the recorded definition declares them (the schema's own text,
@@ -114,6 +130,20 @@ impl Contract {
             .filter(|c| c.name.starts_with("STATUS_"))
             .map(|c| c.value.parse().unwrap())
             .collect();
+        let qp_statuses = bag
+            .schemas()
+            .find(|s| s.name == ConstraintStats::info().ros_name())
+            .map(|s| {
+                let text = s.text().unwrap();
+                msgdef::parse(text.split("\n====").next().unwrap(), "mpc_msgs")
+                    .unwrap()
+                    .constants
+                    .iter()
+                    .filter(|c| c.name.starts_with("QP_"))
+                    .map(|c| c.value.parse().unwrap())
+                    .collect()
+            })
+            .unwrap_or_default();
         Self {
             plant,
             u_min,
@@ -123,6 +153,8 @@ impl Contract {
             models,
             budget,
             statuses,
+            dims,
+            qp_statuses,
         }
     }
 }
@@ -201,6 +233,8 @@ struct Seen {
     stats: BTreeMap<i64, (u8, u64)>,
     /// (log time, in the envelope) of each reference.
     references: Vec<(u64, bool)>,
+    /// ConstraintStats (qp_status, log time) by stamp.
+    constraint_stats: BTreeMap<i64, (u8, u64)>,
 }
 
 fn check_stats(v: &mut Violations, c: &Contract, s: &SolverStats, at: u64, seen: &mut Seen) {
@@ -329,6 +363,70 @@ fn check_stats(v: &mut Violations, c: &Contract, s: &SolverStats, at: u64, seen:
             "SolverStats.model_weights: empty on a held step",
             at,
             || format!("{:?}", s.model_weights),
+        );
+    }
+}
+
+fn frame(v: &mut Violations, h: &Header, type_name: &str, at: u64) {
+    v.check(
+        h.frame_id == convert::LINEAR_FRAME,
+        &format!("{type_name}.header.frame_id: plant"),
+        at,
+        || h.frame_id.clone(),
+    );
+}
+
+fn check_constraint_stats(
+    v: &mut Violations,
+    c: &Contract,
+    s: &ConstraintStats,
+    at: u64,
+    seen: &mut Seen,
+) {
+    time_ok(v, &s.header.stamp, "ConstraintStats.header.stamp", at);
+    v.check(
+        c.qp_statuses.contains(&s.qp_status),
+        "ConstraintStats.qp_status: one of the declared QP_* constants",
+        at,
+        || format!("qp_status {}", s.qp_status),
+    );
+    let previous = seen
+        .constraint_stats
+        .insert(s.header.stamp.to_nanos(), (s.qp_status, at));
+    v.check(
+        previous.is_none(),
+        "ConstraintStats: one per step (stamp)",
+        at,
+        || format!("stamp {:?} twice", s.header.stamp),
+    );
+    if s.qp_status == ConstraintStats::QP_NOT_SOLVED {
+        v.check(
+            s.iterations == 0
+                && s.cost.is_nan()
+                && s.soft_violation == 0.0
+                && s.hard_violation == 0.0
+                && s.active == 0
+                && s.saturated == 0
+                && s.relaxed_moves == 0,
+            "ConstraintStats: QP_NOT_SOLVED has zero fields and a NaN cost",
+            at,
+            || format!("{s:?}"),
+        );
+    } else {
+        v.check(
+            s.cost.is_finite(),
+            "ConstraintStats.cost: finite when solved",
+            at,
+            || format!("{}", s.cost),
+        );
+        v.check(
+            s.soft_violation.is_finite()
+                && s.soft_violation >= 0.0
+                && s.hard_violation.is_finite()
+                && s.hard_violation >= 0.0,
+            "ConstraintStats: violations finite and ≥ 0",
+            at,
+            || format!("soft {}, hard {}", s.soft_violation, s.hard_violation),
         );
     }
 }
@@ -502,6 +600,51 @@ fn check_message(
             let m = decode!(SolverStats);
             check_stats(v, c, &m, at, seen);
         }
+        "mpc_msgs/msg/LinearState" => {
+            let m = decode!(LinearState);
+            seen.states.push(stamped(v, &m.header, "LinearState", at));
+            frame(v, &m.header, "LinearState", at);
+            let (nx, _, ny) = c.dims;
+            v.check(
+                m.x.len() == nx && m.y.len() == ny,
+                "LinearState: NX states and NY outputs",
+                at,
+                || format!("{} and {} for {nx} and {ny}", m.x.len(), m.y.len()),
+            );
+            finite(v, &m.x, "LinearState.x: finite", at);
+            finite(v, &m.y, "LinearState.y: finite", at);
+        }
+        "mpc_msgs/msg/InputVector" => {
+            let m = decode!(InputVector);
+            let stamp = stamped(v, &m.header, "InputVector", at);
+            seen.commands.insert(stamp, at);
+            frame(v, &m.header, "InputVector", at);
+            finite(v, &m.u, "InputVector.u: finite", at);
+            inside(
+                v,
+                &m.u,
+                &c.u_min,
+                &c.u_max,
+                "InputVector.u: NU values inside the input bounds",
+                at,
+            );
+        }
+        "mpc_msgs/msg/ReferenceVector" => {
+            let m = decode!(ReferenceVector);
+            stamped(v, &m.header, "ReferenceVector", at);
+            frame(v, &m.header, "ReferenceVector", at);
+            finite(v, &m.values, "ReferenceVector.values: finite", at);
+            let ok = m.values.len() == c.r_min.len()
+                && m.values
+                    .iter()
+                    .zip(c.r_min.iter().zip(&c.r_max))
+                    .all(|(x, (l, h))| x >= l && x <= h);
+            seen.references.push((at, ok));
+        }
+        "mpc_msgs/msg/ConstraintStats" => {
+            let m = decode!(ConstraintStats);
+            check_constraint_stats(v, c, &m, at, seen);
+        }
         other => v.check(
             false,
             "a known message type (add its contract here)",
@@ -579,6 +722,32 @@ fn check_bag(path: &Path) -> (String, usize) {
                 || format!("stamp {stamp} ns"),
             );
         }
+    }
+    // ConstraintStats: one per SolverStats, of the same stamp; not solved exactly on holds.
+    if !c.qp_statuses.is_empty() {
+        for (stamp, (status, at)) in &seen.stats {
+            let qp = seen.constraint_stats.get(stamp).map(|q| q.0);
+            v.check(
+                qp.is_some(),
+                "SolverStats: a ConstraintStats of the same stamp",
+                *at,
+                || format!("stamp {stamp} ns"),
+            );
+            if let Some(qp) = qp {
+                v.check(
+                    (qp == ConstraintStats::QP_NOT_SOLVED) != solved(*status),
+                    "ConstraintStats.qp_status: QP_NOT_SOLVED exactly on held steps",
+                    *at,
+                    || format!("status {status}, qp_status {qp}"),
+                );
+            }
+        }
+        v.check(
+            seen.constraint_stats.len() == seen.stats.len(),
+            "ConstraintStats: as many as SolverStats",
+            0,
+            || format!("{} vs {}", seen.constraint_stats.len(), seen.stats.len()),
+        );
     }
     for (at, ok) in &seen.references {
         let rejected = seen
@@ -688,4 +857,90 @@ fn the_checks_catch_broken_messages() {
     ] {
         assert!(report.contains(rule), "{rule} not reported:\n{report}");
     }
+}
+
+/// Builds the node binaries of this test's profile and returns the `fgmpc` path.
+fn fgmpc_binary() -> std::path::PathBuf {
+    use std::process::Command;
+    let exe = std::env::current_exe().unwrap();
+    let profile_dir = exe.parent().unwrap().parent().unwrap().to_path_buf();
+    let target_dir = profile_dir.parent().unwrap();
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut build = Command::new(cargo);
+    build
+        .args([
+            "build", "-p", "fgmpc", "-p", "mpc_node", "-p", "sim_node", "--bins",
+        ])
+        .arg("--target-dir")
+        .arg(target_dir)
+        .current_dir(fgmpc_tests::repo_root());
+    if profile_dir.file_name().is_some_and(|n| n == "release") {
+        build.arg("--release");
+    }
+    assert!(
+        build.status().unwrap().success(),
+        "building the node binaries"
+    );
+    profile_dir.join("fgmpc")
+}
+
+/// The linear plant's messages and the constraint reports, as `fgmpc run linear` records them
+/// (the AFTI-16 example, 2 s, with its soft attack-angle limit: so mpc/constraints is there),
+/// obey their definitions here and decode in both Python readers (`bag_check.py`: rosbags and
+/// mcap-ros2-support, each from the bag's own schema texts).
+#[test]
+fn a_recorded_linear_loop_obeys_its_definitions() {
+    let fgmpc = fgmpc_binary();
+    let dir =
+        std::env::temp_dir().join(format!("fgmpc_msg_contract_linear_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("afti16.mcap");
+    let config = fgmpc_tests::repo_root().join("examples/afti16.yaml");
+    // fgmpc run isolates DDS itself (a loopback-only namespace); nothing starts DDS here.
+    let out = std::process::Command::new(&fgmpc)
+        .args(["run", "linear", "--duration", "2", "--config"])
+        .arg(&config)
+        .arg("--record")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "fgmpc run linear: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bag = Bag::open(&path).unwrap();
+    let topics: BTreeSet<&str> = bag.channels().map(|c| c.topic.as_str()).collect();
+    for t in [
+        "/linear/state",
+        "/linear/cmd",
+        "/linear/reference",
+        "/linear/mpc/stats",
+        "/linear/mpc/constraints",
+    ] {
+        assert!(topics.contains(t), "{t} not recorded: {topics:?}");
+    }
+    let (report, checked) = check_bag(&path);
+    assert!(report.is_empty(), "{checked} messages:\n{report}");
+    let out = std::process::Command::new(fgmpc_tests::python::python_path())
+        .arg(fgmpc_tests::repo_root().join("tests/interop/bag_check.py"))
+        .arg(&path)
+        .args([
+            "--expect",
+            "/linear/state=41",
+            "--expect",
+            "/linear/mpc/constraints=41",
+        ])
+        .args(["--check", "/linear/reference[0].header.frame_id=plant"])
+        .args(["--check", "/linear/state[0].header.frame_id=plant"])
+        .output()
+        .expect("run the venv's python (./run-tests creates it)");
+    assert!(
+        out.status.success(),
+        "bag_check.py:\n{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -81,6 +81,7 @@ fn ros_loop(plant: PlantKind, sim_params: &[&str]) -> Recorded {
         PlantKind::Ph => Err(observer
             .subscription::<mpc_ros::msg::Float64>("reference", qos::reference())
             .unwrap()),
+        PlantKind::Linear => unreachable!("tests/ros_linear.rs runs the linear plant's loop"),
     };
     let (mut states, mut commands) = (BTreeMap::new(), BTreeMap::new());
     std::thread::scope(|scope| {
@@ -139,6 +140,7 @@ fn ros_loop(plant: PlantKind, sim_params: &[&str]) -> Recorded {
                     commands.len() as u64 >= summary.steps
                 });
             }
+            PlantKind::Linear => unreachable!("see above"),
         }
         stop.store(true, Ordering::SeqCst);
         let summary = controller.join().unwrap();

@@ -19,4 +19,4 @@ pub use config::{ConfigError, ControllerConfig, SolverConfig};
 pub use constraints::{ConstraintDesign, ConstraintSpec, OutputLimits};
 pub use host::{HostController, HostFuzzy};
 pub use model::DiscreteModel;
-pub use spec::{ControllerSpec, PhFuzzyConfig};
+pub use spec::{ControllerSpec, PhFuzzyConfig, Scenario, ScenarioReference};

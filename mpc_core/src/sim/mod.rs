@@ -1,13 +1,16 @@
-//! Simulation of the nonlinear plants over one sample (feature `std`): the [`Plant`] trait that
-//! the simulator node and the offline closed loop drive, its two implementations, and optional
-//! disturbances ([`Disturbed`]).
+//! Simulation of the plants over one sample (feature `std`): the [`Plant`] trait that the
+//! simulator node and the offline closed loop drive, its implementations (the two nonlinear
+//! plants and a user's [`LinearPlant`]), and optional disturbances ([`Disturbed`]).
 //!
 //! Inputs are held constant over a sample (zero-order hold). The quadrotor is integrated with
 //! the adaptive Dormand–Prince 5(4) scheme of [`integrator`]; the pH reactor uses the exact
-//! solution of its ODE for a held base flow ([`crate::plant::PhParams::exact_solution_min`]).
-//! Durations passed to [`Plant::step`] are in **seconds** for both plants.
+//! solution of its ODE for a held base flow ([`crate::plant::PhParams::exact_solution_min`]); a
+//! linear plant steps by its discrete model (for a continuous one, the design's ZOH
+//! discretisation at the sample time, exact under a held input).
+//! Durations passed to [`Plant::step`] are in **seconds** for every plant.
 //!
-//! Input handling, the same for both plants:
+//! Input handling, the same for every plant (a linear plant's bounds are its configuration's
+//! input box, the actuator's range):
 //! - a non-finite input component (NaN, ±∞) is replaced by the last applied value of that
 //!   component and reported in [`StepInfo::non_finite_input`];
 //! - the input is saturated to the plant's physical bounds (rotor forces within `[0, m g/2]`
@@ -21,8 +24,11 @@ pub mod integrator;
 pub use disturbance::{Disturbances, GaussianRng, NoiseSpec, SplitMix64, StepDisturbance};
 pub use integrator::{Dopri5, Dopri5Settings, IntegrationError, IntegrationStats};
 
+use crate::design::config::ConfigError;
+use crate::design::{ControllerConfig, DiscreteModel};
 use crate::plant::{ph, quadrotor, PhParams, QuadrotorParams};
 use disturbance::NoiseSource;
+use nalgebra::DVector;
 
 /// Why a simulation call failed. The plant is left unchanged by a failed call.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -350,6 +356,159 @@ impl Plant for PhPlant {
     }
 }
 
+/// A linear plant x(k+1) = A x(k) + B u(k), y(k) = C x(k), advanced one sample by its discrete
+/// model: the `model:` block of a controller configuration, discretised (when continuous) by
+/// the same zero-order hold at the same sample time as the controller's design
+/// ([`ControllerConfig::design`]), so a held input is integrated exactly. The input is
+/// saturated to the configuration's input box (the actuator's range; unbounded where the
+/// configuration gives none).
+#[derive(Debug, Clone)]
+pub struct LinearPlant {
+    model: DiscreteModel,
+    sample_time_s: f64,
+    u_min: Vec<f64>,
+    u_max: Vec<f64>,
+    state: Vec<f64>,
+    input: Vec<f64>,
+    time_s: f64,
+}
+
+impl LinearPlant {
+    /// The plant of `model` (discrete, at `sample_time_s`) with input box `[u_min, u_max]`, at
+    /// rest: zero state, zero input (clamped into the box), time 0.
+    ///
+    /// # Errors
+    /// [`SimError::DimensionMismatch`] for bounds of the wrong length,
+    /// [`SimError::InvalidTimeStep`] for a non-positive sample time.
+    pub fn new(
+        model: DiscreteModel,
+        sample_time_s: f64,
+        u_min: Vec<f64>,
+        u_max: Vec<f64>,
+    ) -> Result<Self, SimError> {
+        check_dt(sample_time_s)?;
+        check_len("input lower bound", model.nu(), u_min.len())?;
+        check_len("input upper bound", model.nu(), u_max.len())?;
+        let input = u_min
+            .iter()
+            .zip(&u_max)
+            .map(|(lo, hi)| 0.0_f64.clamp(*lo, *hi))
+            .collect();
+        Ok(Self {
+            state: vec![0.0; model.nx()],
+            input,
+            sample_time_s,
+            u_min,
+            u_max,
+            model,
+            time_s: 0.0,
+        })
+    }
+
+    /// The plant of a linear configuration: its model as the design discretises it, at its
+    /// sample time, with its input box.
+    ///
+    /// # Errors
+    /// The configuration does not design ([`ConfigError`] naming the field).
+    pub fn from_config(config: &ControllerConfig) -> Result<Self, ConfigError> {
+        let problem = config.design()?.problem;
+        let u_min = problem.u_min.iter().copied().collect();
+        let u_max = problem.u_max.iter().copied().collect();
+        Self::new(problem.model, config.sample_time, u_min, u_max).map_err(|e| ConfigError {
+            source: String::new(),
+            field: "model".into(),
+            message: e.to_string(),
+        })
+    }
+
+    /// The discrete model.
+    pub fn model(&self) -> &DiscreteModel {
+        &self.model
+    }
+
+    /// The sample time its model is discretised at, s.
+    pub fn sample_time_s(&self) -> f64 {
+        self.sample_time_s
+    }
+
+    /// Replaces the applied input (the input held before the first step), clamped into the box.
+    ///
+    /// # Errors
+    /// [`SimError::DimensionMismatch`] or [`SimError::NonFiniteState`] for a non-finite input.
+    pub fn set_input(&mut self, u: &[f64]) -> Result<(), SimError> {
+        check_len("input", self.model.nu(), u.len())?;
+        if !u.iter().all(|v| v.is_finite()) {
+            return Err(SimError::NonFiniteState);
+        }
+        for (i, v) in u.iter().enumerate() {
+            self.input[i] = v.clamp(self.u_min[i], self.u_max[i]);
+        }
+        Ok(())
+    }
+}
+
+impl Plant for LinearPlant {
+    fn state_dim(&self) -> usize {
+        self.model.nx()
+    }
+    fn input_dim(&self) -> usize {
+        self.model.nu()
+    }
+    fn output_dim(&self) -> usize {
+        self.model.ny()
+    }
+    fn time_s(&self) -> f64 {
+        self.time_s
+    }
+    fn state(&self) -> &[f64] {
+        &self.state
+    }
+    fn applied_input(&self) -> &[f64] {
+        &self.input
+    }
+    fn set_state(&mut self, x: &[f64]) -> Result<(), SimError> {
+        check_len("state", self.model.nx(), x.len())?;
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(SimError::NonFiniteState);
+        }
+        self.state.copy_from_slice(x);
+        Ok(())
+    }
+    /// One sample; `dt_seconds` must be the model's sample time (to 1e-9 relative): the
+    /// discrete model holds for that period only.
+    fn step(&mut self, u: &[f64], dt_seconds: f64) -> Result<StepInfo, SimError> {
+        check_len("input", self.model.nu(), u.len())?;
+        check_dt(dt_seconds)?;
+        if (dt_seconds - self.sample_time_s).abs() > 1e-9 * self.sample_time_s {
+            return Err(SimError::InvalidTimeStep);
+        }
+        let mut held = u.to_vec();
+        let (non_finite_input, saturated) =
+            condition_input(&mut held, &self.input, &self.u_min, &self.u_max);
+        let x = DVector::from_column_slice(&self.state);
+        let next = &self.model.a * x + &self.model.b * DVector::from_column_slice(&held);
+        if !next.iter().all(|v| v.is_finite()) {
+            return Err(SimError::Integration(IntegrationError::InvalidArgument(
+                "linear plant: the state left the f64 range",
+            )));
+        }
+        self.state.copy_from_slice(next.as_slice());
+        self.input = held;
+        self.time_s += dt_seconds;
+        Ok(StepInfo {
+            non_finite_input,
+            saturated,
+            integration: IntegrationStats::default(),
+        })
+    }
+    fn output(&self, y: &mut [f64]) -> Result<(), SimError> {
+        check_len("output", self.model.ny(), y.len())?;
+        let out = &self.model.c * DVector::from_column_slice(&self.state);
+        y.copy_from_slice(out.as_slice());
+        Ok(())
+    }
+}
+
 /// A plant with [`Disturbances`]: input step before the plant, output step and noise on
 /// [`Plant::measure`], state noise on [`Plant::measure_state`]. [`Plant::output`] stays the
 /// noise-free truth.
@@ -514,6 +673,40 @@ mod tests {
         let info = plant.step(&[0.9], 30.0).unwrap();
         assert!(info.saturated);
         assert_eq!(plant.applied_input(), &[0.5]);
+    }
+
+    #[test]
+    fn linear_plant_steps_by_the_designs_discretisation() {
+        let text = "model: { kind: linear, a: [[0, 1], [0, 0]], b: [[0], [1]], c: [[1, 0]], \
+                    time: continuous }\nsample_time: 0.1\nprediction_horizon: 10\n\
+                    control_horizon: 2\noutput_weights: [1]\ninput_rate_weights: [0.1]\n\
+                    input_min: [-1]\ninput_max: [2]\n";
+        let config = ControllerConfig::from_yaml(text, "di.yaml").unwrap();
+        let mut plant = LinearPlant::from_config(&config).unwrap();
+        assert_eq!(
+            (plant.state_dim(), plant.input_dim(), plant.output_dim()),
+            (2, 1, 1)
+        );
+        assert_eq!(plant.state(), &[0.0, 0.0]);
+        // The exact ZOH of the double integrator: x = (Ts²/2, Ts) after one unit step.
+        let info = plant.step(&[1.0], 0.1).unwrap();
+        assert!(!info.saturated);
+        assert!((plant.state()[0] - 0.005).abs() < 1e-15 && (plant.state()[1] - 0.1).abs() < 1e-15);
+        let mut y = [0.0];
+        plant.output(&mut y).unwrap();
+        assert_eq!(y[0], plant.state()[0]);
+        // Saturation at the box, NaN held, other sample times refused.
+        assert!(plant.step(&[5.0], 0.1).unwrap().saturated);
+        assert_eq!(plant.applied_input(), &[2.0]);
+        assert!(plant.step(&[f64::NAN], 0.1).unwrap().non_finite_input);
+        assert_eq!(plant.applied_input(), &[2.0]);
+        assert_eq!(plant.step(&[0.0], 0.05), Err(SimError::InvalidTimeStep));
+        assert!(matches!(
+            plant.set_state(&[1.0]),
+            Err(SimError::DimensionMismatch { .. })
+        ));
+        plant.set_input(&[-3.0]).unwrap();
+        assert_eq!(plant.applied_input(), &[-1.0]);
     }
 
     #[test]

@@ -431,6 +431,8 @@ impl Backend for LinkBackend {
             cost,
             suboptimality_bound,
             model_weights,
+            // The link protocol carries no constraint report (yet): the board's law is box-only.
+            constraints: None,
         })
     }
 

@@ -36,6 +36,7 @@ impl Backend for Scripted {
             cost: 1.5,
             suboptimality_bound: 0.1,
             model_weights: vec![1.0],
+            constraints: None,
         })
     }
     fn restart(&mut self, input: &[f64]) {

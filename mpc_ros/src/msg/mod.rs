@@ -201,6 +201,10 @@ pub fn all_types() -> Vec<&'static TypeInfo> {
         PhState::info(),
         FlowCommand::info(),
         SolverStats::info(),
+        LinearState::info(),
+        InputVector::info(),
+        ReferenceVector::info(),
+        ConstraintStats::info(),
     ]
 }
 

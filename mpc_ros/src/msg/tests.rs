@@ -224,6 +224,52 @@ fn cdr_round_trips_every_type() {
         model_weights: vec![0.25, 0.75],
     });
     round_trip(SolverStats::default());
+    round_trip(LinearState {
+        header: stamp(),
+        x: vec![0.5, -1.0, 2.0e-3, 4.0],
+        y: vec![-1.0, 4.0],
+    });
+    round_trip(LinearState::default());
+    round_trip(InputVector {
+        header: stamp(),
+        u: vec![-25.0, 25.0],
+    });
+    round_trip(ReferenceVector {
+        header: stamp(),
+        values: vec![0.0, 10.0],
+    });
+    round_trip(ConstraintStats {
+        header: stamp(),
+        qp_status: ConstraintStats::QP_ITERATION_LIMIT,
+        iterations: 24,
+        cost: 149.6,
+        soft_violation: 1e-3,
+        hard_violation: 0.0,
+        active: 7,
+        saturated: 2,
+        relaxed_moves: 1,
+    });
+}
+
+#[test]
+fn constraint_status_constants_match_the_msg_file() {
+    let spec = msgdef::parse(ConstraintStats::info().definition, "mpc_msgs").unwrap();
+    let from_msg: Vec<(String, u8)> = spec
+        .constants
+        .iter()
+        .map(|c| {
+            assert_eq!(c.ty, "uint8");
+            (c.name.clone(), c.value.parse().unwrap())
+        })
+        .collect();
+    let from_rust: Vec<(String, u8)> = ConstraintStats::QP_CONSTANTS
+        .iter()
+        .map(|(n, v)| (n.to_string(), *v))
+        .collect();
+    assert_eq!(from_rust, from_msg);
+    let held = ConstraintStats::not_solved(Time { sec: 2, nanosec: 0 });
+    assert_eq!(held.qp_status, ConstraintStats::QP_NOT_SOLVED);
+    assert!(held.cost.is_nan() && held.iterations == 0);
 }
 
 #[test]

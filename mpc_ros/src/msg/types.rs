@@ -208,6 +208,85 @@ ros_message! {
     }
 }
 
+ros_message! {
+    /// `mpc_msgs/msg/LinearState`: a linear plant's state x (NX) and measured output y (NY).
+    #[derive(Default)]
+    LinearState = "mpc_msgs" / "LinearState",
+        include_str!("../../../mpc_msgs/msg/LinearState.msg");
+    { header: Header, x: Vec<f64>, y: Vec<f64> }
+}
+
+ros_message! {
+    /// `mpc_msgs/msg/InputVector`: a linear plant's input command u (NU).
+    #[derive(Default)]
+    InputVector = "mpc_msgs" / "InputVector",
+        include_str!("../../../mpc_msgs/msg/InputVector.msg");
+    { header: Header, u: Vec<f64> }
+}
+
+ros_message! {
+    /// `mpc_msgs/msg/ReferenceVector`: a linear plant's output reference (NY).
+    #[derive(Default)]
+    ReferenceVector = "mpc_msgs" / "ReferenceVector",
+        include_str!("../../../mpc_msgs/msg/ReferenceVector.msg");
+    { header: Header, values: Vec<f64> }
+}
+
+ros_message! {
+    /// `mpc_msgs/msg/ConstraintStats`: the constrained QP of one step; `qp_status` is one of the
+    /// `QP_*` constants of [`ConstraintStats`].
+    #[derive(Default)]
+    ConstraintStats = "mpc_msgs" / "ConstraintStats",
+        include_str!("../../../mpc_msgs/msg/ConstraintStats.msg");
+    {
+        header: Header,
+        qp_status: u8,
+        iterations: u32,
+        cost: f64,
+        soft_violation: f64,
+        hard_violation: f64,
+        active: u16,
+        saturated: u16,
+        relaxed_moves: u32,
+    }
+}
+
+/// The `QP_*` constants of `ConstraintStats.msg` (a test holds the `.msg` file to them).
+impl ConstraintStats {
+    /// The KKT conditions hold: the optimum of the slack formulation.
+    pub const QP_CONVERGED: u8 = 0;
+    /// The active-set iteration cap was reached.
+    pub const QP_ITERATION_LIMIT: u8 = 1;
+    /// The hard rows have no common point.
+    pub const QP_INFEASIBLE: u8 = 2;
+    /// The QP data was refused; nothing was solved.
+    pub const QP_INVALID_INPUT: u8 = 3;
+    /// No constrained QP ran this step (a held step).
+    pub const QP_NOT_SOLVED: u8 = 255;
+
+    /// `(name, value)` of every `QP_*` constant, in `.msg` order.
+    pub const QP_CONSTANTS: [(&'static str, u8); 5] = [
+        ("QP_CONVERGED", Self::QP_CONVERGED),
+        ("QP_ITERATION_LIMIT", Self::QP_ITERATION_LIMIT),
+        ("QP_INFEASIBLE", Self::QP_INFEASIBLE),
+        ("QP_INVALID_INPUT", Self::QP_INVALID_INPUT),
+        ("QP_NOT_SOLVED", Self::QP_NOT_SOLVED),
+    ];
+
+    /// The report of a step on which no constrained QP ran, stamped `stamp`.
+    pub fn not_solved(stamp: Time) -> Self {
+        Self {
+            header: Header {
+                stamp,
+                frame_id: String::new(),
+            },
+            qp_status: Self::QP_NOT_SOLVED,
+            cost: f64::NAN,
+            ..Self::default()
+        }
+    }
+}
+
 /// The `STATUS_*` constants are the values of [`mpc_core::status::Status`], the one status
 /// numbering of the core, the board link and this message (a test holds the `.msg` file to it).
 impl SolverStats {
