@@ -450,4 +450,28 @@ mod tests {
             "a restart returns to the k = 0 convention"
         );
     }
+
+    #[test]
+    fn a_constrained_controller_reports_its_qp_and_a_box_only_one_does_not() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../examples/afti16.yaml"
+        ))
+        .unwrap();
+        let spec = ControllerSpec::from_yaml(&text, "afti16.yaml").unwrap();
+        assert!(has_constraints(&spec));
+        let mut b = in_process(&spec, &[0.0, 0.0]).unwrap();
+        let out = b.step(&[0.0; 4], &[0.0, 0.0], &[0.0, 10.0]).unwrap();
+        let c = out.constraints.expect("the constrained QP reports");
+        assert_eq!(c.qp_status, mpc_ros::msg::ConstraintStats::QP_CONVERGED);
+        assert!(c.iterations >= 1 && c.cost.is_finite(), "{c:?}");
+        assert!(c.soft_violation >= 0.0 && c.hard_violation >= 0.0, "{c:?}");
+        let quadrotor = ControllerSpec::default_for(PlantKind::Quadrotor);
+        assert!(!has_constraints(&quadrotor));
+        let p = QuadrotorParams::default();
+        let s = mpc_core::design::quadrotor::paper_scenario(&p);
+        let mut b = in_process(&quadrotor, &s.u_prev).unwrap();
+        let y = QuadrotorParams::output(&s.x0);
+        assert_eq!(b.step(&s.x0, &y, &s.reference).unwrap().constraints, None);
+    }
 }

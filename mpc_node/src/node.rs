@@ -479,4 +479,52 @@ mod tests {
             .unwrap();
         assert!(o.supervisor().is_err());
     }
+
+    fn linear_params(args: &[&str]) -> Parameters {
+        let mut all = vec!["--ros-args", "-p", "plant:=linear"];
+        all.extend_from_slice(args);
+        let (_, ros) = RosArgs::parse(all).unwrap();
+        ros.parameters("/linear/mpc_node").unwrap()
+    }
+
+    #[test]
+    fn the_linear_plant_takes_its_controller_from_the_config() {
+        let afti = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/afti16.yaml");
+        let config = format!("config:={afti}");
+        let e = NodeOptions::from_parameters(&linear_params(&[])).unwrap_err();
+        assert!(
+            format!("{e:#}").contains("parameter config: required with plant:=linear"),
+            "{e:#}"
+        );
+        let o = NodeOptions::from_parameters(&linear_params(&["-p", &config])).unwrap();
+        assert_eq!(o.plant, PlantKind::Linear);
+        assert_eq!(
+            (o.initial_input.clone(), o.reference.clone()),
+            (vec![0.0; 2], vec![0.0; 2])
+        );
+        let supervisor = o.supervisor().unwrap();
+        assert_eq!(supervisor.backend().state_dim(), 4);
+        assert!(crate::backend::has_constraints(&o.controller));
+        let o = NodeOptions::from_parameters(&linear_params(&[
+            "-p",
+            &config,
+            "-p",
+            "reference:=[0.0, 10.0]",
+            "-p",
+            "initial_input:=[1.0, -1.0]",
+        ]))
+        .unwrap();
+        assert_eq!((o.reference[1], o.initial_input[1]), (10.0, -1.0));
+        let e = NodeOptions::from_parameters(&linear_params(&[
+            "-p",
+            &config,
+            "-p",
+            "reference:=[10.0]",
+        ]))
+        .unwrap_err();
+        assert!(
+            format!("{e:#}").contains("parameter reference: expected 2 numbers, got 1"),
+            "{e:#}"
+        );
+    }
 }
