@@ -89,6 +89,8 @@ pub fn known_topics() -> Vec<(&'static str, String, QosProfile)> {
         row::<SolverStats>("/linear/mpc/stats", qos::stats()),
         row::<ConstraintStats>("/quadrotor/mpc/constraints", qos::stats()),
         row::<ConstraintStats>("/linear/mpc/constraints", qos::stats()),
+        // The fuzzy pH MPC with input-rate bounds (`fuzzy.input_rate_max`).
+        row::<ConstraintStats>("/ph/mpc/constraints", qos::stats()),
     ]
 }
 

@@ -564,7 +564,8 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
 }
 
 /// What the summary checks the recorded loop against: the input box (the plant's physical one
-/// for the built-in plants, the configuration's for a linear plant), the hard input-rate bounds,
+/// for the built-in plants, the configuration's for a linear plant), the hard input-rate bounds
+/// (a linear configuration's or a fuzzy pH file's `fuzzy.input_rate_max`),
 /// the soft output limits (over the model's outputs, when they constrain them directly).
 struct Limits {
     u_min: Vec<f64>,
@@ -600,6 +601,9 @@ impl Limits {
                     limits.output_max = Some(fill(&o.max, f64::INFINITY));
                 }
             }
+        }
+        if let ControllerSpec::PhFuzzy(c) = controller {
+            limits.rate_max = c.fuzzy.input_rate_max.clone();
         }
         Ok(limits)
     }

@@ -2,6 +2,10 @@
 # beyond the input box (method §2.4.3). Published on mpc/constraints, next to mpc/stats, only by
 # a controller configured with input_rate_max or output_limits; one per SolverStats.
 # header.stamp equals the stamp of the SolverStats of the same step.
+# The fuzzy pH MPC with input-rate bounds solves one constrained QP per valid local model: then
+# qp_status is the worst of their statuses, iterations their sum, cost the validity-weighted sum
+# of their costs, hard_violation that of the blended plan sum_j w_j U_j (first move as applied),
+# active the largest working set; soft_violation, saturated and relaxed_moves are 0.
 
 # Values of qp_status.
 # The KKT conditions hold to the tolerance: the optimum of the slack formulation.
