@@ -389,23 +389,62 @@ pub fn ph(options: &SimulateOptions) -> Result<String> {
     ph_with_config(options, None)
 }
 
-/// As [`ph`] with the fuzzy controller of the configuration file `config` (`fgmpc simulate ph
+/// As [`ph`] with the fuzzy controller of the configuration file `config_file` (`fgmpc simulate ph
 /// --config FILE`: a fuzzy pH file, e.g. `examples/ph_rate_limited.yaml`; its fuzzy section,
 /// input-rate bounds included, and its preconditioner; `options.iterations` still sets the FGM
-/// budget), or the default one.
+/// budget), or the default one. The files are named after the configuration file
+/// (`ph_rate_limited.csv` / `.png`), or `ph.csv` / `ph.png`.
 ///
 /// # Errors
 /// As [`ph`], and [`load_ph_config`]'s.
-pub fn ph_with_config(options: &SimulateOptions, config: Option<&Path>) -> Result<String> {
-    let spec = match config {
+pub fn ph_with_config(options: &SimulateOptions, config_file: Option<&Path>) -> Result<String> {
+    let spec = match config_file {
         None => PhFuzzyConfig::default(),
         Some(path) => load_ph_config(path)?,
     };
-    let PhRuns {
-        fuzzy,
-        linear,
-        config,
-    } = ph_runs_with(&spec, options.iterations, true)?;
+    // With input-rate bounds the comparison is the same fuzzy controller without them (what the
+    // bounds cost), otherwise the single linear MPC at pH 7 (what the fuzzy blend buys).
+    let rate_limited = spec.fuzzy.input_rate_max.is_some();
+    let (fuzzy, linear, config) = if rate_limited {
+        let settings = Settings::plain(options.iterations);
+        let run = |config: FuzzyConfig| {
+            ph_fig9(
+                PhController::Fuzzy,
+                config,
+                spec.preconditioner(),
+                settings,
+                true,
+            )
+            .map_err(|e| anyhow!("{e}"))
+        };
+        let free = FuzzyConfig {
+            input_rate_max: None,
+            ..spec.fuzzy.clone()
+        };
+        (run(spec.fuzzy.clone())?, run(free)?, spec.fuzzy.clone())
+    } else {
+        let r = ph_runs_with(&spec, options.iterations, true)?;
+        (r.fuzzy, r.linear, r.config)
+    };
+    let (other_title, other_legend, other_column, other_name) = if rate_limited {
+        (
+            "fuzzy, box only (FGM)",
+            "fuzzy MPC, box only",
+            "box_only",
+            "box only",
+        )
+    } else {
+        (
+            "single linear MPC at pH 7",
+            "linear MPC at pH 7",
+            "linear",
+            "linear",
+        )
+    };
+    let fuzzy_legend = match &spec.fuzzy.input_rate_max {
+        Some(rate) => format!("fuzzy MPC, |ΔqB| ≤ {}", rate[0]),
+        None => "fuzzy MPC".to_string(),
+    };
     let p = PhParams::default();
     let mut out = String::new();
     writeln!(
@@ -415,10 +454,12 @@ pub fn ph_with_config(options: &SimulateOptions, config: Option<&Path>) -> Resul
          scheduling φ = (1 − α)·pH + α·pHʳ with α = {}.",
         fuzzy.samples.len(),
         fuzzy.samples.len() as f64 * 0.5 / 60.0,
-        if config.input_rate_max.is_some() {
-            "the fuzzy MPC's local QPs by the dual active-set method (the baseline: FGM "
-                .to_string()
-                + &format!("{} iterations)", options.iterations)
+        if rate_limited {
+            format!(
+                "the local QPs by the dual active-set method (box only: FGM {} iterations per \
+                 local model)",
+                options.iterations
+            )
         } else {
             format!("FGM {} iterations per local model", options.iterations)
         },
@@ -443,7 +484,7 @@ pub fn ph_with_config(options: &SimulateOptions, config: Option<&Path>) -> Resul
         writeln!(
             out,
             "fuzzy: hard |ΔqB| ≤ {} L/min per sample (dual active-set solves, method §2.4.3): \
-             largest |ΔqB| {:.6} (the linear baseline, box only: {:.4})",
+             largest |ΔqB| {:.6} (box only: {:.4})",
             rate[0],
             largest(&fuzzy),
             largest(&linear)
@@ -465,7 +506,7 @@ pub fn ph_with_config(options: &SimulateOptions, config: Option<&Path>) -> Resul
     writeln!(
         out,
         "{:<12} | {:^40} | {:^40}",
-        "", "fuzzy (6 models)", "single linear MPC at pH 7"
+        "", "fuzzy (6 models)", other_title
     )?;
     for (f, l) in fuzzy.step_metrics(0).iter().zip(linear.step_metrics(0)) {
         writeln!(
@@ -482,7 +523,7 @@ pub fn ph_with_config(options: &SimulateOptions, config: Option<&Path>) -> Resul
             l.final_error
         )?;
     }
-    for (name, t) in [("fuzzy", &fuzzy), ("linear", &linear)] {
+    for (name, t) in [("fuzzy", &fuzzy), (other_name, &linear)] {
         writeln!(
             out,
             "{name}: 0 ≤ qB ≤ 0.5 at every sample: {}; median step {:.1} µs",
@@ -501,7 +542,10 @@ pub fn ph_with_config(options: &SimulateOptions, config: Option<&Path>) -> Resul
         .map(String::from)
         .to_vec();
     header.extend((0..m).map(|j| format!("fuzzy_w{j}")));
-    header.extend(["linear_ph", "linear_qb_l_min"].map(String::from));
+    header.extend([
+        format!("{other_column}_ph"),
+        format!("{other_column}_qb_l_min"),
+    ]);
     let rows: Vec<Vec<f64>> = fuzzy
         .samples
         .iter()
@@ -513,7 +557,12 @@ pub fn ph_with_config(options: &SimulateOptions, config: Option<&Path>) -> Resul
             r
         })
         .collect();
-    let csv = options.out_dir.join("ph.csv");
+    // The default controller's files are ph.csv / ph.png; a configuration file's are named
+    // after it (examples/ph_rate_limited.yaml → ph_rate_limited.csv / .png).
+    let stem = config_file
+        .and_then(|c| c.file_stem())
+        .map_or_else(|| "ph".to_string(), |s| s.to_string_lossy().into_owned());
+    let csv = options.out_dir.join(format!("{stem}.csv"));
     write_csv(&csv, &header, &rows)?;
     let minutes = |t: &Trajectory, f: &dyn Fn(&Sample) -> f64, name: &str, stroke, color| Series {
         name: name.into(),
@@ -526,27 +575,15 @@ pub fn ph_with_config(options: &SimulateOptions, config: Option<&Path>) -> Resul
             title: "pH".into(),
             series: vec![
                 minutes(&fuzzy, &|s| s.reference[0], "reference", Stroke::Dashed, 5),
-                minutes(&fuzzy, &|s| s.output[0], "fuzzy MPC", Stroke::Solid, 0),
-                minutes(
-                    &linear,
-                    &|s| s.output[0],
-                    "linear MPC at pH 7",
-                    Stroke::Solid,
-                    1,
-                ),
+                minutes(&fuzzy, &|s| s.output[0], &fuzzy_legend, Stroke::Solid, 0),
+                minutes(&linear, &|s| s.output[0], other_legend, Stroke::Solid, 1),
             ],
         },
         Panel {
             title: "qB [L/min]".into(),
             series: vec![
-                minutes(&fuzzy, &|s| s.input[0], "fuzzy MPC", Stroke::Solid, 0),
-                minutes(
-                    &linear,
-                    &|s| s.input[0],
-                    "linear MPC at pH 7",
-                    Stroke::Solid,
-                    1,
-                ),
+                minutes(&fuzzy, &|s| s.input[0], &fuzzy_legend, Stroke::Solid, 0),
+                minutes(&linear, &|s| s.input[0], other_legend, Stroke::Solid, 1),
             ],
         },
         Panel {
@@ -564,9 +601,15 @@ pub fn ph_with_config(options: &SimulateOptions, config: Option<&Path>) -> Resul
                 .collect(),
         },
     ];
-    let png = options.out_dir.join("ph.png");
+    let png = options.out_dir.join(format!("{stem}.png"));
     let text = Figure {
-        caption: "pH neutralisation: fuzzy multi-model MPC vs one linear MPC (FGM)".into(),
+        caption: match &config.input_rate_max {
+            None => "pH neutralisation: fuzzy multi-model MPC vs one linear MPC (FGM)".into(),
+            Some(rate) => format!(
+                "pH neutralisation: fuzzy MPC with |ΔqB| ≤ {} L/min per sample vs box only",
+                rate[0]
+            ),
+        },
         x_label: "t [min]".into(),
         panels,
         columns: 1,
