@@ -90,7 +90,7 @@ impl ConstraintReport {
 pub fn has_constraints(spec: &ControllerSpec) -> bool {
     match spec {
         ControllerSpec::Linear(c) => c.input_rate_max.is_some() || c.output_limits.is_some(),
-        ControllerSpec::PhFuzzy(_) => false,
+        ControllerSpec::PhFuzzy(c) => c.fuzzy.input_rate_max.is_some(),
     }
 }
 
@@ -280,7 +280,9 @@ impl Backend for FuzzyBackend {
             cost,
             suboptimality_bound: f64::INFINITY,
             model_weights: weights,
-            constraints: None,
+            // With input-rate bounds: the blend's summary (worst local status, summed
+            // active-set iterations, ω-weighted cost, the blended plan's hard violation).
+            constraints: report.constraints.as_ref().map(ConstraintReport::from_core),
         })
     }
     fn restart(&mut self, input: &[f64]) {
@@ -468,6 +470,30 @@ mod tests {
         assert!(c.soft_violation >= 0.0 && c.hard_violation >= 0.0, "{c:?}");
         let quadrotor = ControllerSpec::default_for(PlantKind::Quadrotor);
         assert!(!has_constraints(&quadrotor));
+        // The fuzzy pH MPC: only with input-rate bounds, and then its blend's summary.
+        assert!(!has_constraints(&ControllerSpec::default_for(
+            PlantKind::Ph
+        )));
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../examples/ph_rate_limited.yaml"
+        ))
+        .unwrap();
+        let ph = ControllerSpec::from_yaml(&text, "ph_rate_limited.yaml").unwrap();
+        assert!(has_constraints(&ph));
+        let params = PhParams::default();
+        let x = params.steady_state(0.3).unwrap();
+        let y = params.ph(&x).unwrap();
+        let mut b = in_process(&ph, &[0.3]).unwrap();
+        let out = b.step(&x, &[y], &[4.5]).unwrap();
+        assert!((out.input[0] - 0.3).abs() <= 0.02, "{out:?}");
+        let c = out.constraints.expect("the rate-limited fuzzy MPC reports");
+        assert_eq!(c.qp_status, mpc_ros::msg::ConstraintStats::QP_CONVERGED);
+        assert!(
+            c.iterations >= 1 && c.cost.is_finite() && c.hard_violation <= 1e-12,
+            "{c:?}"
+        );
+        assert!(b.step(&x, &[y], &[4.5]).unwrap().constraints.is_some());
         let p = QuadrotorParams::default();
         let s = mpc_core::design::quadrotor::paper_scenario(&p);
         let mut b = in_process(&quadrotor, &s.u_prev).unwrap();
