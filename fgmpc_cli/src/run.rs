@@ -20,7 +20,7 @@
 //! initial state and input (default zero) — for any plant. A controller with input-rate bounds
 //! or output limits also has `mpc/constraints` (`mpc_msgs/ConstraintStats`) recorded.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -485,7 +485,17 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
     }
     let (mut sim, sim_out) = spawn(&sim_bin, &sim_args, &dir.join("sim_node.log"))?;
     let ts = controller.sample_time();
-    let mut observe = |topic: &str, t: i64, cdr: &[u8]| analysis.observe(plant, topic, t, cdr);
+    // Stamps of the commands and stats stored so far, to know when the last ones are in.
+    let stored = std::cell::RefCell::new((BTreeSet::new(), BTreeSet::new()));
+    let mut observe = |topic: &str, t: i64, cdr: &[u8]| {
+        let mut s = stored.borrow_mut();
+        if topic.ends_with("/cmd") {
+            s.0.insert(t);
+        } else if topic.ends_with("/mpc/stats") {
+            s.1.insert(t);
+        }
+        analysis.observe(plant, topic, t, cdr)
+    };
     let sim_status = loop {
         let n = recorder.poll_with(&mut observe)?;
         if let Some(s) = sim.try_wait()? {
@@ -514,21 +524,19 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
     let last_stamp = sim_summary
         .as_ref()
         .map(|s| mpc_ros::msg::Time::from_secs_f64(s.final_time_s).to_nanos());
-    let (mut last_cmd, mut last_stats) = (false, false);
     let settle = Instant::now();
     loop {
-        let n = recorder.poll_with(|topic: &str, t: i64, cdr: &[u8]| {
-            if Some(t) == last_stamp {
-                last_cmd |= topic.ends_with("/cmd");
-                last_stats |= topic.ends_with("/mpc/stats");
-            }
-            observe(topic, t, cdr)
-        })?;
+        let n = recorder.poll_with(&mut observe)?;
+        // Stored while the simulator ran or just now: both count.
+        let last_in = last_stamp.is_some_and(|t| {
+            let s = stored.borrow();
+            s.0.contains(&t) && s.1.contains(&t)
+        });
         let patience = match options.mode {
             TimeMode::Lockstep if last_stamp.is_some() => Duration::from_secs(30),
             _ => Duration::from_millis(300),
         };
-        if (last_cmd && last_stats) || settle.elapsed() > patience || mpc.try_wait()?.is_some() {
+        if last_in || settle.elapsed() > patience || mpc.try_wait()?.is_some() {
             break;
         }
         if n == 0 {
