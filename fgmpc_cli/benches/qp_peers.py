@@ -120,6 +120,217 @@ class ProxQp:
 SOLVERS = {"daqp": Daqp, "piqp": Piqp, "proxqp": ProxQp}
 
 
+# ---------------------------------------------------------------------------------------------
+# General rows: the constrained quadrotor QP of the bench's constrained section, in the slack
+# formulation every solver gets (x = (U, s), n + soft variables):
+#     min ½ xᵀPx + qᵀx   s.t.  xl ≤ x ≤ xu,  l ≤ C x ≤ u
+# P = blkdiag(H, 0) (only positive semidefinite), q = (f, ρ), xl/xu the input box of U and
+# s ≥ 0, C the rate rows [D 0] and each soft row twice, a U − s ≤ hi and a U + s ≥ lo.
+# JSON has no infinity: a null bound is −∞ on a lower side and +∞ on an upper side.
+# "daqp_soft" gets the same QP in U alone with DAQP's own soft constraints instead (below).
+
+
+def _lower(v):
+    return np.array([-np.inf if x is None else x for x in v], dtype=float)
+
+
+def _upper(v):
+    return np.array([np.inf if x is None else x for x in v], dtype=float)
+
+
+def _data(qp):
+    return (np.asarray(qp["q"], dtype=float), _lower(qp["xl"]), _upper(qp["xu"]),
+            _lower(qp["l"]), _upper(qp["u"]))
+
+
+class DaqpSlack:
+    """DAQP on the slack formulation. Its Hessian is singular in s: DAQP's documented remedy is
+    proximal-point iterations, `eps_prox` (negative = automatic for singular problems, the
+    default -1e-6, used here; "nodes" counts the outer iterations). Warm start: Model.update
+    keeps the previous solve's working set."""
+
+    def __init__(self, spec, eps):
+        import daqp
+
+        self.daqp, self.eps = daqp, eps
+        self.P = np.array(spec["P"], dtype=float)
+        self.C = np.array(spec["C"], dtype=float)
+
+    def setup(self, qp):
+        q, xl, xu, l, u = _data(qp)
+        self.model = self.daqp.Model()
+        self.model.settings = {"primal_tol": self.eps, "dual_tol": self.eps}
+        flag, setup_s = self.model.setup(
+            self.P, q, self.C, np.concatenate([xu, u]), np.concatenate([xl, l])
+        )
+        if flag < 0:
+            raise RuntimeError(f"daqp setup failed: {flag}")
+        return setup_s * 1e6
+
+    def update(self, qp):
+        q, xl, xu, l, u = _data(qp)
+        self.model.update(f=q, bupper=np.concatenate([xu, u]), blower=np.concatenate([xl, l]))
+
+    def solve(self):
+        x, _, flag, info = self.model.solve()
+        return np.array(x), info["solve_time"] * 1e6, int(info["iterations"]), flag > 0
+
+
+class DaqpSoft:
+    """DAQP's own soft constraints (sense bit 8) on the QP in U: it minimises
+    ½UᵀHU + fᵀU + Σ (w s + s²/(2ρ_q)) per side (docs/soft.md of DAQP). With w = ρ (the
+    exact ℓ1 weight, per row in the original scale through Model.soft_weights) and
+    ρ_q = 1e8 the extra quadratic term is at most s²/2e8 ≈ 1e-11 here: the same optimum to
+    far below the referee's 1e-6, though not the identical formulation."""
+
+    RHO_Q = 1e8
+
+    def __init__(self, spec, eps):
+        import daqp
+
+        self.daqp, self.eps = daqp, eps
+        nat = spec["native"]
+        self.H = np.array(nat["H"], dtype=float)
+        self.A = np.array(nat["A"], dtype=float)
+        self.n = self.H.shape[0]
+        self.hard = int(nat["hard"])
+        self.penalty = np.array(nat["penalty"], dtype=float)
+
+    def _bounds(self, qp):
+        return _upper(qp["hi"]), _lower(qp["lo"])
+
+    def setup(self, qp):
+        f = np.asarray(qp["f"], dtype=float)
+        hi, lo = self._bounds(qp)
+        # The first n rows (the input box, identity rows) as simple bounds, the rest general.
+        m = len(hi)
+        sense = np.zeros(m, dtype=np.intc)
+        sense[self.hard:] = 8
+        self.model = self.daqp.Model()
+        self.model.settings = {"primal_tol": self.eps, "dual_tol": self.eps}
+        flag, setup_s = self.model.setup(self.H, f, self.A[self.n:], hi, lo, sense)
+        if flag < 0:
+            raise RuntimeError(f"daqp setup failed: {flag}")
+        rho = np.zeros(m)
+        w = np.zeros(m)
+        rho[self.hard:] = self.RHO_Q
+        w[self.hard:] = self.penalty
+        self.model.soft_weights(rho_l=rho, rho_u=rho, w_l=w, w_u=w)
+        return setup_s * 1e6
+
+    def update(self, qp):
+        f = np.asarray(qp["f"], dtype=float)
+        hi, lo = self._bounds(qp)
+        self.model.update(f=f, bupper=hi, blower=lo)
+
+    def solve(self):
+        x, _, flag, info = self.model.solve()
+        return np.array(x), info["solve_time"] * 1e6, int(info["iterations"]), flag > 0
+
+
+class PiqpSlack:
+    """PIQP dense on the slack formulation (a proximal interior-point method: a semidefinite P
+    needs nothing extra). No warm start in its API: the setup is reused, each solve starts from
+    its own initial point."""
+
+    def __init__(self, spec, eps):
+        import piqp
+
+        self.piqp, self.eps = piqp, eps
+        self.P = np.asfortranarray(np.array(spec["P"], dtype=float))
+        self.C = np.asfortranarray(np.array(spec["C"], dtype=float))
+
+    def setup(self, qp):
+        q, xl, xu, l, u = _data(qp)
+        s = self.piqp.DenseSolver()
+        s.settings.compute_timings = True
+        s.settings.eps_abs = self.eps
+        s.settings.eps_rel = self.eps
+        s.settings.eps_duality_gap_abs = self.eps
+        s.settings.eps_duality_gap_rel = self.eps
+        s.setup(self.P, q, G=self.C, h_l=l, h_u=u, x_l=xl, x_u=xu)
+        self.solver = s
+        return s.result.info.setup_time * 1e6
+
+    def update(self, qp):
+        q, xl, xu, l, u = _data(qp)
+        self.solver.update(c=q, h_l=l, h_u=u, x_l=xl, x_u=xu)
+
+    def solve(self):
+        status = self.solver.solve()
+        r = self.solver.result
+        ok = status == self.piqp.PIQP_SOLVED
+        return np.array(r.x), r.info.solve_time * 1e6, int(r.info.iter), ok
+
+
+class ProxQpSlack:
+    """ProxQP dense on the slack formulation (proximal augmented Lagrangian: a semidefinite H is
+    within its scope), box constraints on x; warm start: the previous result."""
+
+    def __init__(self, spec, eps):
+        from proxsuite import proxqp
+
+        self.proxqp, self.eps = proxqp, eps
+        self.P = np.array(spec["P"], dtype=float)
+        self.C = np.array(spec["C"], dtype=float)
+
+    def setup(self, qp):
+        q, xl, xu, l, u = _data(qp)
+        nv, mc = self.P.shape[0], self.C.shape[0]
+        qp_ = self.proxqp.dense.QP(nv, 0, mc, True)
+        qp_.settings.compute_timings = True
+        qp_.settings.eps_abs = self.eps
+        qp_.settings.eps_rel = 0.0
+        qp_.settings.verbose = False
+        qp_.init(self.P, q, None, None, self.C, l, u, xl, xu)
+        self.qp = qp_
+        return qp_.results.info.setup_time
+
+    def update(self, qp):
+        q, xl, xu, l, u = _data(qp)
+        self.qp.settings.initial_guess = self.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        self.qp.update(g=q, l=l, u=u, l_box=xl, u_box=xu)
+
+    def solve(self):
+        self.qp.solve()
+        i = self.qp.results.info
+        ok = i.status == self.proxqp.QPSolverOutput.PROXQP_SOLVED
+        return np.array(self.qp.results.x), i.solve_time, int(i.iter), ok
+
+
+GENERAL_SOLVERS = {
+    "daqp": DaqpSlack,
+    "daqp_soft": DaqpSoft,
+    "piqp": PiqpSlack,
+    "proxqp": ProxQpSlack,
+}
+
+
+def run_general_job(job, spec):
+    """As run_job, on a sequence of general-row QPs (one dict per QP)."""
+    qps = spec["sequences"][job["sequence"]]
+    solver = GENERAL_SOLVERS[job["solver"]](spec, float(job["eps"]))
+    passes = int(job["passes"])
+    solve_us, setup_us = [], []
+    z, iters, ok = [], [], []
+    for p in range(passes):
+        last = p == passes - 1
+        times = []
+        for k, qp in enumerate(qps):
+            if job["mode"] == "cold" or k == 0:
+                setup_us.append(solver.setup(qp))
+            else:
+                solver.update(qp)
+            x, t, it, good = solver.solve()
+            times.append(t)
+            if last:
+                z.append([float(v) for v in x])
+                iters.append(it)
+                ok.append(bool(good))
+        solve_us.append(times)
+    return dict(job, z=z, solve_us=solve_us, setup_us=setup_us, iterations=iters, ok=ok)
+
+
 def run_job(job, H, lb, ub, sequences):
     fs = [np.asarray(f, dtype=float) for f in sequences[job["sequence"]]]
     solver = SOLVERS[job["solver"]](H, lb, ub, float(job["eps"]))
@@ -173,6 +384,11 @@ def main():
     if len(sys.argv) != 3:
         sys.exit(__doc__)
     spec = json.load(open(sys.argv[1]))
+    if spec.get("kind") == "general":
+        results = [run_general_job(job, spec) for job in spec["jobs"]]
+        with open(sys.argv[2], "w") as out:
+            json.dump({"versions": versions(), "results": results}, out)
+        return
     H = np.array(spec["H"], dtype=float)
     lb = np.array(spec["lb"], dtype=float)
     ub = np.array(spec["ub"], dtype=float)

@@ -27,7 +27,12 @@
 //! their own internal solve and setup times. Closed loop: per step, the median over repeated
 //! passes along the whole sequence; then the median and the worst over the steps.
 //!
-//! Run: `cargo bench -p fgmpc --bench qp_solvers`. Needs the Python peers in `.venv`
+//! A third section (`qp_solvers/constrained.rs`) does the same for the constrained quadrotor QP
+//! (`examples/quadrotor_limited.yaml`: soft tilt limits, hard rate bounds, the input box) with our
+//! dual active-set method, at k = 0 and along the 160 samples of its closed loop.
+//!
+//! Run: `cargo bench -p fgmpc --bench qp_solvers` (all three; `-- constrained` runs the
+//! constrained section alone, `-- box` the two box-only ones). Needs the Python peers in `.venv`
 //! (`./run-tests --setup-only`, or `.venv/bin/pip install -r tests/interop/requirements.txt`);
 //! `FGMPC_PYTHON` overrides the interpreter.
 
@@ -46,6 +51,9 @@ use mpc_core::real::Real;
 use mpc_core::sim::closed_loop::quadrotor_fig3;
 use nalgebra::DVector;
 use serde_json::{json, Value};
+
+#[path = "qp_solvers/constrained.rs"]
+mod constrained;
 
 /// The referee's cost-gap goal.
 const GOAL: f64 = 1e-6;
@@ -812,6 +820,20 @@ fn print_rows(rows: &[Row], ours: &Row, closed_loop: bool) {
 }
 
 fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let only = |what: &str| args.iter().any(|a| a == what);
+    if only("constrained") {
+        constrained::run_section(timer_overhead_us());
+        return;
+    }
+    box_sections();
+    if !only("box") {
+        constrained::run_section(timer_overhead_us());
+    }
+}
+
+/// The two box-only sections (the quadrotor of method §3.1: k = 0 and the paper's closed loop).
+fn box_sections() {
     let started = Instant::now();
     let (plain, scenario) = report::quadrotor(Preconditioner::None);
     let (jacobi, _) = report::quadrotor(Preconditioner::Jacobi);
