@@ -18,8 +18,8 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context, Result};
 use mpc_bag::{Bag, Channel};
 use mpc_ros::msg::{
-    from_cdr, Clock, Float64, FlowCommand, Odometry, PhState, PoseStamped, RosMessage, SolverStats,
-    WrenchStamped,
+    from_cdr, Clock, ConstraintStats, Float64, FlowCommand, InputVector, LinearState, Odometry,
+    PhState, PoseStamped, ReferenceVector, RosMessage, SolverStats, WrenchStamped,
 };
 use mpc_ros::node::{NodeConfig, Publisher, RosNode};
 use mpc_ros::ros2_client::qos::{Durability, History, QosProfile, Reliability, WhenFull};
@@ -121,6 +121,10 @@ fn publisher_for(node: &mut RosNode, channel: &Channel) -> Result<Option<Box<dyn
         "mpc_msgs/msg/FlowCommand" => outlet::<FlowCommand>(node, topic, q)?,
         "std_msgs/msg/Float64" => outlet::<Float64>(node, topic, q)?,
         "mpc_msgs/msg/SolverStats" => outlet::<SolverStats>(node, topic, q)?,
+        "mpc_msgs/msg/LinearState" => outlet::<LinearState>(node, topic, q)?,
+        "mpc_msgs/msg/InputVector" => outlet::<InputVector>(node, topic, q)?,
+        "mpc_msgs/msg/ReferenceVector" => outlet::<ReferenceVector>(node, topic, q)?,
+        "mpc_msgs/msg/ConstraintStats" => outlet::<ConstraintStats>(node, topic, q)?,
         _ => return Ok(None),
     }))
 }
