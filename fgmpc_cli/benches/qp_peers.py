@@ -17,6 +17,10 @@ job = {"solver": "daqp"|"piqp"|"proxqp", "eps": tolerance, "sequence": name,
           proxqp  update(g=…) + InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
           piqp    update(c=…); PIQP's API has no warm start (interior point): each solve
                   starts from its own initial point, only the setup is reused.
+  With "kind": "general" (the bench's constrained section) the spec carries the slack
+  formulation instead, {"P", "C", "native": {"H", "A", "hard", "penalty"}, "sequences": {name:
+  [{"q", "xl", "xu", "l", "u", "f", "lo", "hi"}, …]}} (see run_general_job), and the solvers are
+  "daqp" (slack form, eps_prox), "daqp_soft" (DAQP's own soft rows), "piqp", "proxqp".
 OUT.json: {"versions": {…}, "results": [{…job, "z": [z per QP, last pass], "solve_us": [[per QP]
 per pass], "setup_us": [per setup], "iterations": [per QP, last pass], "ok": [status per QP]}]}.
 The referee (cost gap, box feasibility) is the Rust bench's, on the returned z; the times are
