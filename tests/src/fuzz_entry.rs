@@ -89,6 +89,16 @@ pub fn cdr(data: &[u8]) {
     if let Some(m) = round_trip::<msg::Quaternion>(data) {
         let _ = convert::euler_from_quaternion(&m);
     }
+    if let Some(m) = round_trip::<msg::LinearState>(data) {
+        let _ = convert::linear_state_from_message(&m, m.x.len(), m.y.len());
+        let _ = convert::linear_state_from_message(&m, 4, 2);
+    }
+    if let Some(m) = round_trip::<msg::ReferenceVector>(data) {
+        let _ = convert::reference_from_vector(&m, m.values.len());
+        let _ = convert::reference_from_vector(&m, 2);
+    }
+    round_trip::<msg::InputVector>(data);
+    round_trip::<msg::ConstraintStats>(data);
     round_trip::<msg::FlowCommand>(data);
     round_trip::<msg::Clock>(data);
     round_trip::<msg::SolverStats>(data);
