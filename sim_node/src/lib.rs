@@ -1,5 +1,6 @@
-//! The ROS 2 simulator node (method §5): one nonlinear plant (quadrotor or pH reactor) stepped with
-//! a zero-order-hold command, publishing its state and `/clock` in simulated time, in lockstep
+//! The ROS 2 simulator node (method §5): one plant (the nonlinear quadrotor or pH reactor, or a
+//! user's linear model: the `model:` block of a controller YAML) stepped with a zero-order-hold
+//! command, publishing its state and `/clock` in simulated time, in lockstep
 //! with the controller or paced against the wall clock.
 //!
 //! - [`config`]: the node's parameters.
