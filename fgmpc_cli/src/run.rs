@@ -374,6 +374,18 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
         bail!("fgmpc run linear: a fuzzy pH configuration has no linear model to simulate");
     }
     let (_, _, ny) = controller.dimensions()?;
+    // The quadrotor's scenario references are x, y, z, yaw (the simulator's PoseStamped), not
+    // the controller's six outputs: keep its own.
+    if plant == PlantKind::Quadrotor
+        && file_scenario
+            .as_ref()
+            .is_some_and(|s| !s.references.is_empty())
+    {
+        bail!(
+            "fgmpc run quadrotor: the configuration's scenario.references are not used for the \
+             quadrotor (its reference is a pose: x, y, z, yaw); remove them"
+        );
+    }
     let limits = Limits::of(&controller)?;
     let constraints = mpc_node::backend::has_constraints(&controller);
     let dir = std::env::temp_dir().join(format!("fgmpc-run-{}", std::process::id()));
@@ -947,4 +959,44 @@ pub fn command(
     let report = run(&options, stop)?;
     print!("{}", report.text);
     Ok(if report.bound_violation > 0.0 { 1 } else { 0 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_linear_scenario_comes_from_the_file_or_is_ten_seconds_at_zero() {
+        assert_eq!(
+            scenario(PlantKind::Linear, None, 2),
+            (10.0, vec![0.0], vec![0.0, 0.0])
+        );
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/afti16.yaml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let (spec, file) = ControllerSpec::from_yaml_with_scenario(&text, "afti16.yaml").unwrap();
+        assert_eq!(
+            scenario(PlantKind::Linear, file.as_ref(), 2),
+            (10.0, vec![0.0], vec![0.0, 10.0])
+        );
+        assert!(mpc_node::backend::has_constraints(&spec));
+        assert_eq!(
+            plant_topics(PlantKind::Linear, true).last().unwrap(),
+            "/linear/mpc/constraints"
+        );
+        assert_eq!(plant_topics(PlantKind::Quadrotor, false).len(), 5);
+        let limits = Limits::of(&spec).unwrap();
+        assert_eq!(
+            (limits.u_min, limits.u_max),
+            (vec![-25.0; 2], vec![25.0; 2])
+        );
+        assert_eq!(limits.output_min.unwrap()[0], -0.5);
+        assert_eq!(limits.output_max.unwrap()[1], f64::INFINITY);
+        // A file's duration alone keeps the plant's references.
+        let only = Scenario {
+            duration: Some(3.0),
+            ..Scenario::default()
+        };
+        let (d, times, _) = scenario(PlantKind::Ph, Some(&only), 1);
+        assert_eq!((d, times.len()), (3.0, 5));
+    }
 }
