@@ -2,6 +2,9 @@
 
   cyclone_peer.py receive COUNT TIMEOUT   print every sample of the method §5 topics as a JSON line
                                           until each topic has COUNT samples; exit 1 on timeout
+  cyclone_peer.py receive_linear COUNT TIMEOUT
+                                          the same for the linear plant's topics (rt/linear/...)
+                                          and rt/linear/mpc/constraints
   cyclone_peer.py graph NS NAME TIMEOUT  wait until ros_discovery_info lists node NS/NAME with
                                           at least one reader and one writer (`ros2 node list`)
   cyclone_peer.py send TIMEOUT            publish a latched /quadrotor/reference and /clock at
@@ -46,6 +49,14 @@ RECEIVED = [
     ("rt/ph/state", t.PhState, BEST_EFFORT_5),
 ]
 
+# A user's linear plant (plant kind `linear`) and the constraint report, method §5.
+RECEIVED_LINEAR = [
+    ("rt/linear/state", t.LinearState, BEST_EFFORT_5),
+    ("rt/linear/cmd", t.InputVector, RELIABLE_10),
+    ("rt/linear/reference", t.ReferenceVector, LATCHED),
+    ("rt/linear/mpc/constraints", t.ConstraintStats, RELIABLE_10),
+]
+
 
 def participant():
     if "CYCLONEDDS_URI" not in os.environ:
@@ -53,10 +64,10 @@ def participant():
     return DomainParticipant(int(os.environ.get("ROS_DOMAIN_ID", "0")))
 
 
-def receive(count, timeout):
+def receive(count, timeout, topics=RECEIVED):
     dp = participant()
     readers = [
-        (name, DataReader(dp, Topic(dp, name, ty), qos=qos)) for name, ty, qos in RECEIVED
+        (name, DataReader(dp, Topic(dp, name, ty), qos=qos)) for name, ty, qos in topics
     ]
     seen = {name: 0 for name, _ in readers}
     deadline = time.monotonic() + timeout
@@ -119,6 +130,8 @@ if __name__ == "__main__":
     mode = sys.argv[1]
     if mode == "receive":
         sys.exit(receive(int(sys.argv[2]), float(sys.argv[3])))
+    elif mode == "receive_linear":
+        sys.exit(receive(int(sys.argv[2]), float(sys.argv[3]), RECEIVED_LINEAR))
     elif mode == "graph":
         sys.exit(graph(sys.argv[2], sys.argv[3], float(sys.argv[4])))
     elif mode == "send":

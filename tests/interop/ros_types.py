@@ -5,7 +5,7 @@ Field order and types follow the .msg files (see mpc_ros/interfaces and mpc_msgs
 from dataclasses import dataclass
 
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import array, float64, int32, sequence, uint8, uint32
+from cyclonedds.idl.types import array, float64, int32, sequence, uint8, uint16, uint32
 
 
 @dataclass
@@ -126,6 +126,38 @@ class SolverStats(IdlStruct, typename="mpc_msgs::msg::dds_::SolverStats_"):
     cost: float64
     suboptimality_bound: float64
     model_weights: sequence[float64]
+
+
+@dataclass
+class LinearState(IdlStruct, typename="mpc_msgs::msg::dds_::LinearState_"):
+    header: Header
+    x: sequence[float64]
+    y: sequence[float64]
+
+
+@dataclass
+class InputVector(IdlStruct, typename="mpc_msgs::msg::dds_::InputVector_"):
+    header: Header
+    u: sequence[float64]
+
+
+@dataclass
+class ReferenceVector(IdlStruct, typename="mpc_msgs::msg::dds_::ReferenceVector_"):
+    header: Header
+    values: sequence[float64]
+
+
+@dataclass
+class ConstraintStats(IdlStruct, typename="mpc_msgs::msg::dds_::ConstraintStats_"):
+    header: Header
+    qp_status: uint8
+    iterations: uint32
+    cost: float64
+    soft_violation: float64
+    hard_violation: float64
+    active: uint16
+    saturated: uint16
+    relaxed_moves: uint32
 
 
 # rmw_dds_common (Iron and newer: 16-byte GIDs), what `ros2 node list` reads from

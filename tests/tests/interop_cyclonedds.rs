@@ -294,6 +294,142 @@ fn cyclone_receives_state_cmd_clock_and_ph_state_from_mpc_ros() {
     );
 }
 
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+fn linear_state(k: i32) -> LinearState {
+    mpc_ros::convert::linear_state_message(
+        &[0.5 * f64::from(k), -1.25, 3e-3, f64::from(k)],
+        &[-1.25, f64::from(k)],
+        header(k).stamp,
+    )
+}
+
+fn constraint_stats(k: i32) -> ConstraintStats {
+    ConstraintStats {
+        header: header(k),
+        qp_status: ConstraintStats::QP_ITERATION_LIMIT,
+        iterations: 7 + k as u32,
+        cost: 149.642951566 + f64::from(k),
+        soft_violation: 1.5e-3,
+        hard_violation: 0.0,
+        active: 12,
+        saturated: 3,
+        relaxed_moves: 1,
+    }
+}
+
+/// The linear plant's vectors (float64 sequences) and ConstraintStats (uint8/uint16/uint32
+/// between doubles: alignment) decode in CycloneDDS from its own IDL to the values we sent.
+#[test]
+fn cyclone_receives_the_linear_plants_messages_and_constraint_stats() {
+    netns::run_in_loopback_ns(
+        "cyclone_receives_the_linear_plants_messages_and_constraint_stats",
+        || {
+            let mut python = peer(&["receive_linear", "3", "40"]);
+            let lines = lines_of(&mut python);
+            let mut n = node("mpc_node", "/linear");
+            let state = n.publisher::<LinearState>("state", qos::state()).unwrap();
+            let cmd = n.publisher::<InputVector>("cmd", qos::command()).unwrap();
+            let reference = n
+                .publisher::<ReferenceVector>("reference", qos::reference())
+                .unwrap();
+            let stats = n
+                .publisher::<ConstraintStats>("mpc/constraints", qos::stats())
+                .unwrap();
+            let start = Instant::now();
+            let mut k = 1;
+            let status = loop {
+                state.publish(linear_state(k)).unwrap();
+                cmd.publish(mpc_ros::convert::input_vector(
+                    &[-25.0, 0.125 * f64::from(k)],
+                    header(k).stamp,
+                ))
+                .unwrap();
+                reference
+                    .publish(mpc_ros::convert::reference_vector(
+                        &[0.0, f64::from(k)],
+                        header(k).stamp,
+                    ))
+                    .unwrap();
+                stats.publish(constraint_stats(k)).unwrap();
+                k += 1;
+                if let Some(status) = python.try_wait().unwrap() {
+                    break status;
+                }
+                assert!(start.elapsed() < Duration::from_secs(45), "peer hangs");
+                std::thread::sleep(Duration::from_millis(50));
+            };
+            assert!(
+                status.success(),
+                "the CycloneDDS peer did not receive every topic"
+            );
+            let mut counts = [0usize; 4];
+            for line in lines.try_iter() {
+                let v: Value = serde_json::from_str(&line).unwrap();
+                let msg = &v["msg"];
+                let h = json_header(&msg["header"]);
+                let k = h.stamp.sec;
+                assert_eq!(
+                    h.frame_id,
+                    if v["topic"] == "rt/linear/mpc/constraints" {
+                        "world"
+                    } else {
+                        "plant"
+                    }
+                );
+                match v["topic"].as_str().unwrap() {
+                    "rt/linear/state" => {
+                        let got = LinearState {
+                            header: h,
+                            x: floats(&msg["x"]),
+                            y: floats(&msg["y"]),
+                        };
+                        assert_eq!(got, linear_state(k));
+                        counts[0] += 1;
+                    }
+                    "rt/linear/cmd" => {
+                        assert_eq!(floats(&msg["u"]), vec![-25.0, 0.125 * f64::from(k)]);
+                        counts[1] += 1;
+                    }
+                    "rt/linear/reference" => {
+                        assert_eq!(floats(&msg["values"]), vec![0.0, f64::from(k)]);
+                        counts[2] += 1;
+                    }
+                    "rt/linear/mpc/constraints" => {
+                        let got = ConstraintStats {
+                            header: h,
+                            qp_status: msg["qp_status"].as_u64().unwrap() as u8,
+                            iterations: msg["iterations"].as_u64().unwrap() as u32,
+                            cost: msg["cost"].as_f64().unwrap(),
+                            soft_violation: msg["soft_violation"].as_f64().unwrap(),
+                            hard_violation: msg["hard_violation"].as_f64().unwrap(),
+                            active: msg["active"].as_u64().unwrap() as u16,
+                            saturated: msg["saturated"].as_u64().unwrap() as u16,
+                            relaxed_moves: msg["relaxed_moves"].as_u64().unwrap() as u32,
+                        };
+                        assert_eq!(got, constraint_stats(k));
+                        counts[3] += 1;
+                    }
+                    other => panic!("unexpected topic {other}"),
+                }
+            }
+            println!("decoded and checked (state, cmd, reference, constraints): {counts:?}; published {k}");
+            // The reference is latched (keep last 1): the peer may see only the latest ones.
+            assert!(
+                counts[0] >= 3 && counts[1] >= 3 && counts[3] >= 3,
+                "{counts:?}"
+            );
+            assert!(counts[2] >= 1, "{counts:?}");
+        },
+    );
+}
+
 #[test]
 fn mpc_ros_receives_latched_reference_and_clock_from_cyclone() {
     netns::run_in_loopback_ns(
