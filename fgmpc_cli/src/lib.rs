@@ -11,6 +11,7 @@ pub mod plot;
 pub mod qemu_bench;
 pub mod recorder;
 pub mod replay;
+pub mod replay_figure;
 pub mod report;
 pub mod run;
 pub mod simulate;

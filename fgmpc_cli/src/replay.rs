@@ -830,6 +830,51 @@ pub struct ReplayArgs {
     /// would do to the recorded run).
     #[arg(long)]
     pub config: Option<std::path::PathBuf>,
+    /// Also draw the recorded run as a PNG: outputs against references and limits, inputs
+    /// against their box, moves against the rate bounds.
+    #[arg(long, value_name = "PNG")]
+    pub plot: Option<std::path::PathBuf>,
+}
+
+/// Draws the recorded run of the bag at `path` (see [`crate::replay_figure`]); returns whether
+/// text could be drawn.
+///
+/// # Errors
+/// The bag cannot be read, or the figure cannot be drawn or written.
+pub fn plot(path: &Path, out: &Path) -> Result<bool> {
+    let rec = read(path, None)?;
+    let mut outputs = BTreeMap::new();
+    let mut references = Vec::new();
+    for (t, e) in &rec.events {
+        match e {
+            Event::State(Ok((_, y))) => {
+                outputs.entry(*t).or_insert_with(|| y.clone());
+            }
+            Event::Reference(Ok(r), _) => references.push((*t, r.clone())),
+            _ => {}
+        }
+    }
+    let initial_input = rec
+        .initial_input
+        .clone()
+        .unwrap_or_else(|| match rec.plant {
+            PlantKind::Linear => vec![0.0; rec.dims.1],
+            _ => NodeOptions::defaults(rec.plant).initial_input,
+        });
+    let run = crate::replay_figure::RecordedRun {
+        plant: rec.plant,
+        controller: &rec.controller,
+        outputs,
+        references,
+        commands: &rec.commands,
+        initial_input,
+        input_names: input_names(rec.plant, rec.dims.1),
+    };
+    let name = path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    crate::replay_figure::render(&run, &format!("{name} ({})", rec.plant.name()), out)
 }
 
 /// Runs `fgmpc replay`, prints the report; exit status 1 past the tolerance.
@@ -854,5 +899,17 @@ pub fn command(args: ReplayArgs) -> Result<i32> {
         },
     )?;
     print!("{report}");
+    if let Some(out) = &args.plot {
+        let text = plot(&args.file, out)?;
+        println!(
+            "figure: {}{}",
+            out.display(),
+            if text {
+                ""
+            } else {
+                " (drawn without text: install fonts-dejavu-core)"
+            }
+        );
+    }
     Ok(i32::from(!report.passed()))
 }
