@@ -650,16 +650,23 @@ fn summarise(
         }
         PlantKind::Linear => (limits.u_min.clone(), limits.u_max.clone()),
     };
-    // The hard rate bounds, on consecutive recorded commands (rounding of u ± δ allowed).
+    // The hard rate bounds, on consecutive recorded commands. Allowed: the rounding of u ± δ in
+    // the controller's precision (f64 in this process; a board computes in f32, where a few ulps
+    // of |u| stay far below δ, which validation keeps at 64 ulps or more).
+    let ulp = if options.backend.is_some() {
+        f64::from(f32::EPSILON)
+    } else {
+        f64::EPSILON
+    };
     let rate_violation = limits.rate_max.as_ref().map_or(0.0, |d| {
         rec.commands
             .values()
             .zip(rec.commands.values().skip(1))
             .flat_map(|(a, b)| {
-                a.iter()
-                    .zip(b)
-                    .zip(d)
-                    .map(|((a, b), d)| ((b - a).abs() - d - 1e-12 * d.max(1.0)).max(0.0))
+                a.iter().zip(b).zip(d).map(|((a, b), d)| {
+                    let slack = 4.0 * ulp * (a.abs().max(b.abs()) + d);
+                    ((b - a).abs() - d - slack).max(0.0)
+                })
             })
             .fold(0.0, f64::max)
     });
