@@ -455,7 +455,8 @@ impl Recorder {
 #[derive(Debug, clap::Args)]
 pub struct RecordArgs {
     /// Topics to record (default: all fgmpc topics, see `fgmpc record --help`): /clock,
-    /// /quadrotor/{state,cmd,reference,mpc/stats}, /ph/{state,cmd,reference,mpc/stats}.
+    /// /quadrotor/{state,cmd,reference,mpc/stats}, /ph/{state,cmd,reference,mpc/stats},
+    /// /linear/{state,cmd,reference,mpc/stats}, and mpc/constraints of each.
     pub topics: Vec<String>,
     /// The bag to write (default: `fgmpc_record_<unix seconds>.mcap`).
     #[arg(short = 'o', long = "output")]
