@@ -8,7 +8,8 @@
 # both controllers (figure in firmware/README.md), which must stay below it. The controllers' RAM (state and
 # workspace) lives in that stack frame; their constants are `static`s in .rodata (flash), listed
 # per controller from the ELF symbol table next to the paper's eq. 30–32 (quadrotor H, K, L) and
-# eq. 48 (fuzzy pH) figures for the same dimensions.
+# eq. 48 (fuzzy pH) figures for the same dimensions. The linear law's generated file is
+# src/generated/quadrotor.rs, or the one FGMPC_CONTROLLER names (as for `cargo build`).
 # Checks (exit 1 if broken): flash ≤ 256 KB and RAM ≤ 32 KB, each with ≥ 25 % headroom.
 # Usage: ./memory-report.sh [ELF ...]   (default: both release images; build them first with
 #        `cargo build --release` in this directory)
@@ -16,7 +17,7 @@ set -eu
 cd "$(dirname "$0")"
 [ $# -gt 0 ] || set -- target/thumbv7em-none-eabihf/release/lm4f120 target/thumbv7em-none-eabihf/release/qemu
 exec python3 - "${STACK_RESERVE:-16384}" "$@" <<'PY'
-import re, struct, sys
+import os, re, struct, sys
 
 FLASH, RAM = 256 * 1024, 32 * 1024
 SHF_WRITE, SHF_ALLOC, SHT_NOBITS = 0x1, 0x2, 8
@@ -75,19 +76,23 @@ for path in sys.argv[2:]:
             print(f"  FAILED: {what} headroom below 25 %")
             status = 1
     syms = list(symbols(path))
-    for module, paper in (("quadrotor", "eq. 30-32"), ("ph", "eq. 48")):
-        c = consts(f"src/generated/{module}.rs")
+    linear_file = os.environ.get("FGMPC_CONTROLLER") or "src/generated/quadrotor.rs"
+    for module, path, paper in (("linear", linear_file, "eq. 30-32"), ("ph", "src/generated/ph.rs", "eq. 48")):
+        c = consts(path)
         tag = f"9generated{len(module)}{module}"
         size = sum(s for n, s in syms if tag in n)
         count = sum(1 for n, _ in syms if tag in n)
         nb, nx, nu, ny, np_, nc = 4, c["NX"], c["NU"], c["NY"], c["NP"], c["NC"]
-        if module == "quadrotor":
+        if module == "linear":
             ns = nx + ny  # augmented state (method §2.1)
             h, k, l = nu * nu * nc * nc * nb, ns * ny * np_ * nb, nu * ny * np_ * nc * nb
             ref = f"H {h} + K {k} + L {l} = {h + k + l} B"
+            name = re.search(r'pub const NAME: &str = "(\w+)";', open(path).read())
+            label = name[1] if name else module
         else:
             ns, m = nx, c["MODELS"]
             ref = f"m·nb·Np·no·(Np·no + ns + Nc·ni) = {m * nb * np_ * ny * (np_ * ny + nx + nc * nu)} B"
-        print(f"  {module:9} constants in flash: {size:6} B in {count} statics;  paper {paper} (f32): {ref}")
+            label = module
+        print(f"  {label:9} constants in flash: {size:6} B in {count} statics;  paper {paper} (f32): {ref}")
 sys.exit(status)
 PY

@@ -129,11 +129,15 @@ enum Command {
     /// Execution time per fuzzy pH control step against i_max for several Np = Nc (paper
     /// Fig. 8), on this host.
     Fig8,
-    /// Write the controller data (f32) as Rust constants for the firmware
-    /// (`quadrotor.rs` / `ph.rs` in `firmware/src/generated`), deterministically.
+    /// Write the controller data (f32) as Rust constants for the firmware, deterministically:
+    /// `quadrotor.rs` / `ph.rs` in `firmware/src/generated` for the built-in controllers, or
+    /// `linear.rs` for the linear MPC of `--config FILE` alone (any linear model; build the
+    /// firmware with `FGMPC_CONTROLLER=…/linear.rs`). A controller that does not fit the
+    /// LM4F120 is refused with its computed flash and RAM.
     Codegen {
-        /// Which controller.
-        plant: PlantName,
+        /// Which built-in controller (default file name and default configuration); without it,
+        /// `--config` decides (a linear MPC → `linear.rs`, a fuzzy pH file → `ph.rs`).
+        plant: Option<PlantName>,
         /// Controller configuration file (default: the plant's default controller).
         #[arg(long)]
         config: Option<PathBuf>,
@@ -169,15 +173,19 @@ fn main() -> Result<()> {
             out,
             check,
         } => {
-            let target = match plant {
-                PlantName::Quadrotor => Target::Quadrotor,
-                PlantName::Ph => Target::Ph,
+            let (target, spec) = match (plant, config.as_deref()) {
+                (Some(PlantName::Quadrotor), c) => (
+                    Target::Quadrotor,
+                    codegen::load_config(Target::Quadrotor, c)?,
+                ),
+                (Some(PlantName::Ph), c) => (Target::Ph, codegen::load_config(Target::Ph, c)?),
+                (None, Some(path)) => codegen::load_file(path)?,
+                (None, None) => bail!(
+                    "codegen: name a built-in controller (quadrotor | ph) or give --config FILE"
+                ),
             };
             if check {
-                let fresh = mpc_core::design::codegen::render(&codegen::load_config(
-                    target,
-                    config.as_deref(),
-                )?)?;
+                let fresh = mpc_core::design::codegen::render(&spec)?;
                 let path = out.join(target.file_name());
                 let committed = std::fs::read_to_string(&path).unwrap_or_default();
                 if let Some(d) = mpc_core::design::codegen::describe_difference(&committed, &fresh)
@@ -187,7 +195,7 @@ fn main() -> Result<()> {
                 }
                 println!("{}: current", path.display());
             } else {
-                let (path, changed) = codegen::write(target, config.as_deref(), &out)?;
+                let (path, changed) = codegen::write_spec(target, &spec, &out)?;
                 println!(
                     "{}: {}",
                     path.display(),

@@ -46,7 +46,7 @@ pub struct StepSummary {
 /// among several laws.
 ///
 /// The control itself is the core's [`mpc_core::law::ControlLaw`] in a
-/// [`mpc_core::law::Runner`]; the firmware's laws ([`crate::control::QuadrotorMpc`],
+/// [`mpc_core::law::Runner`]; the firmware's laws ([`crate::control::LinearLaw`],
 /// [`crate::ph::PhFuzzyMpc`]) only adapt it to the Measurement layout and the generated
 /// constants.
 pub trait LinkLaw {

@@ -123,62 +123,77 @@ pub fn link_benches<K: Counter>(counter: &K, out: &mut impl Write) -> core::fmt:
     report::<K>(out, "decode_measurement_16x8", m)
 }
 
-/// Iteration counts benchmarked for the quadrotor step (Table I's 5, 10, 30, 60 and between).
-pub const QUADROTOR_ITERATIONS: [u32; 8] = [5, 10, 15, 20, 25, 30, 40, 60];
+/// Iteration counts benchmarked for the linear law's step (Table I's 5, 10, 30, 60 and between).
+pub const LINEAR_ITERATIONS: [u32; 8] = [5, 10, 15, 20, 25, 30, 40, 60];
 
-/// The paper's k = 0 scenario (method §3.1): initial state, hover reference.
-pub const PAPER_STATE: [f32; 12] = [0.1, 0.0, -0.2, 0.0, 1.2, 0.0, 0.1, 0.0, -0.1, 0.0, 0.2, 0.0];
-/// Hover reference at (0, 0, 1) with zero angles.
-pub const PAPER_REFERENCE: [f32; 6] = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+/// The linear law's benchmark scenario, generated with its constants: for the quadrotor the
+/// paper's k = 0 scenario (method §3.1: initial state, hover reference at (0, 0, 1) with zero
+/// angles), for another linear model a unit step on every output from rest.
+pub use crate::generated::linear::{SCENARIO_REFERENCE, SCENARIO_STATE};
 
-/// One quadrotor control step (measurement → input, the whole `LinkLaw::step`: y = C x,
-/// linear term, cold start, plain FGM with Jacobi scaling) at the paper's k = 0 scenario, for
-/// each of [`QUADROTOR_ITERATIONS`] (the paper's method), then once with the generated settings
-/// (FGM + exact active-set finish). Each timed call starts from the same cold state; the reset
-/// is timed separately and subtracted.
-pub fn quadrotor_benches<K: Counter>(counter: &K, out: &mut impl Write) -> core::fmt::Result {
+/// One control step of the linear law (measurement → input, the whole `LinkLaw::step`: y = C x,
+/// linear term, cold start, plain FGM with Jacobi scaling) at its benchmark scenario, for each of
+/// [`LINEAR_ITERATIONS`] (the paper's method), then once with the generated settings (FGM +
+/// exact active-set finish). Each timed call starts from the same cold state; the reset is timed
+/// separately and subtracted. Names: `NAME_step_itK` with the generated `NAME` (`quadrotor` for
+/// the default image). A law with constraints beyond the box is benchmarked once,
+/// `NAME_step_constrained`.
+pub fn linear_benches<K: Counter>(counter: &K, out: &mut impl Write) -> core::fmt::Result {
+    use crate::generated::linear::NAME;
     use mpc_core::controller::Settings;
     let mut name = heapless_name::<40>();
-    for iterations in QUADROTOR_ITERATIONS {
+    if crate::control::CONSTRAINED {
+        // The step is the constrained QP's dual active-set solve (cold, from λ = 0, at k = 0),
+        // whatever the FGM settings: one bench with the generated ones.
+        let _ = write!(name, "{NAME}_step_constrained");
+        return linear_bench(
+            counter,
+            out,
+            name.as_str(),
+            crate::control::linear_settings(),
+        );
+    }
+    for iterations in LINEAR_ITERATIONS {
         name.len = 0;
-        let _ = write!(name, "quadrotor_step_it{iterations}");
-        quadrotor_bench(counter, out, name.as_str(), Settings::plain(iterations))?;
+        let _ = write!(name, "{NAME}_step_it{iterations}");
+        linear_bench(counter, out, name.as_str(), Settings::plain(iterations))?;
     }
     // The generated settings (warm start has nothing to start from at k = 0, so this is the
     // FGM plus the exact active-set finish).
-    let settings = crate::control::quadrotor_settings();
+    let settings = crate::control::linear_settings();
     name.len = 0;
     let _ = write!(
         name,
-        "quadrotor_step_it{}_finish{}",
+        "{NAME}_step_it{}_finish{}",
         settings.fgm.max_iterations, settings.polish_rounds
     );
-    quadrotor_bench(counter, out, name.as_str(), settings)
+    linear_bench(counter, out, name.as_str(), settings)
 }
 
 /// One iteration count; kept out of line so that the loop above does not give each unrolled
 /// pass its own copy of the controller on the stack.
 #[inline(never)]
-fn quadrotor_bench<K: Counter>(
+fn linear_bench<K: Counter>(
     counter: &K,
     out: &mut impl Write,
     name: &str,
     settings: mpc_core::controller::Settings<f32>,
 ) -> core::fmt::Result {
     use crate::app::LinkLaw;
-    use crate::control::QuadrotorMpc;
+    use crate::control::LinearLaw;
+    use crate::generated::linear::NU;
 
     const REPS: u32 = 10;
-    let Ok(mut mpc) = QuadrotorMpc::new(settings) else {
-        return writeln!(out, "bench quadrotor: controller data rejected");
+    let Ok(mut mpc) = LinearLaw::new(settings) else {
+        return writeln!(out, "bench linear: controller data rejected");
     };
-    let mut input = [0f32; 4];
+    let mut input = [0f32; NU];
     let mut summary = None;
     let with_step = measure(counter, REPS, || {
         mpc.reset();
         summary = mpc.step(
-            black_box(&PAPER_STATE),
-            black_box(&PAPER_REFERENCE),
+            black_box(&SCENARIO_STATE),
+            black_box(&SCENARIO_REFERENCE),
             &mut input,
         );
     });
@@ -192,17 +207,17 @@ fn quadrotor_bench<K: Counter>(
     };
     report::<K>(out, name, m)?;
     if let Some(s) = summary {
-        writeln!(
+        write!(
             out,
-            "  status={} iterations={} objective={:.6} u=[{:.6}, {:.6}, {:.6}, {:.6}]",
+            "  status={} iterations={} objective={:.6} u=[",
             s.status.code(),
             s.iterations,
             mpc.objective(),
-            input[0],
-            input[1],
-            input[2],
-            input[3]
         )?;
+        for (i, u) in input.iter().enumerate() {
+            write!(out, "{}{u:.6}", if i == 0 { "" } else { ", " })?;
+        }
+        writeln!(out, "]")?;
     }
     Ok(())
 }

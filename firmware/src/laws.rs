@@ -1,4 +1,5 @@
-//! Both controllers in one image: the quadrotor MPC and the fuzzy pH MPC, one of them active.
+//! Both controllers in one image: the linear MPC (the quadrotor by default, or the configuration
+//! the image was generated for) and the fuzzy pH MPC, one of them active.
 //!
 //! The host picks the controller with its Hello: the law whose dimensions (`n_state`,
 //! `n_reference`, `n_input`, `n_models`) or non-zero `controller_hash` match the host's becomes
@@ -6,8 +7,8 @@
 //! matches neither (e.g. all zeros, a plain probe) changes nothing.
 
 use crate::app::{LawInfo, LinkLaw, StepSummary};
-use crate::control::{quadrotor_settings, QuadrotorMpc};
-use crate::generated::{ph, quadrotor};
+use crate::control::{linear_settings, LinearLaw};
+use crate::generated::{linear, ph};
 use crate::ph::{ph_settings, PhFuzzyMpc};
 use mpc_core::fgm::SetupError;
 use mpc_core::link::Hello;
@@ -15,8 +16,8 @@ use mpc_core::link::Hello;
 /// Which controller answers Measurements.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Active {
-    /// The quadrotor MPC (method §3.1).
-    Quadrotor,
+    /// The linear MPC of `generated::linear` (by default the quadrotor of method §3.1).
+    Linear,
     /// The six-model fuzzy pH MPC (method §3.3).
     Ph,
 }
@@ -24,10 +25,10 @@ pub enum Active {
 /// Both generated controllers with their generated settings.
 ///
 /// # Memory
-/// The two laws' RAM (1 096 + 856 bytes of f32 state and workspace) plus slice headers; the
-/// constants of both stay in flash.
+/// The two laws' RAM (f32 state and workspace: 1 096 bytes for the quadrotor, 856 for pH) plus
+/// slice headers; the constants of both stay in flash.
 pub struct BoardLaws {
-    quadrotor: QuadrotorMpc,
+    linear: LinearLaw,
     ph: PhFuzzyMpc,
     active: Active,
 }
@@ -39,7 +40,7 @@ impl BoardLaws {
     /// [`SetupError`] from either law's data checks.
     pub fn new(active: Active) -> Result<Self, SetupError> {
         Ok(Self {
-            quadrotor: QuadrotorMpc::new(quadrotor_settings())?,
+            linear: LinearLaw::new(linear_settings())?,
             ph: PhFuzzyMpc::new(ph_settings())?,
             active,
         })
@@ -52,14 +53,14 @@ impl BoardLaws {
 
     fn law(&self) -> &dyn LinkLaw {
         match self.active {
-            Active::Quadrotor => &self.quadrotor,
+            Active::Linear => &self.linear,
             Active::Ph => &self.ph,
         }
     }
 
     fn law_mut(&mut self) -> &mut dyn LinkLaw {
         match self.active {
-            Active::Quadrotor => &mut self.quadrotor,
+            Active::Linear => &mut self.linear,
             Active::Ph => &mut self.ph,
         }
     }
@@ -93,8 +94,8 @@ impl LinkLaw for BoardLaws {
     }
 
     fn select(&mut self, wanted: &Hello) {
-        let next = if matches(&self.quadrotor.info(), wanted) {
-            Active::Quadrotor
+        let next = if matches(&self.linear.info(), wanted) {
+            Active::Linear
         } else if matches(&self.ph.info(), wanted) {
             Active::Ph
         } else {
@@ -103,7 +104,7 @@ impl LinkLaw for BoardLaws {
         if next != self.active {
             self.active = next;
             match next {
-                Active::Quadrotor => self.quadrotor.restart(&quadrotor::U_INITIAL),
+                Active::Linear => self.linear.restart(&linear::U_INITIAL),
                 Active::Ph => self.ph.restart(&ph::U_INITIAL),
             };
         }

@@ -18,23 +18,40 @@ pub fn qemu_image() -> &'static Path {
     static IMAGE: OnceLock<PathBuf> = OnceLock::new();
     IMAGE.get_or_init(|| {
         let dir = firmware_dir();
-        // Cargo reads .cargo/config.toml (target, rustflags, linker script) from the current
-        // directory, so the build must run inside firmware/ with its own target directory.
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let status = Command::new(cargo)
-            .args(["build", "--release", "--locked"])
-            .current_dir(&dir)
-            .env("CARGO_TARGET_DIR", dir.join("target"))
-            // Flags from the environment would replace the config's (-Tlink.x, target-cpu).
-            .env_remove("RUSTFLAGS")
-            .env_remove("CARGO_ENCODED_RUSTFLAGS")
-            .env_remove("CARGO_BUILD_RUSTFLAGS")
-            .env_remove("CARGO_BUILD_TARGET")
-            .status()
-            .expect("run cargo in firmware/");
-        assert!(status.success(), "firmware build failed");
+        build_firmware(&dir.join("target"), None);
         dir.join("target/thumbv7em-none-eabihf/release/qemu")
     })
+}
+
+/// `cargo build --release --locked` of both firmware binaries into `target_dir`, with the
+/// linear law's constants from `controller` (a file written by `fgmpc codegen --config`; the
+/// committed `src/generated/quadrotor.rs` if `None`): the build's `FGMPC_CONTROLLER`.
+///
+/// # Panics
+/// If cargo cannot run or the build fails (a test precondition).
+pub fn build_firmware(target_dir: &Path, controller: Option<&Path>) {
+    // Cargo reads .cargo/config.toml (target, rustflags, linker script) from the current
+    // directory, so the build must run inside firmware/ with its own target directory.
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut build = Command::new(cargo);
+    build
+        .args(["build", "--release", "--locked"])
+        .current_dir(firmware_dir())
+        .env("CARGO_TARGET_DIR", target_dir)
+        // Flags from the environment would replace the config's (-Tlink.x, target-cpu).
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .env_remove("CARGO_BUILD_RUSTFLAGS")
+        .env_remove("CARGO_BUILD_TARGET");
+    match controller {
+        Some(file) => build.env("FGMPC_CONTROLLER", file),
+        None => build.env_remove("FGMPC_CONTROLLER"),
+    };
+    let status = build.status().expect("run cargo in firmware/");
+    assert!(
+        status.success(),
+        "firmware build failed (FGMPC_CONTROLLER={controller:?})"
+    );
 }
 
 /// Set to `1` to skip the tests that boot the firmware on QEMU (a machine that cannot have
@@ -86,4 +103,44 @@ macro_rules! require_qemu {
             return;
         }
     };
+}
+
+/// Flash and static RAM of a firmware ELF, by `firmware/memory-report.sh`'s rule: flash = every
+/// allocated section with contents, static RAM = every allocated writable section (`.data`,
+/// `.bss`; the stack comes on top).
+///
+/// # Panics
+/// If the file cannot be read or is not a little-endian ELF32 file.
+pub fn image_memory(elf: &Path) -> (u64, u64) {
+    const SHF_WRITE: u32 = 0x1;
+    const SHF_ALLOC: u32 = 0x2;
+    const SHT_NOBITS: u32 = 8;
+    let data = std::fs::read(elf).unwrap_or_else(|e| panic!("{}: {e}", elf.display()));
+    assert!(
+        data.starts_with(b"\x7fELF") && data[4] == 1 && data[5] == 1,
+        "{}: not a little-endian ELF32 file",
+        elf.display()
+    );
+    let u32_at = |at: usize| u32::from_le_bytes(data[at..at + 4].try_into().unwrap());
+    let u16_at = |at: usize| u16::from_le_bytes(data[at..at + 2].try_into().unwrap());
+    let (shoff, shentsize, shnum) = (
+        u32_at(0x20) as usize,
+        usize::from(u16_at(0x2E)),
+        usize::from(u16_at(0x30)),
+    );
+    let (mut flash, mut ram) = (0u64, 0u64);
+    for i in 0..shnum {
+        let h = shoff + i * shentsize;
+        let (kind, flags, size) = (u32_at(h + 4), u32_at(h + 8), u64::from(u32_at(h + 20)));
+        if flags & SHF_ALLOC == 0 || size == 0 {
+            continue;
+        }
+        if kind != SHT_NOBITS {
+            flash += size;
+        }
+        if flags & SHF_WRITE != 0 {
+            ram += size;
+        }
+    }
+    (flash, ram)
 }

@@ -616,7 +616,8 @@ fn memory_figures_match_the_readmes() {
         ("memory.qemu.flash", Measured::Value(qemu_flash.into())),
         (
             "memory.constants.quadrotor",
-            Measured::Value(constants("quadrotor")),
+            // The default image's linear law (`generated::linear`) is the quadrotor.
+            Measured::Value(constants("linear")),
         ),
         ("memory.constants.ph", Measured::Value(constants("ph"))),
     ]);

@@ -29,7 +29,7 @@ fn main() -> ! {
             // Each bench group takes well under a watchdog period (60 iterations ≈ 1 ms).
             let _ = fgmpc_firmware::bench::link_benches(&board::DwtCycles, &mut out);
             b.watchdog.feed();
-            let _ = fgmpc_firmware::bench::quadrotor_benches(&board::DwtCycles, &mut out);
+            let _ = fgmpc_firmware::bench::linear_benches(&board::DwtCycles, &mut out);
             b.watchdog.feed();
             let _ = fgmpc_firmware::bench::ph_benches(&board::DwtCycles, &mut out);
             b.watchdog.feed();
@@ -37,9 +37,9 @@ fn main() -> ! {
         }
     }
 
-    // Both controllers are linked; the quadrotor MPC answers until a host Hello selects the pH
-    // law (see `laws`).
-    match BoardLaws::new(Active::Quadrotor) {
+    // Both controllers are linked; the linear MPC (the quadrotor by default) answers until a
+    // host Hello selects the pH law (see `laws`).
+    match BoardLaws::new(Active::Linear) {
         Ok(laws) => serve(b, laws),
         // Unreachable with consistent generated data; the board still answers on the link.
         Err(_) => serve(b, NotConfigured),

@@ -3,7 +3,8 @@
 //! The mode is the semihosting command line (`-semihosting-config enable=on,target=native,
 //! arg=MODE`): `selftest` (link decoder checks), `calibrate` (SysTick against a counted loop),
 //! `bench`, `link` / `link-ph` (serve the link on UART0 with both generated controllers, the
-//! quadrotor MPC or the fuzzy pH MPC active first; a host Hello selects), `link-probe` (serve
+//! linear MPC — the quadrotor unless built with another `FGMPC_CONTROLLER` — or the fuzzy pH
+//! MPC active first; a host Hello selects), `link-probe` (serve
 //! it with the test double of `selftest`), `panic` (exit status 1 through the panic handler). Without one (`cargo run`), it runs calibrate,
 //! selftest and bench. The exit status is the result: 0 on success, 1 on failure or panic.
 #![no_std]
@@ -48,7 +49,7 @@ fn main() -> ! {
 
     let ok = match mode {
         "link" | "link-ph" => match BoardLaws::new(if mode == "link" {
-            Active::Quadrotor
+            Active::Linear
         } else {
             Active::Ph
         }) {
@@ -89,18 +90,19 @@ fn run_benches(counter: &SysTickInstructions, out: &mut Console) -> bool {
     )
     .ok();
     bench::link_benches(counter, out).is_ok()
-        && bench::quadrotor_benches(counter, out).is_ok()
+        && bench::linear_benches(counter, out).is_ok()
         && bench::ph_benches(counter, out).is_ok()
         && link_stack(out)
 }
 
 /// Stack depth of the link application with both controllers (what the board runs): repaints
-/// the free stack, serves ten Measurement frames of the paper's quadrotor scenario from memory,
+/// the free stack, serves ten Measurement frames of the linear law's benchmark scenario (the
+/// paper's quadrotor scenario by default) from memory,
 /// switches to the pH law with a Hello and serves ten pH Measurements, and reports the
 /// high-water mark below this function's caller.
 #[inline(never)]
 fn link_stack(out: &mut Console) -> bool {
-    let Ok(laws) = BoardLaws::new(Active::Quadrotor) else {
+    let Ok(laws) = BoardLaws::new(Active::Linear) else {
         return false;
     };
     board::paint_stack();
@@ -117,8 +119,8 @@ fn link_stack(out: &mut Console) -> bool {
         let msg = Message::Measurement(Measurement {
             seq,
             stamp_ns: None,
-            state: Vector::from_slice(&bench::PAPER_STATE).unwrap_or_default(),
-            reference: Vector::from_slice(&bench::PAPER_REFERENCE).unwrap_or_default(),
+            state: Vector::from_slice(&bench::SCENARIO_STATE).unwrap_or_default(),
+            reference: Vector::from_slice(&bench::SCENARIO_REFERENCE).unwrap_or_default(),
         });
         feed(&mut app, &msg);
     }

@@ -294,6 +294,259 @@ impl DesignSize {
     }
 }
 
+/// A board the firmware image is linked for: its memories and what the image needs besides the
+/// linear law's constants and RAM (measured, see [`LM4F120`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Board {
+    /// Name in messages.
+    pub name: &'static str,
+    /// Flash bytes (`memory.x`).
+    pub flash: u64,
+    /// RAM bytes (`memory.x`).
+    pub ram: u64,
+    /// Flash of the image without the linear law's constants: code (both laws, the dual
+    /// active-set solver, the link), the fuzzy pH law's constants, vector table.
+    pub image_flash: u64,
+    /// RAM of the image without the linear law's state and workspace (which are static, in
+    /// `.bss`): the stack of the link application serving both laws and the other statics.
+    pub image_ram: u64,
+}
+
+/// The Stellaris LM4F120 (256 KB flash, 32 KB SRAM, `firmware/memory.x`) with the firmware of
+/// `firmware/`: both laws, the link, the watchdog.
+///
+/// `image_flash` and `image_ram` are measured (commit 2d41b5a + the generic linear law) and
+/// rounded up. Flash of the lm4f120 image less the linear law's constants: 106 792 B with the
+/// quadrotor law (109 224 B − 2 432 B), 104 304 B with a 4-state, 2-input model (box only),
+/// 108 236 B with it and a soft output limit, 107 008 B with the quadrotor at Nc = 10, 111 000 B
+/// with the rate- and tilt-limited quadrotor (code unrolled for the law's dimensions, both laws'
+/// dual active-set paths, the pH law's 7 168 B of constants): 120 KiB allowed, room for some
+/// growth of the code. RAM: the linear law's state and workspace are static (`.bss`, counted
+/// from the dimensions); the rest is 8 B of statics and the stack of the link application
+/// serving both laws, whose high-water mark QEMU measures at 8 440–8 512 B for all five laws
+/// above: 10 KiB allowed. `tests/tests/firmware_own_controller.rs` checks that the estimate of
+/// a generated controller covers the image built from it. (`firmware/memory-report.sh` budgets
+/// a 16 KiB stack and wants 25 % headroom: a stricter rule, for the images this repository
+/// ships.)
+pub const LM4F120: Board = Board {
+    name: "LM4F120",
+    flash: 256 * 1024,
+    ram: 32 * 1024,
+    image_flash: 120 * 1024,
+    image_ram: 10 * 1024,
+};
+
+/// The sizes that decide a linear law's memory on the board.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LinearFootprint {
+    /// Plant states NX.
+    pub nx: usize,
+    /// Inputs NU.
+    pub nu: usize,
+    /// Outputs NY.
+    pub ny: usize,
+    /// Control horizon NC.
+    pub nc: usize,
+    /// The constrained QP's sizes, if the law has constraints beyond the box.
+    pub constraints: Option<ConstrainedFootprint>,
+}
+
+/// The sizes of a constrained QP (method §2.4.3) that decide its memory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConstrainedFootprint {
+    /// Rows m (box, rate, soft output).
+    pub rows: usize,
+    /// Hard rows (box and rate).
+    pub hard_rows: usize,
+    /// Constrained outputs NYC.
+    pub nyc: usize,
+    /// Whether there are rate bounds (NU entries of δ).
+    pub rate: bool,
+    /// Whether the constrained outputs have their own map C_c (NYC × NX).
+    pub output_map: bool,
+}
+
+impl LinearFootprint {
+    /// The sizes of the runtime data `b` (with constraints `c`, if any).
+    pub fn of(
+        b: &super::super::condense::ControllerBuffers<f32>,
+        c: Option<&super::super::constraints::ConstraintBuffers<f32>>,
+    ) -> Self {
+        let n = b.nc * b.nu;
+        Self {
+            nx: b.nx,
+            nu: b.nu,
+            ny: b.ny,
+            nc: b.nc,
+            constraints: c.map(|c| ConstrainedFootprint {
+                rows: c.qp.rows.len() / n.max(1),
+                hard_rows: c.qp.hard_rows,
+                nyc: c.output_min.len(),
+                rate: !c.rate_max.is_empty(),
+                output_map: !c.output_map.is_empty(),
+            }),
+        }
+    }
+
+    /// Decision variables n = NC · NU.
+    pub fn n(&self) -> usize {
+        self.nc * self.nu
+    }
+
+    /// Bytes of the generated controller constants (f32, `u16` row indices), from the
+    /// dimensions: H and H⁻¹ (n² each), F_Δx, G, P (n · (NX + NY + NU)), D and the scaled box
+    /// (3n), the input box and the reference envelope (2 NU + 2 NY), C (NY · NX), the initial
+    /// input (NU); with constraints the factor R (n²), the rows M (m · n), the soft penalties,
+    /// δ, C_c, the output limits (2 NYC), E and V (soft rows · (NX + NU)) and the soft rows'
+    /// output indices.
+    pub fn constant_bytes(&self) -> u64 {
+        let (nx, nu, ny, n) = (self.nx, self.nu, self.ny, self.n());
+        let mut floats = mul(&[2, n, n])
+            .saturating_add(mul(&[n, nx + ny + nu]))
+            .saturating_add(mul(&[3, n]))
+            .saturating_add(mul(&[2, nu + ny]))
+            .saturating_add(mul(&[ny, nx]))
+            .saturating_add(nu as u64);
+        let mut indices = 0u64;
+        if let Some(c) = &self.constraints {
+            let soft = c.rows.saturating_sub(c.hard_rows);
+            floats = floats
+                .saturating_add(mul(&[n, n]))
+                .saturating_add(mul(&[c.rows, n]))
+                .saturating_add(soft as u64)
+                .saturating_add(if c.rate { nu as u64 } else { 0 })
+                .saturating_add(if c.output_map { mul(&[c.nyc, nx]) } else { 0 })
+                .saturating_add(mul(&[2, c.nyc]))
+                .saturating_add(mul(&[soft, nx + nu]));
+            indices = soft as u64;
+        }
+        floats
+            .saturating_mul(4)
+            .saturating_add(indices.saturating_mul(2))
+    }
+
+    /// Floats of the law's state ([`crate::controller::state_len`], or
+    /// [`crate::controller::state_len_constrained`] with constraints).
+    pub fn state_len(&self) -> usize {
+        let n = self.n();
+        match &self.constraints {
+            None => crate::controller::state_len(self.nx, self.nu, n),
+            Some(c) => crate::controller::state_len_constrained(self.nx, self.nu, n, c.rows),
+        }
+    }
+
+    /// Floats of the law's workspace ([`crate::controller::workspace_len`], or
+    /// [`crate::controller::workspace_len_constrained`] with constraints).
+    pub fn workspace_len(&self) -> usize {
+        let n = self.n();
+        match &self.constraints {
+            None => crate::controller::workspace_len(self.nx, self.ny, n),
+            Some(c) => {
+                crate::controller::workspace_len_constrained(self.nx, self.ny, n, c.rows, c.nyc)
+            }
+        }
+    }
+
+    /// Bytes of the law's static RAM: state and workspace (f32).
+    pub fn ram_bytes(&self) -> u64 {
+        mul(&[4, self.state_len() + self.workspace_len()])
+    }
+}
+
+/// A linear law's memory on a board: its constants and RAM, and the whole image's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BoardFootprint {
+    /// The board.
+    pub board: Board,
+    /// The law's sizes.
+    pub law: LinearFootprint,
+    /// Bytes of its constants (flash).
+    pub constants: u64,
+    /// Bytes of its state and workspace (static RAM).
+    pub law_ram: u64,
+    /// The image's flash: [`Board::image_flash`] + the constants.
+    pub flash: u64,
+    /// The image's RAM: [`Board::image_ram`] + the law's RAM.
+    pub ram: u64,
+}
+
+impl Board {
+    /// The memory of an image carrying the linear law of sizes `law`.
+    pub fn footprint(&self, law: &LinearFootprint) -> BoardFootprint {
+        let constants = law.constant_bytes();
+        let law_ram = law.ram_bytes();
+        BoardFootprint {
+            board: *self,
+            law: *law,
+            constants,
+            law_ram,
+            flash: self.image_flash.saturating_add(constants),
+            ram: self.image_ram.saturating_add(law_ram),
+        }
+    }
+}
+
+impl BoardFootprint {
+    /// Checks that the image fits the board: flash and RAM within the board's, and the
+    /// dimensions within the link's frames (NX ≤ 16 states, NY ≤ 8 references, NU ≤ 8 inputs).
+    ///
+    /// # Errors
+    /// A message with the computed flash and RAM against the board's (or the dimension that
+    /// does not fit a frame).
+    pub fn check(&self) -> Result<(), String> {
+        use crate::link::{MAX_INPUT, MAX_REFERENCE, MAX_STATE};
+        let l = &self.law;
+        let b = &self.board;
+        for (what, got, limit) in [
+            ("plant states NX", l.nx, MAX_STATE),
+            ("outputs (references) NY", l.ny, MAX_REFERENCE),
+            ("inputs NU", l.nu, MAX_INPUT),
+        ] {
+            if got > limit {
+                return Err(format!(
+                    "does not fit the {} link: {what} = {got}, a frame carries at most {limit} \
+                     (mpc_core::link)",
+                    b.name
+                ));
+            }
+        }
+        if self.flash > b.flash || self.ram > b.ram {
+            return Err(format!(
+                "does not fit the {}: {self} (NX = {}, NU = {}, NY = {}, Nc = {}{}; lower \
+                 control_horizon or the model's size)",
+                b.name,
+                l.nx,
+                l.nu,
+                l.ny,
+                l.nc,
+                match &l.constraints {
+                    None => String::new(),
+                    Some(c) => format!(", {} constraint rows", c.rows),
+                }
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl core::fmt::Display for BoardFootprint {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let b = &self.board;
+        let flash_over = if self.flash > b.flash {
+            " (too large)"
+        } else {
+            ""
+        };
+        let ram_over = if self.ram > b.ram { " (too large)" } else { "" };
+        write!(
+            f,
+            "flash {} B of {} B{flash_over} ({} B of controller constants), RAM {} B of {} \
+             B{ram_over} ({} B of controller state and workspace)",
+            self.flash, b.flash, self.constants, self.ram, b.ram, self.law_ram
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
