@@ -224,3 +224,29 @@ fn afti16_with_its_attack_limit_on_the_board_matches_the_host_bit_for_bit() {
     );
     assert!((pitch - 10.0).abs() < 0.5, "pitch {pitch}");
 }
+
+/// `fgmpc codegen --config` of a controller the LM4F120 cannot hold (the quadrotor with
+/// Nc = 20: n = 80, a 6 400-entry finish factor in RAM) is refused with its flash and RAM
+/// against the board's, and writes nothing.
+#[test]
+fn a_controller_too_large_for_the_board_is_refused_and_nothing_is_written() {
+    let dir = repo_root().join("target/firmware-own/too_large");
+    let _ = std::fs::remove_dir_all(&dir);
+    let config = ControllerConfig {
+        control_horizon: 20,
+        ..ControllerConfig::quadrotor(mpc_core::design::SolverConfig::default())
+    };
+    let e = write_spec(Target::Linear, &ControllerSpec::Linear(config), &dir)
+        .unwrap_err()
+        .to_string();
+    println!("{e}");
+    for part in [
+        "does not fit the LM4F120",
+        "B of 262144 B",
+        "B of 32768 B (too large)",
+        "Nc = 20",
+    ] {
+        assert!(e.contains(part), "{part:?} not in {e}");
+    }
+    assert!(!dir.join("linear.rs").exists());
+}
