@@ -94,8 +94,13 @@ enum Command {
     },
     /// Dimensions, spectra, iteration bounds and memory of a controller.
     Info {
-        /// Which plant's controller.
-        plant: PlantName,
+        /// Which plant's controller (or none, with `--config`).
+        plant: Option<PlantName>,
+        /// A linear controller configuration to design and describe instead (e.g.
+        /// examples/afti16.yaml): dimensions, spectra, certified iterations, constraint rows,
+        /// scenario, memory.
+        #[arg(long, conflicts_with = "plant")]
+        config: Option<PathBuf>,
     },
     /// Export the k = 0 QP (unscaled absolute moves) as JSON so other tools can check our numbers.
     ExportQp {
@@ -214,11 +219,21 @@ fn main() -> Result<()> {
             }
         }
         Command::Info {
-            plant: PlantName::Quadrotor,
+            plant: Some(PlantName::Quadrotor),
+            ..
         } => print!("{}", report::info_quadrotor()),
         Command::Info {
-            plant: PlantName::Ph,
+            plant: Some(PlantName::Ph),
+            ..
         } => print!("{}", simulate::info_ph()?),
+        Command::Info {
+            plant: None,
+            config: Some(path),
+        } => print!("{}", report::info_config(&path)?),
+        Command::Info {
+            plant: None,
+            config: None,
+        } => bail!("info: name a plant (quadrotor | ph) or give --config FILE"),
         Command::ExportQp {
             plant: PlantName::Ph,
             ..

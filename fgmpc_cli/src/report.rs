@@ -472,3 +472,92 @@ pub fn export_qp(iterations: u32, variant: Variant) -> Result<serde_json::Value,
         "reference_solver": "Clarabel 0.11 (interior point), tolerances 1e-12, clamped onto the box",
     }))
 }
+
+/// `fgmpc info --config FILE`: a linear configuration's design — dimensions, sample time,
+/// horizons, input box, spectra, certified FGM iterations, the constrained QP's rows, the file's
+/// scenario and the memory in f32. Checks that the configuration designs.
+///
+/// # Errors
+/// The file cannot be read, does not validate or design, or is a fuzzy pH file (see
+/// `fgmpc info ph`).
+pub fn info_config(path: &std::path::Path) -> anyhow::Result<String> {
+    use anyhow::Context;
+    use mpc_core::design::ControllerSpec;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let (spec, scenario) =
+        ControllerSpec::from_yaml_with_scenario(&text, &path.display().to_string())?;
+    let ControllerSpec::Linear(config) = spec else {
+        anyhow::bail!(
+            "info --config {}: a fuzzy pH configuration (see `fgmpc info ph`)",
+            path.display()
+        );
+    };
+    let design = config.design()?;
+    let mut out = String::new();
+    let p = &design.problem;
+    let (nx, nu, ny) = (p.model.nx(), p.model.nu(), p.model.ny());
+    let _ = writeln!(out, "linear MPC of {}", path.display());
+    let _ = writeln!(
+        out,
+        "  NX = {nx} states, NU = {nu} inputs, NY = {ny} outputs, augmented NX̃ = {}",
+        nx + ny
+    );
+    let _ = writeln!(
+        out,
+        "  Ts = {} s, Np = {}, Nc = {}, n = Nc·NU = {} decision variables (absolute moves U)",
+        config.sample_time,
+        p.prediction_horizon,
+        p.control_horizon,
+        design.n()
+    );
+    let _ = writeln!(
+        out,
+        "  u_min = {:?}\n  u_max = {:?}",
+        p.u_min.as_slice(),
+        p.u_max.as_slice()
+    );
+    let _ = writeln!(
+        out,
+        "  Lh = {:.6e}, μ = {:.6e}, κ = {:.4e}, c = {:.8} ({:?} scaling)",
+        design.lipschitz,
+        design.convexity,
+        design.condition_number(),
+        design.momentum,
+        config.solver.preconditioner
+    );
+    for eps in [1e-3, 1e-6] {
+        let i = design
+            .certified_iterations(eps)
+            .map_or("unbounded box".into(), |i| i.to_string());
+        let _ = writeln!(out, "  certified FGM iterations for ε = {eps:e}: {i}");
+    }
+    match config.constraints(&design)? {
+        None => {
+            let _ = writeln!(out, "  constraints: the input box only (FGM)");
+        }
+        Some(c) => {
+            let _ = writeln!(
+                out,
+                "  constraints beyond the box: {} rows ({} hard: box and rates; {} soft: output limits), dual active-set solver, at most {} iterations",
+                c.m(),
+                c.hard_rows(),
+                c.m() - c.hard_rows(),
+                config.qp_settings::<f64>().max_iterations
+            );
+        }
+    }
+    if let Some(s) = &scenario {
+        let _ = writeln!(
+            out,
+            "  scenario (fgmpc run): {} s, references {:?}",
+            s.duration.unwrap_or(10.0),
+            s.references
+                .iter()
+                .map(|r| (r.time, r.value.clone()))
+                .collect::<Vec<_>>()
+        );
+    }
+    let _ = writeln!(out, "{}", memory_report(&design));
+    Ok(out)
+}
