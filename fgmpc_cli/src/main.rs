@@ -94,13 +94,8 @@ enum Command {
     },
     /// Dimensions, spectra, iteration bounds and memory of a controller.
     Info {
-        /// Which plant's controller (or none, with `--config`).
-        plant: Option<PlantName>,
-        /// A linear controller configuration to design and describe instead (e.g.
-        /// examples/afti16.yaml): dimensions, spectra, certified iterations, constraint rows,
-        /// scenario, memory.
-        #[arg(long, conflicts_with = "plant")]
-        config: Option<PathBuf>,
+        /// Which plant's controller.
+        plant: PlantName,
     },
     /// Export the k = 0 QP (unscaled absolute moves) as JSON so other tools can check our numbers.
     ExportQp {
@@ -130,6 +125,11 @@ enum Command {
         /// Quadrotor only: add a run with noisy measurements and the steady-state Kalman filter.
         #[arg(long)]
         kalman: bool,
+        /// pH only: the fuzzy controller of this configuration file (e.g.
+        /// `examples/ph_rate_limited.yaml`) instead of the default one; `--iterations` still sets
+        /// the FGM budget.
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
     /// Execution time per fuzzy pH control step against i_max for several Np = Nc (paper
     /// Fig. 8), on this host.
@@ -219,21 +219,11 @@ fn main() -> Result<()> {
             }
         }
         Command::Info {
-            plant: Some(PlantName::Quadrotor),
-            ..
+            plant: PlantName::Quadrotor,
         } => print!("{}", report::info_quadrotor()),
         Command::Info {
-            plant: Some(PlantName::Ph),
-            ..
+            plant: PlantName::Ph,
         } => print!("{}", simulate::info_ph()?),
-        Command::Info {
-            plant: None,
-            config: Some(path),
-        } => print!("{}", report::info_config(&path)?),
-        Command::Info {
-            plant: None,
-            config: None,
-        } => bail!("info: name a plant (quadrotor | ph) or give --config FILE"),
         Command::ExportQp {
             plant: PlantName::Ph,
             ..
@@ -243,12 +233,19 @@ fn main() -> Result<()> {
             iterations,
             out,
             kalman,
+            config,
         } => {
             if iterations == 0 {
                 bail!("--iterations: must be ≥ 1, got 0");
             }
             if kalman && matches!(plant, SimPlant::Ph) {
                 bail!("--kalman: only the quadrotor has a Kalman filter run");
+            }
+            if config.is_some() && matches!(plant, SimPlant::Quadrotor) {
+                bail!(
+                    "--config: `simulate quadrotor` runs the paper's controller only; run a \
+                     configuration file over ROS 2 with `fgmpc run quadrotor --config FILE`"
+                );
             }
             let options = simulate::SimulateOptions {
                 iterations,
@@ -259,7 +256,7 @@ fn main() -> Result<()> {
                 "{}",
                 match plant {
                     SimPlant::Quadrotor => simulate::quadrotor(&options)?,
-                    SimPlant::Ph => simulate::ph(&options)?,
+                    SimPlant::Ph => simulate::ph_with_config(&options, config.as_deref())?,
                 }
             );
         }
