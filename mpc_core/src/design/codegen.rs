@@ -646,6 +646,15 @@ fn render_linear(config: &ControllerConfig) -> Result<String> {
 
 /// The fuzzy pH controller (method §3.3).
 fn render_ph(config: &PhFuzzyConfig) -> Result<String> {
+    // The firmware's fuzzy law is the box-only one: a board built from this file would ignore
+    // the rate bounds, and its hash would still match the host's, so refuse instead.
+    if config.fuzzy.input_rate_max.is_some() {
+        return Err(CodegenError(
+            "fuzzy.input_rate_max: the firmware's fuzzy pH law has no input-rate bounds (its \
+             generated file would run the box-only law); run this configuration in-process"
+                .into(),
+        ));
+    }
     let params = PhParams::default();
     let design = ph_fuzzy_design(&params, config.fuzzy.clone(), config.preconditioner())
         .map_err(|e| CodegenError(format!("fuzzy design: {e}")))?;
@@ -1022,6 +1031,16 @@ mod tests {
             e.contains("plant states NX = 17, a frame carries at most 16"),
             "{e}"
         );
+    }
+
+    /// A rate-limited fuzzy pH configuration is refused: the board's fuzzy law would run
+    /// without the bounds under a matching hash.
+    #[test]
+    fn a_rate_limited_fuzzy_configuration_is_refused() {
+        let mut c = PhFuzzyConfig::default();
+        c.fuzzy.input_rate_max = Some(vec![0.02]);
+        let e = render(&ControllerSpec::PhFuzzy(c)).unwrap_err().to_string();
+        assert!(e.contains("fuzzy.input_rate_max"), "{e}");
     }
 
     #[test]
