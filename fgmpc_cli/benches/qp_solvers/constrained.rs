@@ -50,7 +50,7 @@ use mpc_core::controller::LinearMpc;
 use mpc_core::design::quadrotor::paper_scenario;
 use mpc_core::design::{ConstraintDesign, ControllerConfig, HostController};
 use mpc_core::plant::quadrotor::QuadrotorParams;
-use mpc_core::qp::{MpcMeasurement, QpStatus};
+use mpc_core::qp::{self, MpcMeasurement, QpSettings, QpStatus, QpWork};
 use mpc_core::sim::closed_loop::{run, LoopOptions, Observer};
 use mpc_core::sim::{Plant, QuadrotorPlant};
 use nalgebra::{DMatrix, DVector};
@@ -602,6 +602,69 @@ fn ours_pass(
     (plans, t, it)
 }
 
+/// One pass of `qp::dual::solve` alone along the samples (one workspace, warm-started from the
+/// previous working set if `warm`): f and the right-hand sides formed first, untimed, by the
+/// controller's own code; the plans U = D z, and the solve times (µs) if asked for.
+fn dual_pass(
+    data: &mpc_core::controller::ControllerData<'_, f64>,
+    samples: &[Sample],
+    rec: &Recorded,
+    eps: f64,
+    warm: bool,
+    mut times: Option<&mut Vec<f64>>,
+) -> Vec<DVector<f64>> {
+    let mc = data.constraints().expect("constraints");
+    let (n, m) = (mc.n(), mc.m());
+    let mut floats = vec![0.0; QpWork::<f64>::floats_len(n)];
+    let mut indices = vec![0u16; QpWork::<f64>::indices_len(n, m)];
+    let mut work = QpWork::<f64, u16>::new(&mut floats, &mut indices);
+    let (mut f, mut lo, mut hi, mut yc) = (
+        vec![0.0; n],
+        vec![0.0; m],
+        vec![0.0; m],
+        vec![0.0; mc.nyc()],
+    );
+    let mut z = vec![0.0; n];
+    let mut plans = vec![];
+    for (k, s) in samples.iter().enumerate() {
+        let err: Vec<f64> = s.reference.iter().zip(&s.y).map(|(r, y)| r - y).collect();
+        data.linear_term(s.dx.as_slice(), &err, &rec.u_prev[k], &mut f);
+        let meas = MpcMeasurement {
+            dx: s.dx.as_slice(),
+            x: s.x.as_slice(),
+            y: s.y.as_slice(),
+            u_prev: &rec.u_prev[k],
+        };
+        mc.bounds(&meas, &mut lo, &mut hi, &mut yc)
+            .expect("lengths");
+        let settings = QpSettings {
+            tolerance: eps,
+            warm_start: warm && k > 0,
+            ..QpSettings::default()
+        };
+        let (report, t) = timed(|| {
+            qp::solve(
+                mc.qp(),
+                black_box(&f),
+                &lo,
+                &hi,
+                &mut z,
+                &mut work,
+                &settings,
+            )
+        });
+        assert_eq!(report.status, QpStatus::Converged, "sample {k}");
+        if let Some(v) = times.as_deref_mut() {
+            v.push(t);
+        }
+        plans.push(DVector::from_iterator(
+            n,
+            z.iter().zip(mc.scaling()).map(|(z, d)| z * d),
+        ));
+    }
+    plans
+}
+
 // ---------------------------------------------------------------------------------------------
 // The tables
 
@@ -823,18 +886,30 @@ pub fn run_section(overhead: f64) {
     };
     let mut k0_rows = vec![];
     let mut loop_rows = vec![];
-    match loosest_ours(false, 1) {
+    let ours_k0_eps = loosest_ours(false, 1);
+    match ours_k0_eps {
         Some(eps) => {
             let mut c =
                 HostController::with_law(&buffers, law_at(&config, eps, false), &rec.u_prev[0])
                     .expect("buffers");
             let mut iterations = 0;
-            let t = report::median_us(41, 500, || {
+            // Single cold calls, timed as the loop's samples (median of 2001, less the timer's
+            // overhead); the median of batches of 500 is printed beside it (on this loaded
+            // machine the two differed by up to 1.5× either way from run to run).
+            let singles: Vec<f64> = (0..2001)
+                .map(|_| {
+                    c.restart();
+                    c.set_input(&rec.u_prev[0]);
+                    let (report, t) = timed(|| c.step(black_box(&rec.x[0]), &rec.y[0], &rec.r[0]));
+                    iterations = report.iterations;
+                    (t - overhead).max(0.0)
+                })
+                .collect();
+            let t = median(&singles);
+            let batched = report::median_us(41, 500, || {
                 c.restart();
                 c.set_input(&rec.u_prev[0]);
-                iterations = c
-                    .step(black_box(&rec.x[0]), &rec.y[0], &rec.r[0])
-                    .iterations;
+                black_box(c.step(black_box(&rec.x[0]), &rec.y[0], &rec.r[0]));
             });
             let plan = DVector::from_vec(c.planned_moves());
             k0_rows.push(Row {
@@ -845,7 +920,7 @@ pub fn run_section(overhead: f64) {
                 time: t,
                 worst: None,
                 note: format!(
-                    "whole control step, cold; {iterations} iterations; forming f and the {m} right-hand sides inside it: {rhs_us:.2} µs; setup = the offline design"
+                    "whole control step, cold, median of single calls ({batched:.2} µs in batches of 500); {iterations} iterations; forming f and the {m} right-hand sides inside it: {rhs_us:.2} µs; setup = the offline design"
                 ),
             });
         }
@@ -891,6 +966,54 @@ pub fn run_section(overhead: f64) {
     let warm = ours_loop(true).expect("our warm-started loop passes the referee");
     let cold = ours_loop(false);
     loop_rows.push(warm.0);
+
+    // ----- ours, the solver alone (`qp::dual::solve` on f and the right-hand sides formed
+    // beforehand, as the other solvers are handed them), at the loop's tolerance
+    let solver_eps = LADDER
+        .iter()
+        .copied()
+        .find(|&eps| {
+            let us = dual_pass(&data0, &samples, &rec, eps, true, None);
+            judge_all(&referees, &us).pass()
+        })
+        .expect("the dual solve alone passes along the loop");
+    let mut passes = vec![];
+    let mut solver_verdict = Verdict::none();
+    for _ in 0..LOOP_PASSES {
+        let mut t = vec![];
+        let us = dual_pass(&data0, &samples, &rec, solver_eps, true, Some(&mut t));
+        solver_verdict = solver_verdict.worst(judge_all(&referees, &us));
+        passes.push(t);
+    }
+    let st = step_times(&passes, overhead);
+    loop_rows.push(Row {
+        name: "ours: qp::dual::solve alone (f64)".into(),
+        setting: format!("tol {solver_eps:.0e}"),
+        verdict: solver_verdict,
+        setup: Some(ours_setup),
+        time: st.median,
+        worst: Some((st.worst, st.worst_step)),
+        note: "the solve on f and the right-hand sides formed beforehand (not timed), warm from the last working set".into(),
+    });
+    let k0_solver = {
+        let mut t = vec![];
+        for _ in 0..201 {
+            let mut one = vec![];
+            dual_pass(
+                &data0,
+                &samples[..1],
+                &rec,
+                ours_k0_eps.unwrap_or(1e-9),
+                false,
+                Some(&mut one),
+            );
+            t.push((one[0] - overhead).max(0.0));
+        }
+        median(&t)
+    };
+    k0_rows[0]
+        .note
+        .push_str(&format!("; qp::dual::solve alone: {k0_solver:.2} µs"));
 
     // ----- OSQP
     let osqp_k0 = LADDER.iter().copied().find(|&eps| {
