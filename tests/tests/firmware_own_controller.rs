@@ -250,3 +250,84 @@ fn a_controller_too_large_for_the_board_is_refused_and_nothing_is_written() {
     }
     assert!(!dir.join("linear.rs").exists());
 }
+
+/// The limited quadrotor of `examples/quadrotor_limited.yaml` (soft tilt limits, hard rate
+/// bounds: the constrained law with n = 12, m = 60 rows) on the board, closing the loop on the
+/// nonlinear quadrotor from the paper's tilted start: every command, status and iteration count
+/// bit-identical to the host's f32 controller fed the same f32 state, every move within its
+/// rate bound.
+#[test]
+fn limited_quadrotor_on_the_board_matches_the_host_bit_for_bit() {
+    use mpc_core::design::quadrotor::paper_scenario;
+    use mpc_core::plant::quadrotor::QuadrotorParams;
+    use mpc_core::sim::{Plant, QuadrotorPlant};
+    require_qemu!();
+    let path = repo_root().join("examples/quadrotor_limited.yaml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let ControllerSpec::Linear(config) =
+        ControllerSpec::from_yaml(&text, &path.display().to_string()).unwrap()
+    else {
+        panic!("quadrotor_limited.yaml is a linear controller configuration")
+    };
+    let dir = build_with("quadrotor_limited", &config);
+    let design = config.design().unwrap();
+    let buffers = design.buffers::<f32>();
+    let params = QuadrotorParams::default();
+    let scenario = paper_scenario(&params);
+    let u0: Vec<f32> = scenario.u_prev.iter().map(|&u| u as f32).collect();
+    let mut host = HostController::with_law(&buffers, config.law::<f32>(), &u0).unwrap();
+    let spec = ControllerSpec::Linear(config.clone());
+    let mut board = connect(
+        &LinkSpec::Qemu {
+            image: Some(dir.join("qemu")),
+        },
+        &spec,
+        &scenario.u_prev,
+    )
+    .expect("connect to the QEMU firmware");
+    board.set_deadline(Duration::from_secs(10));
+    let mut plant = QuadrotorPlant::new(params);
+    plant.set_state(&scenario.x0).unwrap();
+    let reference = scenario.reference;
+    let r32: Vec<f32> = reference.iter().map(|&r| r as f32).collect();
+    let delta = config.input_rate_max.as_deref().unwrap();
+    let mut previous: Vec<f64> = u0.iter().map(|&u| f64::from(u)).collect();
+    let (mut x, mut y) = ([0.0; 12], [0.0; 6]);
+    let mut iterations = Vec::new();
+    for k in 0..40 {
+        plant.measure_state(&mut x).unwrap();
+        plant.measure(&mut y).unwrap();
+        let x32: Vec<f32> = x.iter().map(|&v| v as f32).collect();
+        let y32: Vec<f32> = y.iter().map(|&v| v as f32).collect();
+        let report = host.step(&x32, &y32, &r32);
+        let out = board
+            .step(&x, &y, &reference)
+            .unwrap_or_else(|e| panic!("step {k}: {e} (host: {:?})", report.status));
+        let host_u: Vec<f64> = host.input().iter().map(|&u| f64::from(u)).collect();
+        assert_eq!(
+            out.input.iter().map(|u| u.to_bits()).collect::<Vec<_>>(),
+            host_u.iter().map(|u| u.to_bits()).collect::<Vec<_>>(),
+            "step {k}: board {:?} host f32 {host_u:?}",
+            out.input
+        );
+        assert_eq!(
+            (out.status, out.iterations),
+            (report.status, report.iterations),
+            "step {k}"
+        );
+        for i in 0..4 {
+            assert!(
+                (host_u[i] - previous[i]).abs() <= delta[i],
+                "step {k}: input {i} moved {} > {}",
+                host_u[i] - previous[i],
+                delta[i]
+            );
+        }
+        iterations.push(out.iterations);
+        previous = host_u.clone();
+        plant.step(&host_u, config.sample_time).unwrap();
+    }
+    println!(
+        "limited quadrotor on the board: 40 commands bit-identical, active-set iterations {iterations:?}"
+    );
+}
