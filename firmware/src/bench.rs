@@ -146,12 +146,15 @@ pub fn linear_benches<K: Counter>(counter: &K, out: &mut impl Write) -> core::fm
         // The step is the constrained QP's dual active-set solve (cold, from λ = 0, at k = 0),
         // whatever the FGM settings: one bench with the generated ones.
         let _ = write!(name, "{NAME}_step_constrained");
-        return linear_bench(
+        linear_bench(
             counter,
             out,
             name.as_str(),
             crate::control::linear_settings(),
-        );
+        )?;
+        #[cfg(feature = "bench-loop")]
+        crate::bench_loop::constrained_loop_bench(counter, out)?;
+        return Ok(());
     }
     for iterations in LINEAR_ITERATIONS {
         name.len = 0;
@@ -223,12 +226,12 @@ fn linear_bench<K: Counter>(
 }
 
 /// A small fixed-capacity string for benchmark names (no heap).
-struct NameBuf<const N: usize> {
+pub(crate) struct NameBuf<const N: usize> {
     buf: [u8; N],
-    len: usize,
+    pub(crate) len: usize,
 }
 
-fn heapless_name<const N: usize>() -> NameBuf<N> {
+pub(crate) fn heapless_name<const N: usize>() -> NameBuf<N> {
     NameBuf {
         buf: [0; N],
         len: 0,
@@ -236,7 +239,7 @@ fn heapless_name<const N: usize>() -> NameBuf<N> {
 }
 
 impl<const N: usize> NameBuf<N> {
-    fn as_str(&self) -> &str {
+    pub(crate) fn as_str(&self) -> &str {
         core::str::from_utf8(&self.buf[..self.len]).unwrap_or("?")
     }
 }

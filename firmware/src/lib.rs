@@ -8,6 +8,8 @@
 
 pub mod app;
 pub mod bench;
+#[cfg(feature = "bench-loop")]
+pub mod bench_loop;
 pub mod control;
 pub mod counter;
 pub mod generated;
