@@ -54,8 +54,10 @@ impl Slot for u16 {
 impl Slot for f32 {
     #[inline(always)]
     fn get(self) -> u16 {
-        // Saturating: a corrupted entry becomes some index < 2¹⁶, which every use bounds-checks.
-        self as u16
+        // A corrupted entry becomes some index < 2¹⁶, which every use bounds-checks. Through u32
+        // (one saturating conversion, a single instruction on the FPU) and truncated: the same
+        // value for every stored index, without clamping to 2¹⁶ − 1 on every read.
+        (self as u32) as u16
     }
     #[inline(always)]
     fn put(value: u16) -> Self {
@@ -401,15 +403,19 @@ fn dot<R: Real>(a: &[R], b: &[R]) -> R {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
     let mut acc = [R::ZERO; 4];
-    let quads = n / 4;
-    for q in 0..quads {
-        for j in 0..4 {
-            acc[j] += a[4 * q + j] * b[4 * q + j];
-        }
+    // Chunks of four without index arithmetic: no bounds checks in the loop (the sums and their
+    // order are those of the indexed form, acc[j] += a[4q + j]·b[4q + j]).
+    let (qa, qb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (qa.remainder(), qb.remainder());
+    for (x, y) in qa.zip(qb) {
+        acc[0] += x[0] * y[0];
+        acc[1] += x[1] * y[1];
+        acc[2] += x[2] * y[2];
+        acc[3] += x[3] * y[3];
     }
     let mut tail = R::ZERO;
-    for i in 4 * quads..n {
-        tail += a[i] * b[i];
+    for (x, y) in ra.iter().zip(rb) {
+        tail += *x * *y;
     }
     ((acc[0] + acc[1]) + (acc[2] + acc[3])) + tail
 }
@@ -689,6 +695,37 @@ pub fn solve<R: Real, I: Slot>(
     work: &mut QpWork<'_, R, I>,
     settings: &QpSettings<R>,
 ) -> QpReport<R> {
+    solve_with(qp, f, lo, hi, z, work, settings, true)
+}
+
+/// [`solve`] without evaluating the returned point (`cost`, `objective`, `penalty` and the
+/// violations left 0): for a caller that changes the point and evaluates it itself
+/// ([`MpcConstraints::solve`](super::MpcConstraints::solve) clamps the first move), which
+/// saves one pass over the rows.
+#[allow(clippy::too_many_arguments)] // solve's operands and the flag
+pub(crate) fn solve_unevaluated<R: Real, I: Slot>(
+    qp: &DualQp<'_, R>,
+    f: &[R],
+    lo: &[R],
+    hi: &[R],
+    z: &mut [R],
+    work: &mut QpWork<'_, R, I>,
+    settings: &QpSettings<R>,
+) -> QpReport<R> {
+    solve_with(qp, f, lo, hi, z, work, settings, false)
+}
+
+#[allow(clippy::too_many_arguments)] // solve's operands and the flag
+fn solve_with<R: Real, I: Slot>(
+    qp: &DualQp<'_, R>,
+    f: &[R],
+    lo: &[R],
+    hi: &[R],
+    z: &mut [R],
+    work: &mut QpWork<'_, R, I>,
+    settings: &QpSettings<R>,
+    report: bool,
+) -> QpReport<R> {
     let (n, m) = (qp.n, qp.m);
     if f.len() != n
         || lo.len() != m
@@ -903,7 +940,16 @@ pub fn solve<R: Real, I: Slot>(
         .iter()
         .filter(|s| matches!(s.get(), SATURATED_UPPER | SATURATED_LOWER))
         .count() as u16;
-    let e = evaluate(qp, f, lo, hi, z, tmp);
+    let e = if report {
+        evaluate(qp, f, lo, hi, z, tmp)
+    } else {
+        Evaluation {
+            objective: R::ZERO,
+            penalty: R::ZERO,
+            hard_violation: R::ZERO,
+            soft_violation: R::ZERO,
+        }
+    };
     QpReport {
         status,
         iterations,
@@ -930,19 +976,22 @@ fn exact_candidate<R: Real, I: Slot>(
 ) -> Option<(usize, u16)> {
     let mut best = R::ZERO;
     let mut candidate = None;
-    for r in 0..qp.m {
-        let s = ws.state[r].get();
+    let (m, n) = (qp.m, qp.n);
+    // Slices of exactly m rows, walked together: no bounds checks in the loop.
+    let rows = qp.rows[..m * n].chunks_exact(n);
+    let bounds = lo[..m].iter().zip(&hi[..m]);
+    for (r, ((row, (&lo, &hi)), st)) in rows.zip(bounds).zip(&ws.state[..m]).enumerate() {
+        let s = st.get();
         if s == ACTIVE_UPPER || s == ACTIVE_LOWER {
             continue;
         }
-        let row = qp.row(r);
         let az = dot(row, u);
         if s == FREE {
-            let (upper, lower) = (hi[r] - az, az - lo[r]);
+            let (upper, lower) = (hi - az, az - lo);
             let (slack, side, bound) = if upper < lower {
-                (upper, ACTIVE_UPPER, hi[r])
+                (upper, ACTIVE_UPPER, hi)
             } else {
-                (lower, ACTIVE_LOWER, lo[r])
+                (lower, ACTIVE_LOWER, lo)
             };
             if -slack > best
                 && slack < -tolerance * (R::ONE + bound.abs())
@@ -952,7 +1001,7 @@ fn exact_candidate<R: Real, I: Slot>(
                 candidate = Some((r, side));
             }
         } else {
-            let bound = oriented_bound(s, lo[r], hi[r]);
+            let bound = oriented_bound(s, lo, hi);
             let slack = bound - sign::<R>(s) * az;
             if slack > best
                 && slack > tolerance * (R::ONE + bound.abs())

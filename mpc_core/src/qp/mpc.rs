@@ -487,7 +487,8 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
         let (hi, rest) = rest.split_at_mut(m);
         let yc = &mut rest[..self.nyc];
         let relaxed_moves = self.bounds(meas, lo, hi, yc).unwrap_or(0);
-        let mut qp = dual::solve(&self.qp, f, lo, hi, z, &mut work.qp, settings);
+        // Unevaluated: the plan is evaluated below, after the first move's clamp.
+        let mut qp = dual::solve_unevaluated(&self.qp, f, lo, hi, z, &mut work.qp, settings);
         if qp.status == QpStatus::InvalidInput {
             // Only reachable through overflow in the right-hand sides.
             self.hold(meas.u_prev, first_move);
