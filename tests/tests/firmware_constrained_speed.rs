@@ -29,7 +29,7 @@ use std::fmt::Write as _;
 const STEPS: usize = 40;
 
 /// Deterministic instruction counts (per step): cold k = 0, warm median, warm maximum.
-const EXPECTED: [f64; 3] = [555_220.0, 48_450.0, 295_080.0];
+const EXPECTED: [f64; 3] = [509_036.0, 46_900.0, 251_030.0];
 
 /// `cargo build --release --features bench-loop` in firmware/ with `FGMPC_CONTROLLER=file`.
 fn build_with_loop(target_dir: &std::path::Path, file: &std::path::Path) {

@@ -555,11 +555,49 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
     }
 
     /// Removes slot `a`, puts its row in `new_state`, and refactors.
-    fn remove(&mut self, a: usize, new_state: u16) {
+    ///
+    /// The factor is updated, not recomputed: deleting row and column a of G leaves the rows
+    /// before a as they are, and the trailing block L₂₂ (rows after a, shifted up) satisfies
+    /// L₂₂′L₂₂′ᵀ = L₂₂L₂₂ᵀ + x xᵀ with x the removed column below the diagonal: a rank-one
+    /// update by rotations, O(k²) and no Gram entries (a refactorisation needs (k − a)·k dot
+    /// products of rows). An update of a positive definite matrix stays positive definite, so no
+    /// row becomes dependent. `x` is scratch (at least `count` entries).
+    fn remove(&mut self, a: usize, new_state: u16, x: &mut [R]) {
+        let (n, k) = (self.qp.n, self.count);
         let r = usize::from(self.active[a].get());
         self.state[r] = I::put(new_state);
+        let t = k - a - 1;
+        // Rows a + 1 … k − 1 move up one row, dropping column a (saved in x).
+        for b in a..k - 1 {
+            let (dst, src) = (b * n, (b + 1) * n);
+            x[b - a] = self.factor[src + a];
+            for c in 0..a {
+                self.factor[dst + c] = self.factor[src + c];
+            }
+            for c in a..=b {
+                self.factor[dst + c] = self.factor[src + c + 1];
+            }
+        }
         self.remove_slot(a);
-        self.refactor_from(a);
+        // L₂₂ ← chol(L₂₂L₂₂ᵀ + x xᵀ), column by column.
+        for j in 0..t {
+            let dj = (a + j) * n + a + j;
+            let diag = self.factor[dj];
+            let root = (diag * diag + x[j] * x[j]).sqrt();
+            if !(root.is_finite() && root > R::ZERO && diag > R::ZERO) {
+                // Not reachable for a positive definite factor; recompute to be safe.
+                self.refactor_from(a);
+                return;
+            }
+            let (c, s) = (root / diag, x[j] / diag);
+            self.factor[dj] = root;
+            for i in j + 1..t {
+                let e = (a + i) * n + a + j;
+                let l = (self.factor[e] + s * x[i]) / c;
+                self.factor[e] = l;
+                x[i] = c * x[i] - s * l;
+            }
+        }
     }
 
     /// Solves L x = b in place (length `count`).
@@ -813,7 +851,7 @@ fn solve_with<R: Real, I: Slot>(
             for b in 0..k {
                 ws.mu[b] += alpha * (target[b] - ws.mu[b]);
             }
-            ws.remove(a, new_state);
+            ws.remove(a, new_state, target);
             if new_state != FREE {
                 fixed_force(qp, ws.state, v, w_fixed);
             }
@@ -917,7 +955,7 @@ fn solve_with<R: Real, I: Slot>(
             }
             // A row of W reached its boundary and leaves; c takes its place (independent now).
             Some((a, new_state)) => {
-                ws.remove(a, new_state);
+                ws.remove(a, new_state, target);
                 let k = ws.count;
                 ws.active[k] = I::put(c as u16);
                 ws.mu[k] = start + d * step;
@@ -1137,24 +1175,33 @@ pub fn evaluate<R: Real>(
     let u = &mut scratch[..n];
     upper_times(qp.factor, z, u, n);
     e.objective = R::from_f64(0.5) * dot(u, u) + dot(f, z);
-    for r in 0..m {
-        let az = dot(qp.row(r), u);
-        let mut v = R::ZERO;
-        if az > hi[r] {
-            v = az - hi[r];
-        } else if az < lo[r] {
-            v = lo[r] - az;
-        }
-        if r < qp.hard_rows {
-            if v > e.hard_violation {
-                e.hard_violation = v;
-            }
+    // Hard rows, then soft rows with their penalties: zipped slices, no bounds checks.
+    let violation = |row: &[R], lo: R, hi: R| {
+        let az = dot(row, u);
+        if az > hi {
+            az - hi
+        } else if az < lo {
+            lo - az
         } else {
-            if v > e.soft_violation {
-                e.soft_violation = v;
-            }
-            e.penalty += qp.penalty[r - qp.hard_rows] * v;
+            R::ZERO
         }
+    };
+    let h = qp.hard_rows;
+    let rows = qp.rows[..h * n].chunks_exact(n);
+    for (row, (&lo, &hi)) in rows.zip(lo[..h].iter().zip(&hi[..h])) {
+        let v = violation(row, lo, hi);
+        if v > e.hard_violation {
+            e.hard_violation = v;
+        }
+    }
+    let rows = qp.rows[h * n..m * n].chunks_exact(n);
+    let soft = lo[h..].iter().zip(&hi[h..]).zip(qp.penalty);
+    for (row, ((&lo, &hi), &rho)) in rows.zip(soft) {
+        let v = violation(row, lo, hi);
+        if v > e.soft_violation {
+            e.soft_violation = v;
+        }
+        e.penalty += rho * v;
     }
     e
 }

@@ -375,19 +375,23 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
         }
         self.constrained_outputs(meas.x, meas.y, yc);
         let first_soft = n + self.rate_rows;
-        for (s, r) in (first_soft..self.qp.m()).enumerate() {
-            let c = usize::from(self.output_index[s]);
+        // Zipped slices (no bounds checks); the sums in the order of the indexed form.
+        let soft = self.qp.m() - first_soft;
+        let gains = self.output_state_gain[..soft * nx]
+            .chunks_exact(nx)
+            .zip(self.output_input_gain[..soft * nu].chunks_exact(nu));
+        let rhs = lo[first_soft..].iter_mut().zip(&mut hi[first_soft..]);
+        for (((e, v), &c), (lo, hi)) in gains.zip(self.output_index).zip(rhs) {
+            let c = usize::from(c);
             let mut free = yc[c];
-            let e = &self.output_state_gain[s * nx..(s + 1) * nx];
             for (a, b) in e.iter().zip(meas.dx) {
                 free += *a * *b;
             }
-            let v = &self.output_input_gain[s * nu..(s + 1) * nu];
             for (a, b) in v.iter().zip(meas.u_prev) {
                 free += *a * *b;
             }
-            lo[r] = self.output_min[c] - free;
-            hi[r] = self.output_max[c] - free;
+            *lo = self.output_min[c] - free;
+            *hi = self.output_max[c] - free;
         }
         Some(relaxed_moves)
     }
