@@ -6,8 +6,9 @@
 //! nonlinear plant from the paper's tilted start, [`STEPS`] samples), and the firmware built with
 //! it; QEMU's `bench` mode then times the cold k = 0 step (`quadrotor_step_constrained`) and every
 //! step of the replayed loop (k = 0 cold, then warm-started), printing the warm steps' median and
-//! maximum. The counts are deterministic (`-icount shift=0`) and asserted exactly; the board's
-//! iterations per step must equal the host f32 controller's.
+//! maximum. The counts are deterministic (`-icount shift=0`: two runs print the same) and must
+//! stay within 2 % of the documented figures; the board's iterations per step must equal the host
+//! f32 controller's.
 //!
 //! A missing `qemu-system-arm` fails this test (with the install line); only
 //! `FGMPC_SKIP_QEMU=1` skips it (`fgmpc_tests::require_qemu!`).
@@ -28,8 +29,13 @@ use std::fmt::Write as _;
 /// rate bounds are active).
 const STEPS: usize = 40;
 
-/// Deterministic instruction counts (per step): cold k = 0, warm median, warm maximum.
+/// The documented instruction counts (per step; method §2.4.3, firmware/README): cold k = 0,
+/// warm median, warm maximum. The counts are deterministic (two runs must print the same), and
+/// each must stay within 2 % of its figure (code layout elsewhere moves them by a few tens).
 const EXPECTED: [f64; 3] = [509_036.0, 46_900.0, 251_030.0];
+
+/// The goal of issue 10 for the warm-started step: 60 000 instructions (median along the loop).
+const WARM_MEDIAN_GOAL: f64 = 60_000.0;
 
 /// `cargo build --release --features bench-loop` in firmware/ with `FGMPC_CONTROLLER=file`.
 fn build_with_loop(target_dir: &std::path::Path, file: &std::path::Path) {
@@ -130,6 +136,8 @@ fn constrained_quadrotor_step_cold_and_along_the_loop() {
     build_with_loop(&root.join("cargo-target"), &file);
     let image = root.join("cargo-target/thumbv7em-none-eabihf/release/qemu");
     let bench = qemu_bench_output(&image).expect("bench mode of the image");
+    let again = qemu_bench_output(&image).expect("bench mode of the image");
+    assert_eq!(bench, again, "instruction counts must repeat exactly");
     let lines = parse_bench(&bench);
     let count = |name: &str| {
         lines
@@ -168,5 +176,12 @@ fn constrained_quadrotor_step_cold_and_along_the_loop() {
         warm_iterations.iter().max().unwrap()
     );
     assert_eq!(board_iterations, host_iterations, "board against host f32");
-    assert_eq!([cold, median, max], EXPECTED, "deterministic counts");
+    for (got, figure) in [cold, median, max].iter().zip(EXPECTED) {
+        assert!(
+            (got - figure).abs() <= 0.02 * figure,
+            "{got} instructions, the documented figure is {figure}: update method §2.4.3 and \
+             firmware/README (cold, warm median, warm max: {cold}, {median}, {max})"
+        );
+    }
+    assert!(median <= WARM_MEDIAN_GOAL, "warm median {median}");
 }
