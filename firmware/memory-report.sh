@@ -9,7 +9,8 @@
 # workspace) lives in that stack frame; their constants are `static`s in .rodata (flash), listed
 # per controller from the ELF symbol table next to the paper's eq. 30–32 (quadrotor H, K, L) and
 # eq. 48 (fuzzy pH) figures for the same dimensions. The linear law's generated file is
-# src/generated/quadrotor.rs, or the one FGMPC_CONTROLLER names (as for `cargo build`).
+# src/generated/quadrotor.rs, or the one FGMPC_CONTROLLER names (as for `cargo build`); the pH
+# law's src/generated/ph.rs, or the one FGMPC_PH_CONTROLLER names.
 # Checks (exit 1 if broken): flash ≤ 256 KB and RAM ≤ 32 KB, each with ≥ 25 % headroom.
 # Usage: ./memory-report.sh [ELF ...]   (default: both release images; build them first with
 #        `cargo build --release` in this directory)
@@ -77,7 +78,8 @@ for path in sys.argv[2:]:
             status = 1
     syms = list(symbols(path))
     linear_file = os.environ.get("FGMPC_CONTROLLER") or "src/generated/quadrotor.rs"
-    for module, path, paper in (("linear", linear_file, "eq. 30-32"), ("ph", "src/generated/ph.rs", "eq. 48")):
+    ph_file = os.environ.get("FGMPC_PH_CONTROLLER") or "src/generated/ph.rs"
+    for module, path, paper in (("linear", linear_file, "eq. 30-32"), ("ph", ph_file, "eq. 48")):
         c = consts(path)
         tag = f"9generated{len(module)}{module}"
         size = sum(s for n, s in syms if tag in n)

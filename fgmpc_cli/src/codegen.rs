@@ -20,7 +20,7 @@ pub fn load_config(target: Target, config: Option<&Path>) -> Result<ControllerSp
     let Some(path) = config else {
         return Ok(ControllerSpec::default_for(match target {
             Target::Quadrotor => PlantKind::Quadrotor,
-            Target::Ph => PlantKind::Ph,
+            Target::Ph | Target::PhConfig => PlantKind::Ph,
             Target::Linear => bail!("`linear` needs --config FILE (the model is in the file)"),
         }));
     };
@@ -31,7 +31,7 @@ pub fn load_config(target: Target, config: Option<&Path>) -> Result<ControllerSp
                 "--config {}: a fuzzy pH configuration; generate it with `fgmpc codegen ph`",
                 path.display()
             ),
-            Target::Ph => bail!(
+            Target::Ph | Target::PhConfig => bail!(
                 "--config {}: a linear controller configuration; `fgmpc codegen ph` needs a \
                  fuzzy pH file (top-level `fuzzy:` key)",
                 path.display()
@@ -42,7 +42,8 @@ pub fn load_config(target: Target, config: Option<&Path>) -> Result<ControllerSp
 }
 
 /// A configuration file's controller and the target it goes to ([`Target::of`]: `linear.rs`
-/// for a linear MPC, `ph.rs` for the fuzzy pH MPC): `fgmpc codegen --config FILE`.
+/// for a linear MPC, `ph_config.rs` for the fuzzy pH MPC, e.g. one with input-rate bounds):
+/// `fgmpc codegen --config FILE`.
 ///
 /// # Errors
 /// The file cannot be read or parsed.

@@ -137,8 +137,10 @@ enum Command {
     /// Write the controller data (f32) as Rust constants for the firmware, deterministically:
     /// `quadrotor.rs` / `ph.rs` in `firmware/src/generated` for the built-in controllers, or
     /// `linear.rs` for the linear MPC of `--config FILE` alone (any linear model; build the
-    /// firmware with `FGMPC_CONTROLLER=…/linear.rs`). A controller that does not fit the
-    /// LM4F120 is refused with its computed flash and RAM.
+    /// firmware with `FGMPC_CONTROLLER=…/linear.rs`), `ph_config.rs` for a fuzzy pH file alone
+    /// (e.g. with `fuzzy.input_rate_max`; build with `FGMPC_PH_CONTROLLER=…/ph_config.rs`). A
+    /// linear controller that does not fit the LM4F120 is refused with its computed flash and
+    /// RAM.
     Codegen {
         /// Which built-in controller (default file name and default configuration); without it,
         /// `--config` decides (a linear MPC → `linear.rs`, a fuzzy pH file → `ph.rs`).

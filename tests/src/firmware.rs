@@ -30,6 +30,16 @@ pub fn qemu_image() -> &'static Path {
 /// # Panics
 /// If cargo cannot run or the build fails (a test precondition).
 pub fn build_firmware(target_dir: &Path, controller: Option<&Path>) {
+    build_firmware_with(target_dir, controller, None);
+}
+
+/// [`build_firmware`] with the fuzzy pH law's constants from `ph` too (a `ph_config.rs`
+/// written by `fgmpc codegen --config` of a fuzzy pH file; the committed `src/generated/ph.rs`
+/// if `None`): the build's `FGMPC_PH_CONTROLLER`.
+///
+/// # Panics
+/// As [`build_firmware`].
+pub fn build_firmware_with(target_dir: &Path, controller: Option<&Path>, ph: Option<&Path>) {
     // Cargo reads .cargo/config.toml (target, rustflags, linker script) from the current
     // directory, so the build must run inside firmware/ with its own target directory.
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
@@ -47,10 +57,14 @@ pub fn build_firmware(target_dir: &Path, controller: Option<&Path>) {
         Some(file) => build.env("FGMPC_CONTROLLER", file),
         None => build.env_remove("FGMPC_CONTROLLER"),
     };
+    match ph {
+        Some(file) => build.env("FGMPC_PH_CONTROLLER", file),
+        None => build.env_remove("FGMPC_PH_CONTROLLER"),
+    };
     let status = build.status().expect("run cargo in firmware/");
     assert!(
         status.success(),
-        "firmware build failed (FGMPC_CONTROLLER={controller:?})"
+        "firmware build failed (FGMPC_CONTROLLER={controller:?}, FGMPC_PH_CONTROLLER={ph:?})"
     );
 }
 

@@ -11,5 +11,12 @@
 pub mod linear {
     include!(env!("FGMPC_LINEAR_CONSTANTS"));
 }
+/// The fuzzy pH MPC's constants: `ph.rs` here (method §3.3, the default image), or the file
+/// `FGMPC_PH_CONTROLLER` names at build time (`fgmpc codegen --config FILE` of a fuzzy pH file,
+/// e.g. with input-rate bounds: `RATE_LIMITED`, `RATE_MAX`; see `build.rs`, which copies the
+/// file without its inner attributes into `OUT_DIR`).
 #[rustfmt::skip]
-pub mod ph;
+#[allow(clippy::excessive_precision, clippy::unreadable_literal, clippy::approx_constant)]
+pub mod ph {
+    include!(env!("FGMPC_PH_CONSTANTS"));
+}
