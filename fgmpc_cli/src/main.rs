@@ -94,8 +94,13 @@ enum Command {
     },
     /// Dimensions, spectra, iteration bounds and memory of a controller.
     Info {
-        /// Which plant's controller.
-        plant: PlantName,
+        /// Which plant's controller (or none, with `--config`).
+        plant: Option<PlantName>,
+        /// A linear controller configuration to design and describe instead (e.g.
+        /// examples/afti16.yaml): dimensions, spectra, certified iterations, constraint rows,
+        /// scenario, memory.
+        #[arg(long, conflicts_with = "plant")]
+        config: Option<PathBuf>,
     },
     /// Export the k = 0 QP (unscaled absolute moves) as JSON so other tools can check our numbers.
     ExportQp {
@@ -143,7 +148,7 @@ enum Command {
     /// RAM.
     Codegen {
         /// Which built-in controller (default file name and default configuration); without it,
-        /// `--config` decides (a linear MPC → `linear.rs`, a fuzzy pH file → `ph.rs`).
+        /// `--config` decides (a linear MPC → `linear.rs`, a fuzzy pH file → `ph_config.rs`).
         plant: Option<PlantName>,
         /// Controller configuration file (default: the plant's default controller).
         #[arg(long)]
@@ -221,11 +226,21 @@ fn main() -> Result<()> {
             }
         }
         Command::Info {
-            plant: PlantName::Quadrotor,
+            plant: Some(PlantName::Quadrotor),
+            ..
         } => print!("{}", report::info_quadrotor()),
         Command::Info {
-            plant: PlantName::Ph,
+            plant: Some(PlantName::Ph),
+            ..
         } => print!("{}", simulate::info_ph()?),
+        Command::Info {
+            plant: None,
+            config: Some(path),
+        } => print!("{}", report::info_config(&path)?),
+        Command::Info {
+            plant: None,
+            config: None,
+        } => bail!("info: name a plant (quadrotor | ph) or give --config FILE"),
         Command::ExportQp {
             plant: PlantName::Ph,
             ..
