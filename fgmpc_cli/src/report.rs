@@ -3,10 +3,11 @@
 //! Every number printed here is computed by these functions from the design; host times are
 //! measured on the machine running the command (median of repeated solves).
 
-use mpc_core::controller::{Settings, Status};
+use mpc_core::controller::{LinearMpc, Settings, Status};
 use mpc_core::design::quadrotor::{paper_problem, paper_scenario, Scenario};
 use mpc_core::design::{Design, HostController, Preconditioner, QpInstance};
 use mpc_core::fgm::FgmSettings;
+use mpc_core::law::ControlLaw;
 use mpc_core::plant::quadrotor::QuadrotorParams;
 use mpc_core::real::Real;
 use nalgebra::DVector;
@@ -421,8 +422,19 @@ pub fn memory_report(design: &Design) -> String {
     let eq32 = nu * ny * np * nc * nb;
     let buffers = design.buffers::<f32>();
     let constants = buffers.constant_len() * nb;
-    let state = mpc_core::controller::state_len(nx, nu, n) * nb;
-    let work = mpc_core::controller::workspace_len(nx, ny, n) * nb;
+    // What the law itself asks for (longer with constraints: the dual solver's warm start in the
+    // state, its factor and right-hand sides in the workspace).
+    let (state, work) = match buffers.data() {
+        Ok(data) => (
+            LinearMpc::<f32>::state_len(&data) * nb,
+            LinearMpc::<f32>::workspace_len(&data) * nb,
+        ),
+        Err(_) => (
+            mpc_core::controller::state_len(nx, nu, n) * nb,
+            mpc_core::controller::workspace_len(nx, ny, n) * nb,
+        ),
+    };
+    let constrained = buffers.constraints.is_some();
     let mut out = String::new();
     let _ = writeln!(out, "  memory (f32, 4 bytes per number):");
     let _ = writeln!(
@@ -430,8 +442,25 @@ pub fn memory_report(design: &Design) -> String {
         "    paper eq. 30 (H): {eq30} B, eq. 31 (K): {eq31} B, eq. 32 (L): {eq32} B, total {} B",
         eq30 + eq31 + eq32
     );
-    let _ = writeln!(out, "    this runtime: constants {constants} B (H, F_Δx, G, P, D, bounds; K and L are folded in offline)");
-    let _ = writeln!(out, "                  state {state} B + workspace {work} B (incl. {} B for the finish's factor) in RAM", n * n * nb);
+    let what = if constrained {
+        "H, F_Δx, G, P, D, bounds, and the constrained QP's R, M = A R⁻¹, E, V and limits"
+    } else {
+        "H, F_Δx, G, P, D, bounds"
+    };
+    let _ = writeln!(
+        out,
+        "    this runtime: constants {constants} B ({what}; K and L are folded in offline)"
+    );
+    let _ = writeln!(
+        out,
+        "                  state {state} B + workspace {work} B (incl. {} B for {}) in RAM",
+        n * n * nb,
+        if constrained {
+            "the dual solver's factor"
+        } else {
+            "the finish's factor"
+        }
+    );
     let _ = writeln!(out, "    board: 256 KB flash → constants use {:.2} %; 32 KB SRAM → state + workspace use {:.2} %",
         100.0 * constants as f64 / 262_144.0, 100.0 * (state + work) as f64 / 32_768.0);
     let _ = write!(
