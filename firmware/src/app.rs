@@ -6,8 +6,8 @@
 
 use crate::counter::Counter;
 use mpc_core::link::{
-    encode, Command, Decoder, Endpoint, Fault, FaultCode, FrameError, Hello, LinkCounters,
-    Measurement, Message, MessageType, Stats, Vector, MAX_ENCODED, MAX_INPUT,
+    encode, Command, ConstraintSummary, Decoder, Endpoint, Fault, FaultCode, FrameError, Hello,
+    LinkCounters, Measurement, Message, MessageType, Stats, Vector, MAX_ENCODED, MAX_INPUT,
 };
 use mpc_core::status::Status;
 
@@ -39,6 +39,9 @@ pub struct StepSummary {
     pub iterations: u16,
     /// Cost J of the returned solution.
     pub cost: f32,
+    /// The constrained QP's report (`Report::constraints` of a law with constraints beyond the
+    /// input box), sent with the Command; `None` for a box-only law.
+    pub constraints: Option<ConstraintSummary>,
 }
 
 /// What the link application needs of a controller: its identity for the Hello, one step from a
@@ -273,6 +276,7 @@ impl<L: LinkLaw, K: Counter> App<L, K> {
             count,
             cost,
             input,
+            constraints: summary.constraints,
         })
     }
 }

@@ -11,6 +11,7 @@ use mpc_core::controller::{state_len, workspace_len, ControllerData, ControllerP
 use mpc_core::controller::{LinearMpc, Settings};
 use mpc_core::fgm::{FgmSettings, SetupError};
 use mpc_core::law::Runner;
+use mpc_core::link::ConstraintSummary;
 use mpc_core::qp::QpSettings;
 
 const _: () = assert!(g::N == g::NC * g::NU);
@@ -291,6 +292,10 @@ impl LinkLaw for LinearLaw {
             status: report.status,
             iterations: report.iterations.min(65_535) as u16,
             cost: 0.0,
+            constraints: report
+                .constraints
+                .as_ref()
+                .map(ConstraintSummary::from_report),
         })
     }
 

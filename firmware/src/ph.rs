@@ -21,6 +21,7 @@ use mpc_core::fuzzy::fuzzy_rate_workspace_len;
 use mpc_core::fuzzy::fuzzy_workspace_len;
 use mpc_core::fuzzy::{fuzzy_state_len, FuzzyData, FuzzyMpc, FuzzyParts};
 use mpc_core::law::Runner;
+use mpc_core::link::ConstraintSummary;
 
 const STATE_LEN: usize = fuzzy_state_len(g::NX, g::NU, g::MODELS, g::N);
 #[cfg(not(fgmpc_ph_rate_limited))]
@@ -293,6 +294,11 @@ impl LinkLaw for PhFuzzyMpc {
             iterations: report.iterations.min(65_535) as u16,
             // The blended move solves no single QP, so there is no objective to report.
             cost: 0.0,
+            // With input-rate bounds: the blend's summary of the local constrained solves.
+            constraints: report
+                .constraints
+                .as_ref()
+                .map(ConstraintSummary::from_report),
         })
     }
 

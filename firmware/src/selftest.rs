@@ -42,6 +42,7 @@ impl LinkLaw for ProbeLaw {
             status: mpc_core::status::Status::Converged,
             iterations: 0,
             cost: 0.0,
+            constraints: None,
         })
     }
 }

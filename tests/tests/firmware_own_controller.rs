@@ -5,9 +5,9 @@
 //! directory: the committed `firmware/src/generated/` and `firmware/target/` are not touched),
 //! and the QEMU image closes a loop on the discretised plant through the link backend (what
 //! `fgmpc run … --backend qemu` uses): every command bit-identical to the host's f32 controller,
-//! with its status and iteration count. Twice: with the file's soft attack-angle limit (the
-//! constrained law, the dual active-set solve on the board) and without it (box only: FGM and
-//! the exact finish). The generated file's flash and RAM estimate (computed from the dimensions)
+//! with its status, iteration count and constrained-QP report (what the node publishes on
+//! `mpc/constraints`). Twice: with the file's soft attack-angle limit (the constrained law, the
+//! dual active-set solve on the board) and without it (box only: FGM and the exact finish). The generated file's flash and RAM estimate (computed from the dimensions)
 //! must cover the image built from it: linker flash, static RAM plus the stack high-water mark
 //! QEMU measures.
 //!
@@ -21,7 +21,7 @@ use fgmpc_tests::{repo_root, require_qemu};
 use mpc_core::design::codegen::Target;
 use mpc_core::design::config::budget;
 use mpc_core::design::{ControllerConfig, ControllerSpec, HostController};
-use mpc_node::backend::Backend;
+use mpc_node::backend::{Backend, ConstraintReport};
 use mpc_node::link::{connect, LinkSpec};
 use std::path::PathBuf;
 use std::sync::Mutex;
@@ -131,6 +131,13 @@ fn closed_loop(config: &ControllerConfig, image: PathBuf, steps: usize) -> Vec<[
         assert_eq!(
             (out.status, out.iterations),
             (report.status, report.iterations),
+            "step {k}"
+        );
+        // The constrained report the Command carries (mpc/constraints): the host f32 law's
+        // (none from a box-only law).
+        assert_eq!(
+            out.constraints,
+            report.constraints.as_ref().map(ConstraintReport::from_core),
             "step {k}"
         );
         outputs.push([y[0], y[1]]);
@@ -313,6 +320,13 @@ fn limited_quadrotor_on_the_board_matches_the_host_bit_for_bit() {
         assert_eq!(
             (out.status, out.iterations),
             (report.status, report.iterations),
+            "step {k}"
+        );
+        // The constrained report the Command carries (mpc/constraints): the host f32 law's
+        // (none from a box-only law).
+        assert_eq!(
+            out.constraints,
+            report.constraints.as_ref().map(ConstraintReport::from_core),
             "step {k}"
         );
         for i in 0..4 {

@@ -6,8 +6,10 @@
 //! and the QEMU image closes a loop on the pH reactor through the link backend (what
 //! `fgmpc run ph --config … --backend qemu:IMAGE` uses): every command bit-identical to the
 //! host's f32 rate-limited fuzzy controller, with its status and its summed active-set
-//! iterations, and every move within the bound. The default image (box-only pH law) is refused
-//! at the handshake for this configuration: its hash covers the bounds.
+//! iterations, and every move within the bound, and the constrained report the Command carries
+//! (what the node publishes as `mpc_msgs/ConstraintStats`) equal to the host f32 law's. The
+//! default image (box-only pH law) is refused at the handshake for this configuration: its
+//! hash covers the bounds.
 //!
 //! A missing `qemu-system-arm` fails these tests (with the install line); only
 //! `FGMPC_SKIP_QEMU=1` skips them (`fgmpc_tests::require_qemu!`).
@@ -21,7 +23,7 @@ use mpc_core::design::fuzzy::{ph_fuzzy_design, HostFuzzy};
 use mpc_core::design::{ControllerConfig, ControllerSpec, PhFuzzyConfig};
 use mpc_core::plant::PhParams;
 use mpc_core::sim::{PhPlant, Plant};
-use mpc_node::backend::Backend;
+use mpc_node::backend::{Backend, ConstraintReport};
 use mpc_node::link::{connect, LinkSpec};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -171,6 +173,13 @@ fn rate_limited_ph_on_the_board_matches_the_host_bit_for_bit() {
             .constraints
             .expect("the rate-limited law reports its QPs");
         assert!(c.qp.status.converged(), "step {k}: {:?}", c.qp.status);
+        // The board's constrained report (protocol 3), what the node publishes on
+        // mpc/constraints: the host f32 law's, widened.
+        assert_eq!(
+            out.constraints,
+            Some(ConstraintReport::from_core(&c)),
+            "step {k}"
+        );
         // The applied move keeps the bound in the board's f32 (the clamp's rounding allowed).
         let u = host.input()[0];
         let step = f64::from((u - u_prev).abs());
@@ -283,6 +292,11 @@ fn the_rate_limited_golden_bag_replays_bit_identically_on_the_board() {
         assert_eq!(
             (out.status, out.iterations),
             (report.status, report.iterations),
+            "sample {k}"
+        );
+        assert_eq!(
+            out.constraints,
+            report.constraints.as_ref().map(ConstraintReport::from_core),
             "sample {k}"
         );
         if let Some((_, u64_)) = recorded.iter().find(|(ct, _)| ct == t) {

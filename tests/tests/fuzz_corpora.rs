@@ -143,6 +143,10 @@ fn small_bag(compression: Compression, chunk_duration_ns: Option<u64>) -> Vec<u8
     w.finish().unwrap().into_inner()
 }
 
+/// Offset of a raw Command's `flags` byte (version, type, then 16 bytes of fixed fields and
+/// `n_input`).
+const HEADER_AND_COMMAND_FLAGS: usize = 2 + 17;
+
 /// Raw link frame bodies (without the CRC, which the `link` target appends) and encoded frames.
 fn link_seeds() {
     let v = mpc_core::link::PROTOCOL_VERSION;
@@ -166,9 +170,16 @@ fn link_seeds() {
     command.extend_from_slice(&30u16.to_le_bytes());
     command.extend_from_slice(&1234u32.to_le_bytes());
     command.extend_from_slice(&1.5f32.to_le_bytes());
-    command.push(4);
+    command.extend_from_slice(&[4, 0]);
     command.extend(f32s(4));
-    bodies.push(("command", command));
+    bodies.push(("command", command.clone()));
+    // With the constrained QP's report (flags bit 0): status, four u16 counts, three f32s.
+    let mut constrained = command;
+    constrained[HEADER_AND_COMMAND_FLAGS] = 1;
+    constrained.push(1);
+    constrained.extend((0..4u16).flat_map(|i| (7 * i).to_le_bytes()));
+    constrained.extend(f32s(3));
+    bodies.push(("command_constrained", constrained));
     let mut stats = vec![v, 0x04];
     stats.extend((0..11u32).flat_map(|i| i.to_le_bytes()));
     bodies.push(("stats", stats));
@@ -185,6 +196,12 @@ fn link_seeds() {
         write("link", &format!("raw_{name}"), body);
         let mut raw = body.clone();
         raw.extend_from_slice(&mpc_core::link::crc32(body).to_le_bytes());
+        // A seed is a valid frame of the current layout (the fuzzer mutates from there).
+        assert!(
+            mpc_core::link::parse(&raw).is_ok(),
+            "seed {name}: {:?}",
+            mpc_core::link::parse(&raw)
+        );
         let mut enc = vec![0u8; raw.len() + raw.len() / 254 + 2];
         let n = mpc_core::link::cobs_encode(&raw, &mut enc).unwrap();
         enc.truncate(n);

@@ -69,7 +69,16 @@ pub fn serialize(msg: &Message, raw: &mut [u8; MAX_FRAME]) -> usize {
             w.u32(c.count);
             w.f32s(&[c.cost]);
             w.u8(c.input.len);
+            w.u8(u8::from(c.constraints.is_some()));
             w.f32s(c.input.as_slice());
+            if let Some(q) = &c.constraints {
+                w.u8(q.status_code());
+                w.u16(q.iterations);
+                w.u16(q.active);
+                w.u16(q.saturated);
+                w.u16(q.relaxed_moves);
+                w.f32s(&[q.cost, q.soft_violation, q.hard_violation]);
+            }
         }
         Message::Stats(s) => {
             let c = &s.counters;
@@ -237,13 +246,36 @@ pub fn parse(raw: &[u8]) -> Result<Message, FrameError> {
             let count = r.u32();
             let cost = r.f32();
             let n_input = usize::from(r.u8());
-            expect(COMMAND_FIXED + 4 * n_input)?;
+            let flags = r.u8();
+            let reported = flags & 1 != 0;
+            expect(COMMAND_FIXED + 4 * n_input + usize::from(reported) * COMMAND_CONSTRAINTS)?;
             let count_kind = CountKind::from_u8(count_kind).ok_or(FrameError::InvalidField)?;
-            if n_input > MAX_INPUT {
+            if flags & !1 != 0 || n_input > MAX_INPUT {
                 return Err(FrameError::InvalidField);
             }
             let input = r.vector(n_input);
-            if !(cost.is_finite() && input.all_finite()) {
+            let constraints = if reported {
+                let qp_status =
+                    ConstraintSummary::status_from_code(r.u8()).ok_or(FrameError::InvalidField)?;
+                Some(ConstraintSummary {
+                    qp_status,
+                    iterations: r.u16(),
+                    active: r.u16(),
+                    saturated: r.u16(),
+                    relaxed_moves: r.u16(),
+                    cost: r.f32(),
+                    soft_violation: r.f32(),
+                    hard_violation: r.f32(),
+                })
+            } else {
+                None
+            };
+            if !(cost.is_finite()
+                && input.all_finite()
+                && constraints
+                    .as_ref()
+                    .is_none_or(ConstraintSummary::all_finite))
+            {
                 return Err(FrameError::NonFinite { message_type, seq });
             }
             Ok(Message::Command(Command {
@@ -254,6 +286,7 @@ pub fn parse(raw: &[u8]) -> Result<Message, FrameError> {
                 count,
                 cost,
                 input,
+                constraints,
             }))
         }
         MessageType::Stats => {

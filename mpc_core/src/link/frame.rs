@@ -6,7 +6,10 @@
 /// 2: the Command's `status` byte is a [`crate::status::Status`], the numbering
 /// `mpc_msgs/SolverStats` uses (version 1 had 3 = invalid dimension, 4 = reference out of
 /// range).
-pub const PROTOCOL_VERSION: u8 = 2;
+///
+/// 3: the Command has a `flags` byte after `n_input` and, with its bit 0, the constrained QP's
+/// report ([`crate::link::ConstraintSummary`], 21 bytes) after the input.
+pub const PROTOCOL_VERSION: u8 = 3;
 
 /// Largest plant state vector a Measurement can carry.
 pub const MAX_STATE: usize = 16;
@@ -19,7 +22,10 @@ pub(crate) const HEADER: usize = 2;
 pub(crate) const CRC_LEN: usize = 4;
 pub(crate) const HELLO_BODY: usize = 15;
 pub(crate) const MEASUREMENT_FIXED: usize = 15;
-pub(crate) const COMMAND_FIXED: usize = 17;
+pub(crate) const COMMAND_FIXED: usize = 18;
+/// The constrained report's bytes in a Command: status `u8`, iterations, active, saturated,
+/// relaxed moves `u16`, cost, soft and hard violation `f32`.
+pub(crate) const COMMAND_CONSTRAINTS: usize = 21;
 pub(crate) const STATS_BODY: usize = 44;
 pub(crate) const FAULT_BODY: usize = 9;
 

@@ -1,6 +1,7 @@
 //! The link's messages and the reasons a frame is dropped.
 
 use super::frame::*;
+use crate::qp::{MpcReport, QpStatus};
 
 /// Message type byte at offset 1 of a raw frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -239,6 +240,75 @@ pub struct Command {
     pub cost: f32,
     /// The input u(k) to apply.
     pub input: Vector<MAX_INPUT>,
+    /// The constrained QP's report of this step (method §2.4.3), from a law with constraints
+    /// beyond the input box; `None` from a box-only law (or a step that solved no constrained
+    /// QP).
+    pub constraints: Option<ConstraintSummary>,
+}
+
+/// What the constrained QP of one step did, as a [`Command`] carries it: the core's
+/// [`MpcReport`] in the board's f32, the counts saturated at `u16::MAX` (what
+/// `mpc_msgs/ConstraintStats` publishes; the fuzzy MPC's blend summary has the same fields).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ConstraintSummary {
+    /// How the solve ended.
+    pub qp_status: QpStatus,
+    /// Active-set iterations (summed over the local solves of the fuzzy MPC).
+    pub iterations: u16,
+    /// Rows in the final working set.
+    pub active: u16,
+    /// Soft rows whose multiplier sits at its cap ρ.
+    pub saturated: u16,
+    /// Moves whose box the relaxation rule widened.
+    pub relaxed_moves: u16,
+    /// ½ zᵀHz + fᵀz + Σ ρ s of the returned plan (no constant term of method §2.3).
+    pub cost: f32,
+    /// Largest soft-row violation.
+    pub soft_violation: f32,
+    /// Largest hard-row violation of the plan.
+    pub hard_violation: f32,
+}
+
+impl ConstraintSummary {
+    /// The summary of the core's report (counts saturated at `u16::MAX`).
+    pub fn from_report(r: &MpcReport<f32>) -> Self {
+        let short = |v: u32| v.min(u32::from(u16::MAX)) as u16;
+        Self {
+            qp_status: r.qp.status,
+            iterations: short(r.qp.iterations),
+            active: r.qp.active,
+            saturated: r.qp.saturated,
+            relaxed_moves: short(r.relaxed_moves),
+            cost: r.qp.cost,
+            soft_violation: r.qp.soft_violation,
+            hard_violation: r.qp.hard_violation,
+        }
+    }
+
+    /// Its status byte on the wire: 0 converged, 1 iteration limit, 2 infeasible, 3 invalid
+    /// input (the `QP_*` values of `mpc_msgs/ConstraintStats`).
+    pub const fn status_code(&self) -> u8 {
+        match self.qp_status {
+            QpStatus::Converged => 0,
+            QpStatus::IterationLimit => 1,
+            QpStatus::Infeasible => 2,
+            QpStatus::InvalidInput => 3,
+        }
+    }
+
+    pub(super) const fn status_from_code(code: u8) -> Option<QpStatus> {
+        match code {
+            0 => Some(QpStatus::Converged),
+            1 => Some(QpStatus::IterationLimit),
+            2 => Some(QpStatus::Infeasible),
+            3 => Some(QpStatus::InvalidInput),
+            _ => None,
+        }
+    }
+
+    pub(super) fn all_finite(&self) -> bool {
+        self.cost.is_finite() && self.soft_violation.is_finite() && self.hard_violation.is_finite()
+    }
 }
 
 /// Frames seen by a [`Decoder`], by outcome.

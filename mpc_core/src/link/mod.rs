@@ -24,9 +24,14 @@
 //! - **Measurement** (`0x02`, 15 + 4·(n_state + n_reference) bytes): `seq u32`, `flags u8`
 //!   (bit 0: the stamp is valid; other bits must be 0), `stamp_ns u64`, `n_state u8`,
 //!   `n_reference u8`, `state [f32; n_state]`, `reference [f32; n_reference]`.
-//! - **Command** (`0x03`, 17 + 4·n_input bytes): `seq u32` (of the measurement it answers),
-//!   `status u8` ([`crate::status::Status`]), `count_kind u8` ([`CountKind`]), `iterations u16`, `count u32`, `cost f32`,
-//!   `n_input u8`, `input [f32; n_input]`.
+//! - **Command** (`0x03`, 18 + 4·n_input bytes, + 21 with the constrained report): `seq u32`
+//!   (of the measurement it answers), `status u8` ([`crate::status::Status`]), `count_kind u8`
+//!   ([`CountKind`]), `iterations u16`, `count u32`, `cost f32`, `n_input u8`, `flags u8`
+//!   (bit 0: the constrained report follows the input; other bits must be 0),
+//!   `input [f32; n_input]`, then with bit 0 the [`ConstraintSummary`]: `qp_status u8`
+//!   (0 converged, 1 iteration limit, 2 infeasible, 3 invalid input; other values are refused),
+//!   `iterations u16`, `active u16`, `saturated u16`, `relaxed_moves u16`, `cost f32`,
+//!   `soft_violation f32`, `hard_violation f32` (finite, like every float of a frame).
 //! - **Stats** (`0x04`, 44 bytes): the receiver's [`LinkCounters`] (9 × `u32`, in field order),
 //!   then `commands u32`, `faults u32`.
 //! - **Fault** (`0x05`, 9 bytes): `code u8` ([`FaultCode`]), `seq u32`, `detail u32`.
@@ -62,6 +67,6 @@ pub use frame::{
     MAX_STATE, PROTOCOL_VERSION,
 };
 pub use message::{
-    Command, CountKind, Endpoint, Fault, FaultCode, FrameError, Hello, LinkCounters, Measurement,
-    Message, MessageType, Stats, Vector,
+    Command, ConstraintSummary, CountKind, Endpoint, Fault, FaultCode, FrameError, Hello,
+    LinkCounters, Measurement, Message, MessageType, Stats, Vector,
 };

@@ -34,10 +34,34 @@ fn command(seq: u32) -> Message {
         count: 23_000,
         cost: 8.5,
         input: Vector::from_slice(&[4.59, 0.0, 0.129, -0.0439]).unwrap(),
+        constraints: None,
     })
 }
 
-fn samples() -> [Message; 8] {
+/// A constrained law's Command: the QP report follows the input.
+fn constrained_command(seq: u32) -> Message {
+    Message::Command(Command {
+        seq,
+        status: 0,
+        iterations: 30,
+        count_kind: CountKind::Cycles,
+        count: 555_220,
+        cost: -3.25,
+        input: Vector::from_slice(&[4.6, 0.01, -0.02, 0.0]).unwrap(),
+        constraints: Some(ConstraintSummary {
+            qp_status: crate::qp::QpStatus::IterationLimit,
+            iterations: 23,
+            active: 17,
+            saturated: 2,
+            relaxed_moves: 1,
+            cost: 149.64292,
+            soft_violation: 1.5e-3,
+            hard_violation: 0.0,
+        }),
+    })
+}
+
+fn samples() -> [Message; 9] {
     let full = Message::Measurement(Measurement {
         seq: u32::MAX,
         stamp_ns: None,
@@ -49,6 +73,7 @@ fn samples() -> [Message; 8] {
         measurement(7),
         full,
         command(7),
+        constrained_command(8),
         Message::Stats(Stats {
             counters: LinkCounters {
                 frames_ok: 1,
@@ -146,7 +171,7 @@ fn round_trip_samples() {
         assert!(!buf[..n - 1].contains(&0));
         assert_eq!(feed(&mut dec, &buf[..n]), std::vec![Ok(msg)]);
     }
-    assert_eq!(dec.counters().frames_ok, 8);
+    assert_eq!(dec.counters().frames_ok, 9);
     assert_eq!(dec.counters().dropped(), 0);
 }
 
@@ -311,6 +336,12 @@ fn invalid_fields() {
             0,
         ),
         (measurement(1), HEADER + 4, 2),
+        // The Command's flags: only bit 0 (the constrained report) is defined.
+        (command(1), HEADER + 17, 2),
+        (constrained_command(1), HEADER + 17, 3),
+        // The report's QP status: 0..=3 only (255, "not solved", is no report at all).
+        (constrained_command(1), HEADER + 18 + 16, 4),
+        (constrained_command(1), HEADER + 18 + 16, 255),
     ] {
         let n = serialize(&msg, &mut raw);
         let mut content = raw[..n - CRC_LEN].to_vec();
@@ -321,7 +352,28 @@ fn invalid_fields() {
             "{msg:?}"
         );
     }
-    assert_eq!(dec.counters().invalid_field, 4);
+    assert_eq!(dec.counters().invalid_field, 8);
+    // A report flag without the report's bytes, and report bytes without the flag.
+    for (msg, flags) in [(command(1), 1u8), (constrained_command(1), 0)] {
+        let n = serialize(&msg, &mut raw);
+        let mut content = raw[..n - CRC_LEN].to_vec();
+        content[HEADER + 17] = flags;
+        assert_eq!(
+            feed(&mut dec, &with_crc(&content)),
+            std::vec![Err(FrameError::WrongLength)],
+            "{msg:?}"
+        );
+    }
+    // The report's layout: status, four u16 counts, three f32s, after the input.
+    let n = serialize(&constrained_command(1), &mut raw);
+    let report = &raw[n - CRC_LEN - 21..n - CRC_LEN];
+    assert_eq!(report[0], 1);
+    assert_eq!(u16::from_le_bytes([report[1], report[2]]), 23);
+    assert_eq!(u16::from_le_bytes([report[7], report[8]]), 1);
+    assert_eq!(
+        f32::from_le_bytes(report[9..13].try_into().unwrap()),
+        149.64292
+    );
 }
 
 #[test]
@@ -358,8 +410,20 @@ fn non_finite_fields_are_flagged_with_their_sequence_number() {
             feed(&mut dec, &buf[..n])[..],
             [Err(FrameError::NonFinite { seq: 44, .. })]
         ));
+        for field in 0..3 {
+            let Message::Command(mut c) = constrained_command(45) else {
+                unreachable!()
+            };
+            let q = c.constraints.as_mut().unwrap();
+            *[&mut q.cost, &mut q.soft_violation, &mut q.hard_violation][field] = bad;
+            let (buf, n) = frame(&Message::Command(c));
+            assert!(matches!(
+                feed(&mut dec, &buf[..n])[..],
+                [Err(FrameError::NonFinite { seq: 45, .. })]
+            ));
+        }
     }
-    assert_eq!(dec.counters().non_finite, 9);
+    assert_eq!(dec.counters().non_finite, 18);
     assert_eq!(dec.counters().frames_ok, 0);
 }
 
@@ -376,6 +440,26 @@ fn vector_capacity() {
 
 fn arb_vec<const N: usize>() -> impl Strategy<Value = Vector<N>> {
     proptest::collection::vec(-1e6f32..1e6, 0..=N).prop_map(|v| Vector::from_slice(&v).unwrap())
+}
+
+fn arb_constraints() -> impl Strategy<Value = Option<ConstraintSummary>> {
+    proptest::option::of(
+        (
+            0..4u8,
+            proptest::array::uniform4(any::<u16>()),
+            proptest::array::uniform3(-1e9f32..1e9),
+        )
+            .prop_map(|(status, n, v)| ConstraintSummary {
+                qp_status: ConstraintSummary::status_from_code(status).unwrap(),
+                iterations: n[0],
+                active: n[1],
+                saturated: n[2],
+                relaxed_moves: n[3],
+                cost: v[0],
+                soft_violation: v[1],
+                hard_violation: v[2],
+            }),
+    )
 }
 
 fn arb_message() -> impl Strategy<Value = Message> {
@@ -421,19 +505,23 @@ fn arb_message() -> impl Strategy<Value = Message> {
             0..3u8,
             any::<u32>(),
             -1e9f32..1e9,
-            arb_vec::<MAX_INPUT>()
+            arb_vec::<MAX_INPUT>(),
+            arb_constraints()
         )
-            .prop_map(|(seq, status, iterations, kind, count, cost, input)| {
-                Message::Command(Command {
-                    seq,
-                    status,
-                    iterations,
-                    count_kind: CountKind::from_u8(kind).unwrap(),
-                    count,
-                    cost,
-                    input,
-                })
-            }),
+            .prop_map(
+                |(seq, status, iterations, kind, count, cost, input, constraints)| {
+                    Message::Command(Command {
+                        seq,
+                        status,
+                        iterations,
+                        count_kind: CountKind::from_u8(kind).unwrap(),
+                        count,
+                        cost,
+                        input,
+                        constraints,
+                    })
+                }
+            ),
         (proptest::array::uniform11(any::<u32>())).prop_map(|v| Message::Stats(Stats {
             counters: LinkCounters {
                 frames_ok: v[0],

@@ -37,19 +37,26 @@
 //! - pH fuzzy law: the board reports no plan and no cost, so `cost` is NaN (the one solved step
 //!   whose cost is unknown), the bound +∞; the weights are the normalised memberships of the
 //!   scheduling value the board computes them from, evaluated on the host.
+//!
+//! A law with constraints beyond the input box (input-rate bounds, soft output limits; the
+//! rate-limited fuzzy pH MPC) sends its constrained QP's report with each Command (protocol
+//! version 3, [`ConstraintSummary`]): the node publishes it on `mpc/constraints` as for the
+//! in-process backend, the board's f32 values widened (counts saturated at 65 535).
 
 pub mod transport;
 
 pub use transport::{default_qemu_image, parse_spec, qemu_link_args, LinkSpec};
 
 use crate::backend::{
-    a_priori_bound, in_process, Backend, BackendError, BackendOutput, CoreBackend, FuzzyBackend,
+    a_priori_bound, in_process, Backend, BackendError, BackendOutput, ConstraintReport,
+    CoreBackend, FuzzyBackend,
 };
 use mpc_core::design::codegen;
 use mpc_core::design::fuzzy::FuzzyDesign;
 use mpc_core::design::{ControllerSpec, Design};
 use mpc_core::link::{
-    encode, Command, Decoder, Endpoint, Hello, Measurement, Message, Vector, MAX_ENCODED,
+    encode, Command, ConstraintSummary, Decoder, Endpoint, Hello, Measurement, Message, Vector,
+    MAX_ENCODED,
 };
 use mpc_core::status::Status;
 use nalgebra::DVector;
@@ -319,6 +326,20 @@ impl LinkBackend {
     }
 }
 
+/// The board's constrained-QP report as the node publishes it (`mpc_msgs/ConstraintStats`).
+fn constraint_report(q: &ConstraintSummary) -> ConstraintReport {
+    ConstraintReport {
+        qp_status: q.status_code(),
+        iterations: u32::from(q.iterations),
+        cost: f64::from(q.cost),
+        soft_violation: f64::from(q.soft_violation),
+        hard_violation: f64::from(q.hard_violation),
+        active: q.active,
+        saturated: q.saturated,
+        relaxed_moves: u32::from(q.relaxed_moves),
+    }
+}
+
 /// f64 → f32 for the wire: the board computes in f32.
 fn narrow(v: &[f64]) -> Vec<f32> {
     v.iter().map(|&x| x as f32).collect()
@@ -431,8 +452,9 @@ impl Backend for LinkBackend {
             cost,
             suboptimality_bound,
             model_weights,
-            // The link protocol carries no constraint report (yet): the board's law is box-only.
-            constraints: None,
+            // A constrained law's report as the board computed it (f32 values widened), the
+            // node publishes it on mpc/constraints as it does the in-process backend's.
+            constraints: c.constraints.as_ref().map(constraint_report),
         })
     }
 
