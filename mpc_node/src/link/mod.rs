@@ -219,11 +219,22 @@ pub fn connect(
         wanted.n_models,
     ) || board.controller_hash != hash
     {
+        // How to build a board for this design (firmware/README.md, "Your own controller").
+        let (file, var) = match law {
+            Law::Quadrotor => ("linear.rs", "FGMPC_CONTROLLER"),
+            Law::Ph => ("ph_config.rs", "FGMPC_PH_CONTROLLER"),
+        };
         return Err(BackendError(format!(
-            "the board runs another controller: {board:?}; the host's design needs {} states, \
-             {} references, {} inputs, {} models and data hash {hash:#010x} (regenerate with \
-             `fgmpc codegen` and rebuild/flash the firmware)",
-            wanted.n_state, wanted.n_reference, wanted.n_input, wanted.n_models
+            "the board runs another controller: {board:?} (data hash {:#010x}); the host's \
+             design needs {} states, {} references, {} inputs, {} models and data hash \
+             {hash:#010x} (regenerate with `fgmpc codegen [--config FILE --out DIR]`, rebuild \
+             the firmware with {var}=DIR/{file} and flash it, or pass its QEMU image as \
+             --backend qemu:IMAGE)",
+            board.controller_hash,
+            wanted.n_state,
+            wanted.n_reference,
+            wanted.n_input,
+            wanted.n_models
         )));
     }
     link.board = board;
