@@ -179,12 +179,18 @@ impl<'a, R: Real> ControllerData<'a, R> {
     /// [`workspace_len_constrained`].
     ///
     /// # Errors
-    /// [`SetupError::Dimension`] when the constraints were designed for other dimensions, or
-    /// [`SetupError::Value`] when their scaling or input box is not this controller's.
+    /// [`SetupError::Dimension`] when the constraints were designed for other dimensions or
+    /// the controller has more than [`MAX_INPUTS`] inputs, [`SetupError::Value`] when their
+    /// scaling or input box is not this controller's.
     pub fn with_constraints(mut self, c: MpcConstraints<'a, R>) -> Result<Self, SetupError> {
         if (c.nx(), c.nu(), c.ny(), c.n()) != (self.nx, self.nu, self.ny, self.n()) {
             return Err(SetupError::Dimension(
                 "constraints designed for other NX, NU, NY or n",
+            ));
+        }
+        if self.nu > MAX_INPUTS {
+            return Err(SetupError::Dimension(
+                "constraints support at most MAX_INPUTS = 16 inputs",
             ));
         }
         if c.scaling() != self.scaling || c.input_box() != (self.u_min, self.u_max) {

@@ -355,6 +355,21 @@ impl ControllerConfig {
         let Some(spec) = self.spec_of(design)? else {
             return Ok(None);
         };
+        let nu = design.problem.model.nu();
+        if nu > crate::controller::MAX_INPUTS {
+            let field = if self.input_rate_max.is_some() {
+                "input_rate_max"
+            } else {
+                "output_limits"
+            };
+            return Err((
+                field.into(),
+                format!(
+                    "constraints beyond the input box support at most {} inputs, the model has {nu}",
+                    crate::controller::MAX_INPUTS
+                ),
+            ));
+        }
         ConstraintDesign::new(design, &spec)
             .map(Some)
             .map_err(|e| (e.field, e.message))
@@ -779,6 +794,17 @@ mod tests {
                     input_min: [-1]\ninput_max: [1]\noutput_limits: { max: [1], window: [1, 1] }\n";
         let e = error_of(text);
         assert!(e.contains("output_limits.window: constrained output 0 does not depend on any move within steps 1..1"), "{e}");
+        // More inputs than the constrained step forms on its stack (MAX_INPUTS = 16).
+        let b_row = format!("[{}]", vec!["1"; 17].join(", "));
+        let wide = format!(
+            "model: {{ kind: linear, a: [[0.5]], b: [{b_row}], c: [[1]], time: discrete }}\n\
+             sample_time: 0.1\nprediction_horizon: 2\ncontrol_horizon: 1\noutput_weights: [1]\n\
+             input_rate_weights: [{}]\ninput_rate_max: [{}]\n",
+            vec!["1"; 17].join(", "),
+            vec!["1"; 17].join(", ")
+        );
+        let e = error_of(&wide);
+        assert!(e.contains("input_rate_max: constraints beyond the input box support at most 16 inputs, the model has 17"), "{e}");
         assert!(
             ControllerConfig::from_yaml(&text.replace("[1, 1] }", "[1, 2] }"), "lin.yaml").is_ok()
         );
