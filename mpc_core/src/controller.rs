@@ -519,6 +519,20 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> ControllerState<R, B> {
         &self.buffer.as_ref()[self.nu + self.nx..self.nu + self.nx + self.n]
     }
 
+    /// Continues from the previous plant state `x_prev` (NX finite entries; otherwise a
+    /// restart): the next step differences against it (Δx = x − x_prev) as if this controller
+    /// had seen it at the step before, and starts its solve cold. For a controller that replaces
+    /// another between two steps (new weights or bounds, same plant): with the old one's input
+    /// ([`Self::set_input`]) and previous state the swap is bumpless in u(k−1) and Δx.
+    pub fn resume(&mut self, x_prev: &[R]) {
+        self.restart();
+        if x_prev.len() == self.nx && all_finite(x_prev) {
+            let (nu, nx) = (self.nu, self.nx);
+            self.buffer.as_mut()[nu..nu + nx].copy_from_slice(x_prev);
+            self.started = true;
+        }
+    }
+
     /// Replaces the previous input (e.g. after a hold decided outside the controller); clamps it.
     pub fn set_input(&mut self, data: &ControllerData<'_, R>, u: &[R]) {
         if u.len() == self.nu && all_finite(u) {

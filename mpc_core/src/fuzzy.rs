@@ -527,6 +527,18 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> FuzzyState<R, B> {
         &self.buffer.as_ref()[start..start + self.n]
     }
 
+    /// Continues from the previous plant state `x_prev` (NX finite entries; otherwise a
+    /// restart): the next step differences against it (Δx = x − x_prev), every local solve
+    /// cold. See `ControllerState::resume` (a controller replacing another between steps).
+    pub fn resume(&mut self, x_prev: &[R]) {
+        self.restart();
+        if x_prev.len() == self.nx && all_finite(x_prev) {
+            let (nu, nx) = (self.nu, self.nx);
+            self.buffer.as_mut()[nu..nu + nx].copy_from_slice(x_prev);
+            self.started = true;
+        }
+    }
+
     /// Replaces the previous input (e.g. after a hold decided outside the controller), clamped
     /// into the bounds; ignored unless it has NU finite entries.
     pub fn set_input(&mut self, data: &FuzzyData<'_, R>, u: &[R]) {
