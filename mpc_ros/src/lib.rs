@@ -5,6 +5,8 @@
 //! - [`msgdef`]: a `.msg` parser, used to check the mirrors against their definitions.
 //! - [`args`]: ROS 2 command-line conventions (`--ros-args`, remaps, parameters, params files)
 //!   and the DDS environment variables.
+//! - [`params`]: the `rcl_interfaces` parameter services (list, describe, get, set), with
+//!   descriptors, read-only parameters and ranges.
 //! - [`qos`]: the QoS profiles of method §5's table and their rosbag2 YAML form.
 //! - [`node`]: a thin wrapper over `ros2-client`: a loopback-restricted context, a node with
 //!   rosout and `ros_discovery_info`, typed publishers and subscriptions, `/clock`.
@@ -21,6 +23,7 @@ pub mod msg;
 pub mod msgdef;
 pub mod netns;
 pub mod node;
+pub mod params;
 pub mod qos;
 pub mod signals;
 
