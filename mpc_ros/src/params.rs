@@ -291,38 +291,35 @@ impl Declaration {
                     Range::None => String::new(),
                     Range::Integer { from, to, step: 0 } => format!("[{from}, {to}]"),
                     Range::Integer { from, to, step } => format!("[{from}, {to}] step {step}"),
+                    Range::Double { from, to } if to == f64::INFINITY => format!("[{from}, inf]"),
                     Range::Double { from, to } => format!("[{from}, {to}]"),
                 }
             ))
         };
-        match (self.range, v) {
+        let int_ok = |i: i64, from: i64, to: i64, step: i64| {
+            i >= from && i <= to && (step == 0 || i == to || (i - from) % step == 0)
+        };
+        let bad = match (self.range, v) {
             (Range::Integer { from, to, step }, ParameterValue::Integer(i)) => {
-                let on_step = step == 0 || *i == to || (*i - from) % step == 0;
-                if *i < from || *i > to || !on_step {
-                    return out(format!("{i}"));
-                }
+                (!int_ok(*i, from, to, step)).then(|| format!("{i}"))
             }
-            (Range::Integer { from, to, step }, ParameterValue::IntegerArray(v)) => {
-                for (k, i) in v.iter().enumerate() {
-                    let on_step = step == 0 || *i == to || (*i - from) % step == 0;
-                    if *i < from || *i > to || !on_step {
-                        return out(format!("[{k}] = {i}"));
-                    }
-                }
-            }
+            (Range::Integer { from, to, step }, ParameterValue::IntegerArray(v)) => v
+                .iter()
+                .enumerate()
+                .find(|(_, i)| !int_ok(**i, from, to, step))
+                .map(|(k, i)| format!("[{k}] = {i}")),
             (Range::Double { from, to }, ParameterValue::Double(d)) => {
-                if !(*d >= from && *d <= to) {
-                    return out(format!("{d}"));
-                }
+                (!(*d >= from && *d <= to)).then(|| format!("{d}"))
             }
-            (Range::Double { from, to }, ParameterValue::DoubleArray(v)) => {
-                for (k, d) in v.iter().enumerate() {
-                    if !(*d >= from && *d <= to) {
-                        return out(format!("[{k}] = {d}"));
-                    }
-                }
-            }
-            _ => {}
+            (Range::Double { from, to }, ParameterValue::DoubleArray(v)) => v
+                .iter()
+                .enumerate()
+                .find(|(_, d)| !(**d >= from && **d <= to))
+                .map(|(k, d)| format!("[{k}] = {d}")),
+            _ => None,
+        };
+        if let Some(what) = bad {
+            return out(what);
         }
         Ok(())
     }
@@ -730,7 +727,7 @@ mod tests {
             Declaration::new("controller.output_weights", Kind::DoubleArray, "Q_y").range(
                 Range::Double {
                     from: 0.0,
-                    to: f64::MAX,
+                    to: f64::INFINITY,
                 },
             ),
             ParameterValue::DoubleArray(vec![1.0, 2.0]),
@@ -773,7 +770,7 @@ mod tests {
                 &ParameterValue::DoubleArray(vec![1.0, -1.0]),
             )
             .unwrap_err();
-        assert!(e.contains("[1] = -1 outside the range [0,"), "{e}");
+        assert!(e.ends_with("[1] = -1 outside the range [0, inf]"), "{e}");
         let e = t
             .check("controller.solver.iterations", &ParameterValue::Integer(0))
             .unwrap_err();

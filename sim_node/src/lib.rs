@@ -4,10 +4,12 @@
 //! with the controller or paced against the wall clock.
 //!
 //! - [`config`]: the node's parameters.
+//! - [`params`]: the parameters as the `rcl_interfaces` services show them (all read-only).
 //! - [`run`]: the simulation loop.
 //!
 //! Messages ↔ plant vectors and the stop signal come from `mpc_ros` (`convert`, `signals`).
 #![warn(missing_docs)]
 
 pub mod config;
+pub mod params;
 pub mod run;

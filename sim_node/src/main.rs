@@ -21,7 +21,14 @@ fn main() -> Result<()> {
     let params = ros_args.parameters(&node_config.names.fully_qualified_node())?;
     let config = SimConfig::from_parameters(&params).context("sim_node parameters")?;
     let mut node = RosNode::new(node_config)?;
+    // The rcl_interfaces parameter services; every simulator parameter is read-only.
+    let parameters = mpc_ros::params::ParameterServer::start(
+        &mut node,
+        sim_node::params::declarations(&params, &config),
+        Box::new(|_| Err("the simulator's parameters are read-only".into())),
+    )?;
     let summary = sim_node::run::run(&mut node, &config, stop)?;
+    drop(parameters);
     println!("SIM_SUMMARY {}", serde_json::to_string(&summary)?);
     Ok(())
 }
