@@ -85,6 +85,7 @@ fn main() -> anyhow::Result<()> {
         mode: TimeMode::Lockstep,
         config: None,
         backend: None,
+        foxglove: None,
     };
     let report = run::run(&options, stop)?;
     let s = &report.sim;

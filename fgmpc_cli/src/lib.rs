@@ -6,6 +6,7 @@
 
 pub mod bagcli;
 pub mod codegen;
+pub mod live;
 pub mod play;
 pub mod plot;
 pub mod qemu_bench;

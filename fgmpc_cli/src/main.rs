@@ -68,6 +68,11 @@ enum Command {
         /// firmware); the board must answer within one sample.
         #[arg(long)]
         backend: Option<String>,
+        /// Serve the loop's topics live to the Foxglove app on this loopback address
+        /// (e.g. 127.0.0.1:8765; layout docs/foxglove/fgmpc.json). Best effort: the run
+        /// never waits for a client.
+        #[arg(long, value_name = "IP:PORT")]
+        foxglove: Option<String>,
     },
     /// Bag tools: `info` (like `ros2 bag info`), `repair` (a damaged or unfinished bag).
     #[command(subcommand)]
@@ -172,8 +177,9 @@ fn main() -> Result<()> {
             realtime,
             config,
             backend,
+            foxglove,
         } => std::process::exit(fgmpc::run::command(
-            &plant, duration, record, realtime, config, backend,
+            &plant, duration, record, realtime, config, backend, foxglove,
         )?),
         Command::Bag(cmd) => std::process::exit(fgmpc::bagcli::command(cmd)?),
         Command::Replay(args) => std::process::exit(fgmpc::replay::command(args)?),

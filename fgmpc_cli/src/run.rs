@@ -41,6 +41,7 @@ use mpc_ros::node::{NodeConfig, RosNode};
 use mpc_ros::{netns, signals};
 use sim_node::run::SimSummary;
 
+use crate::live::{self, LiveView};
 use crate::recorder::Recorder;
 use mpc_core::design::{ControllerSpec, Scenario};
 use mpc_node::node::NodeSummary;
@@ -69,6 +70,8 @@ pub struct RunOptions {
     pub config: Option<PathBuf>,
     /// mpc_node's `backend` parameter (`None`: in-process), see [`mpc_node::link`].
     pub backend: Option<String>,
+    /// Serve the topics to the Foxglove app on this loopback address ([`crate::live`]).
+    pub foxglove: Option<std::net::SocketAddr>,
 }
 
 /// A sibling binary of the running executable (`target/…/sim_node` next to `fgmpc`).
@@ -419,6 +422,18 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
     }
     recorder.add_metadata("fgmpc", metadata)?;
     let mut analysis = Analysis::default();
+    let mut live = match options.foxglove {
+        Some(addr) => {
+            let view = LiveView::start(addr, &topics)?;
+            eprintln!(
+                "fgmpc run: Foxglove live view on ws://{} (open it in the Foxglove app with \
+                 docs/foxglove/fgmpc.json)",
+                view.addr()
+            );
+            Some(view)
+        }
+        None => None,
+    };
 
     let p = plant.name();
     let mut mpc_args = vec![
@@ -506,6 +521,9 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
         } else if topic.ends_with("/mpc/stats") {
             s.1.insert(t);
         }
+        if let Some(view) = live.as_mut() {
+            view.log(topic, t, cdr);
+        }
         analysis.observe(plant, topic, t, cdr)
     };
     let sim_status = loop {
@@ -559,6 +577,9 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
     let mpc_status = wait_with_timeout(&mut mpc, Duration::from_secs(10))?;
     recorder.poll_with(&mut observe)?;
     let (recorded, _) = recorder.finish()?;
+    if let Some(view) = live {
+        view.stop();
+    }
     let node_summary: Option<NodeSummary> = summary_line(&mpc_out, "MPC_SUMMARY");
     if !sim_status.success() || sim_summary.is_none() {
         bail!(
@@ -926,8 +947,9 @@ fn summarise_linear(out: &mut String, rec: &Analysis, limits: &Limits) {
     }
 }
 
-/// `fgmpc run PLANT [--duration S] [--record FILE] [--realtime F] [--config FILE]`:
-/// isolates DDS (re-running itself in a loopback-only namespace when needed), runs, prints the
+/// `fgmpc run PLANT [--duration S] [--record FILE] [--realtime F] [--config FILE]
+/// [--foxglove IP:PORT]`: isolates DDS (re-running itself in a loopback-only namespace when
+/// needed, forwarding the live view's port into it, see [`crate::live`]), runs, prints the
 /// report. Returns the process exit code.
 ///
 /// # Errors
@@ -939,6 +961,7 @@ pub fn command(
     realtime: Option<f64>,
     config: Option<PathBuf>,
     backend: Option<String>,
+    foxglove: Option<String>,
 ) -> Result<i32> {
     let plant = PlantKind::parse(plant).map_err(anyhow::Error::msg)?;
     if let Some(d) = duration {
@@ -951,6 +974,20 @@ pub fn command(
         Some(f) if f.is_finite() && f > 0.0 => TimeMode::Realtime(f),
         Some(f) => bail!("--realtime: must be a positive factor, got {f}"),
     };
+    let mut foxglove = foxglove.as_deref().map(live::parse_address).transpose()?;
+    if let Some(addr) = foxglove {
+        match std::env::var(live::ADDRESS_VAR) {
+            // Re-run by the process below: serve where it forwards to.
+            Ok(inner) => foxglove = Some(live::parse_address(&inner)?),
+            Err(_) => {
+                if netns::isolation("fgmpc run").map_err(anyhow::Error::msg)?
+                    == netns::Isolation::Reexec
+                {
+                    return live::reexec_forwarding(addr);
+                }
+            }
+        }
+    }
     if let Some(code) = netns::isolate("fgmpc run").map_err(anyhow::Error::msg)? {
         return Ok(code);
     }
@@ -962,6 +999,7 @@ pub fn command(
         mode,
         config,
         backend,
+        foxglove,
     };
     let report = run(&options, stop)?;
     print!("{}", report.text);

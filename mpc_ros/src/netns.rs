@@ -150,13 +150,24 @@ pub fn isolation(tool: &str) -> Result<Isolation, String> {
 /// # Errors
 /// `unshare` could not be started.
 pub fn reexec_in_namespace() -> Result<i32, String> {
-    let exe = std::env::current_exe().map_err(|e| format!("path of the executable: {e}"))?;
-    let status = loopback_ns_command("", exe)
-        .args(std::env::args_os().skip(1))
-        .env(TOOL_INSIDE_VAR, "1")
+    let status = reexec_command()?
         .status()
         .map_err(|e| format!("starting unshare: {e}"))?;
     Ok(status.code().unwrap_or(1))
+}
+
+/// The command [`reexec_in_namespace`] runs: this process's command line in a new network
+/// namespace with only `lo` up, marked so that it never re-runs itself again (for a caller that
+/// has to do something while it runs, as `fgmpc run --foxglove` forwards a port into it).
+///
+/// # Errors
+/// The path of the running executable is unknown.
+pub fn reexec_command() -> Result<Command, String> {
+    let exe = std::env::current_exe().map_err(|e| format!("path of the executable: {e}"))?;
+    let mut cmd = loopback_ns_command("", exe);
+    cmd.args(std::env::args_os().skip(1))
+        .env(TOOL_INSIDE_VAR, "1");
+    Ok(cmd)
 }
 
 /// What a tool does first: `Some(exit code)` when it was re-run in a loopback-only namespace
