@@ -578,6 +578,10 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
     recorder.poll_with(&mut observe)?;
     let (recorded, _) = recorder.finish()?;
     if let Some(view) = live {
+        eprintln!(
+            "fgmpc run: Foxglove live view: {} messages handed to subscribed clients",
+            view.sent()
+        );
         view.stop();
     }
     let node_summary: Option<NodeSummary> = summary_line(&mpc_out, "MPC_SUMMARY");

@@ -135,15 +135,17 @@ fn client(url: &str, topics: &[&str], count: usize) -> Vec<Value> {
         .collect()
 }
 
-/// SIGINT (the run then stops both nodes and finishes the bag), and waits for the run.
-fn interrupt_and_wait(run: Child, stderr: mpsc::Receiver<String>) -> String {
+/// SIGINT (the run then stops both nodes and finishes the bag), and waits for the run; returns
+/// its report and the rest of its stderr.
+fn interrupt_and_wait(run: Child, stderr: mpsc::Receiver<String>) -> (String, Vec<String>) {
     let status = Command::new("kill")
         .args(["-INT", &run.id().to_string()])
         .status()
         .unwrap();
     assert!(status.success(), "kill -INT");
     let out = run.wait_with_output().unwrap();
-    let err: Vec<String> = stderr.try_iter().collect();
+    // The run has exited: its stderr ends once the reader thread has passed on the last line.
+    let err: Vec<String> = stderr.iter().collect();
     let stdout = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(
         out.status.success(),
@@ -151,7 +153,23 @@ fn interrupt_and_wait(run: Child, stderr: mpsc::Receiver<String>) -> String {
         out.status,
         err.join("\n")
     );
-    stdout
+    (stdout, err)
+}
+
+/// The number in the run's last line about the live view: messages handed to subscribed clients.
+fn handed(err: &[String]) -> u64 {
+    let line = err
+        .iter()
+        .find(|l| l.contains("messages handed to subscribed clients"))
+        .unwrap_or_else(|| panic!("no live view count in {err:#?}"));
+    line.split("live view: ")
+        .nth(1)
+        .unwrap()
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap()
 }
 
 fn f(v: &Value, path: &[&str]) -> f64 {
@@ -323,8 +341,10 @@ fn a_foxglove_client_decodes_state_and_command_of_a_live_run() {
             );
             let topics = ["/quadrotor/state", "/quadrotor/cmd"];
             let lines = client(&url, &topics, 40);
-            let report = interrupt_and_wait(run, stderr);
+            let (report, err) = interrupt_and_wait(run, stderr);
             println!("{report}");
+            // At least what the client took (it may have left before the last ones were sent).
+            assert!(handed(&err) >= 80, "{err:#?}");
             let end = lines.iter().find(|l| l["op"] == "end").expect("end line");
             assert_eq!(end["closed_by_server"], false, "the run ended first: {end}");
             let bag = Bag::open(&bag_path).unwrap();
@@ -358,8 +378,9 @@ fn the_live_view_is_forwarded_into_the_runs_own_namespace() {
             );
             let topics = ["/quadrotor/state", "/quadrotor/cmd"];
             let lines = client(&url, &topics, 10);
-            let report = interrupt_and_wait(run, stderr);
+            let (report, err) = interrupt_and_wait(run, stderr);
             println!("{report}");
+            assert!(handed(&err) >= 20, "{err:#?}");
             let bag = Bag::open(&bag_path).unwrap();
             let (states, commands) = check_against_bag(&lines, &bag, &topics);
             assert_eq!((states, commands), (10, 10));
