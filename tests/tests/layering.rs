@@ -1,5 +1,6 @@
 //! The layering of docs/architecture.md, checked on the dependency graph cargo resolves: the
-//! controller node never links the simulator, the bag reader, plotting or the oracle, and
+//! controller node never links the simulator, the bag reader, plotting, the oracle or the
+//! Foxglove SDK (nor its tokio runtime; the live view is the tool's, fgmpc_cli/src/live.rs), and
 //! `mpc_core` with its default features is the no_std core alone.
 
 use std::path::Path;
@@ -37,7 +38,7 @@ fn the_controller_node_links_no_simulator_bags_plotting_or_oracle() {
     let deps = tree("mpc_node", &[]);
     assert!(deps.contains(&"mpc_core".to_string()), "{deps:?}");
     for forbidden in [
-        "sim_node", "mpc_bag", "plotters", "clarabel", "fgmpc", "mcap",
+        "sim_node", "mpc_bag", "plotters", "clarabel", "fgmpc", "mcap", "foxglove", "tokio",
     ] {
         assert!(
             !deps.iter().any(|d| d == forbidden),
@@ -54,7 +55,9 @@ fn the_core_by_default_is_the_no_std_runtime_alone() {
 #[test]
 fn the_simulator_node_links_no_controller_node_or_tool() {
     let deps = tree("sim_node", &[]);
-    for forbidden in ["mpc_node", "fgmpc", "mpc_bag", "plotters", "clarabel"] {
+    for forbidden in [
+        "mpc_node", "fgmpc", "mpc_bag", "plotters", "clarabel", "foxglove",
+    ] {
         assert!(
             !deps.iter().any(|d| d == forbidden),
             "sim_node depends on {forbidden}: {deps:?}"
