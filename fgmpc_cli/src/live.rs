@@ -14,7 +14,8 @@
 //! in ns since 0 (the app shows it as 1970-01-01 plus the simulated time).
 //!
 //! Best effort: the run never waits for a client. A client that connects late sees the messages
-//! from then on; a client that does not keep up loses the oldest messages of its queue (the SDK's
+//! from then on, and on subscribing to a reference topic the last reference sent (the ROS
+//! readers of the references are transient local for the same reason); a client that does not keep up loses the oldest messages of its queue (the SDK's
 //! per-client backlog, 1024 messages); a channel nobody subscribes to costs one check per
 //! message. The server runs on the SDK's own tokio threads: the run's thread only hands over
 //! bytes and never blocks on a socket. The control loop itself is in `mpc_node` and `sim_node`,
@@ -32,17 +33,18 @@
 //! node must not link (tests/tests/layering.rs), and the tool sees every topic of the loop
 //! anyway.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::io::{Read, Write};
 use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
 use std::os::fd::AsRawFd;
 use std::sync::atomic::Ordering;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context as _, Result};
+use foxglove::websocket::{ChannelView, Client, ServerListener};
 use foxglove::{
-    ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer,
+    ChannelBuilder, ChannelId, Context, PartialMetadata, RawChannel, Schema, WebSocketServer,
     WebSocketServerHandle,
 };
 use mpc_ros::msg::{all_types, TypeInfo};
@@ -97,10 +99,45 @@ pub fn schema_of(topic: &str) -> Result<(String, String)> {
     Ok((type_name, info.schema()))
 }
 
+/// Whether a topic is latched: its last message is what a late subscriber needs (the references,
+/// transient local in ROS, sent once per set-point change).
+fn is_latched(topic: &str) -> bool {
+    topic.ends_with("/reference")
+}
+
+/// The last message of each latched channel: log time ns and CDR bytes.
+type Latest = Arc<Mutex<HashMap<ChannelId, (u64, Vec<u8>)>>>;
+
+/// Sends a client that subscribes to a latched channel the channel's last message at once, so a
+/// late client sees the reference in force (as a transient-local ROS reader would).
+struct Latch {
+    channels: HashMap<ChannelId, Arc<RawChannel>>,
+    latest: Latest,
+}
+
+impl ServerListener for Latch {
+    fn on_subscribe(&self, client: Client, channel: ChannelView) {
+        // Called after the subscription is in place, on the server's thread: only a copy and a
+        // non-blocking send.
+        let Some(raw) = self.channels.get(&channel.id()) else {
+            return;
+        };
+        let last = self
+            .latest
+            .lock()
+            .ok()
+            .and_then(|m| m.get(&channel.id()).cloned());
+        if let Some((t, cdr)) = last {
+            raw.log_with_meta_to_sink(&cdr, PartialMetadata::with_log_time(t), client.sink_id());
+        }
+    }
+}
+
 /// A running Foxglove WebSocket server with one channel per recorded topic.
 pub struct LiveView {
     server: Option<WebSocketServerHandle>,
     channels: BTreeMap<String, Arc<RawChannel>>,
+    latest: Latest,
     addr: SocketAddr,
     /// Messages handed to the server (those with a subscriber at the time).
     sent: u64,
@@ -131,9 +168,19 @@ impl LiveView {
                 .with_context(|| format!("Foxglove channel for {topic}"))?;
             channels.insert(topic.clone(), channel);
         }
+        let latest = Latest::default();
+        let latch = Latch {
+            channels: channels
+                .iter()
+                .filter(|(t, _)| is_latched(t))
+                .map(|(_, c)| (c.id(), c.clone()))
+                .collect(),
+            latest: latest.clone(),
+        };
         let server = WebSocketServer::new()
             .name("fgmpc run")
             .bind(addr.ip().to_string(), addr.port())
+            .listener(Arc::new(latch))
             .context(&context)
             .start_blocking()
             .map_err(|e| anyhow!("--foxglove {addr}: cannot serve there: {e}"))?;
@@ -141,6 +188,7 @@ impl LiveView {
         Ok(Self {
             server: Some(server),
             channels,
+            latest,
             addr,
             sent: 0,
             _context: context,
@@ -156,6 +204,11 @@ impl LiveView {
     /// not served is ignored.
     pub fn log(&mut self, topic: &str, log_time_ns: i64, cdr: &[u8]) {
         if let Some(channel) = self.channels.get(topic) {
+            if is_latched(topic) {
+                if let Ok(mut latest) = self.latest.lock() {
+                    latest.insert(channel.id(), (log_time_ns.max(0) as u64, cdr.to_vec()));
+                }
+            }
             if channel.has_sinks() {
                 self.sent += 1;
             }

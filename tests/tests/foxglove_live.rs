@@ -320,6 +320,16 @@ fn check_against_bag(lines: &[Value], bag: &Bag, topics: &[&str]) -> (usize, usi
                 }
                 assert!(u[0] > 0.0, "{t}: no thrust");
             }
+            "/quadrotor/reference" => {
+                let ours = from_cdr::<mpc_ros::msg::PoseStamped>(bytes).unwrap();
+                let z = f(m, &["fields", "pose", "position", "z"]);
+                assert_eq!(z, ours.pose.position.z, "{t}");
+                assert_eq!(
+                    z,
+                    quadrotor::HOVER_ALTITUDE,
+                    "{t}: the scenario's hover reference"
+                );
+            }
             other => panic!("message on {other}, not subscribed"),
         }
     }
@@ -341,6 +351,9 @@ fn a_foxglove_client_decodes_state_and_command_of_a_live_run() {
             );
             let topics = ["/quadrotor/state", "/quadrotor/cmd"];
             let lines = client(&url, &topics, 40);
+            // A client that comes later still: the reference was sent once, at t = 0, before
+            // the first client had its 40 samples; it gets it on subscribing.
+            let late = client(&url, &["/quadrotor/reference"], 1);
             let (report, err) = interrupt_and_wait(run, stderr);
             println!("{report}");
             // At least what the client took (it may have left before the last ones were sent).
@@ -350,6 +363,21 @@ fn a_foxglove_client_decodes_state_and_command_of_a_live_run() {
             let bag = Bag::open(&bag_path).unwrap();
             let (states, commands) = check_against_bag(&lines, &bag, &topics);
             assert_eq!((states, commands), (40, 40));
+            check_against_bag(&late, &bag, &["/quadrotor/reference"]);
+            let references: Vec<&Value> = late.iter().filter(|l| l["op"] == "message").collect();
+            assert_eq!(references.len(), 1, "{late:?}");
+            // Sent before the first client's last sample: before the late one connected.
+            let last_state = lines
+                .iter()
+                .filter(|l| l["topic"] == "/quadrotor/state")
+                .filter_map(|l| l["log_time"].as_u64())
+                .max()
+                .unwrap();
+            let t = references[0]["log_time"].as_u64().unwrap();
+            assert!(
+                t < last_state,
+                "reference at {t} ns, last state at {last_state} ns"
+            );
             let _ = std::fs::remove_dir_all(&dir);
         },
     );
