@@ -151,6 +151,7 @@ fn with_constraints(
             rows: &g::DUAL_ROWS,
             hard_rows: g::CONSTRAINT_HARD_ROWS,
             penalty: &g::DUAL_PENALTY,
+            blocks: &g::DUAL_BLOCKS,
         },
         scaling: &g::SCALING,
         u_min: &g::U_MIN,

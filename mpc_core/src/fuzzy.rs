@@ -730,6 +730,7 @@ impl<R: Real> FuzzyMpc<R> {
                         rows,
                         hard_rows: rows_count,
                         penalty: &[],
+                        blocks: &[],
                     },
                     scaling: d,
                     u_min: p.u_min,

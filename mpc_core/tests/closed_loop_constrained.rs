@@ -182,7 +182,8 @@ fn quadrotor_limited_closed_loop() {
     // solver's iterations (cold at k = 0).
     let settling = settling.expect("did not settle in 8 s");
     assert!((settling - 2.15).abs() <= 0.051, "settling {settling} s");
-    assert_eq!(*iterations.iter().max().unwrap(), 24);
+    // Summed over the four decoupled blocks (thrust, roll, pitch, yaw; method §2.4.3).
+    assert_eq!(*iterations.iter().max().unwrap(), 27);
 }
 
 /// The board's precision on the same loop: f32 data and arithmetic, the loop in f64.

@@ -115,6 +115,76 @@ fn random_qp() -> impl Strategy<Value = RandomQp> {
     })
 }
 
+/// Two to four random QPs side by side: a QP whose Hessian and rows decouple into blocks,
+/// its variables shuffled and its rows interleaved (hard ones first, as the solver wants), so
+/// that the design finds the blocks and the runtime solves them one by one.
+fn decoupled_qp() -> impl Strategy<Value = (RandomQp, usize)> {
+    (prop::collection::vec(random_qp(), 2..=4), any::<u64>()).prop_map(|(parts, seed)| {
+        let n: usize = parts.iter().map(|q| q.h.nrows()).sum();
+        let mut next = seed | 1;
+        let mut rand = move |k: usize| {
+            next ^= next << 13;
+            next ^= next >> 7;
+            next ^= next << 17;
+            (next % k as u64) as usize
+        };
+        // A random permutation of the variables.
+        let mut place: Vec<usize> = (0..n).collect();
+        for i in (1..n).rev() {
+            place.swap(i, rand(i + 1));
+        }
+        let mut rows: Vec<(bool, usize, usize)> = vec![]; // (soft, part, row)
+        for (p, q) in parts.iter().enumerate() {
+            for r in 0..q.a.nrows() {
+                rows.push((r >= q.hard, p, r));
+            }
+        }
+        for i in (1..rows.len()).rev() {
+            rows.swap(i, rand(i + 1));
+        }
+        rows.sort_by_key(|r| r.0); // hard first, stable: interleaved within each kind
+        let m = rows.len();
+        let (mut h, mut a) = (DMatrix::zeros(n, n), DMatrix::zeros(m, n));
+        let mut f = DVector::zeros(n);
+        let (mut lo, mut hi) = (DVector::zeros(m), DVector::zeros(m));
+        let mut offset = vec![0; parts.len()];
+        for p in 1..parts.len() {
+            offset[p] = offset[p - 1] + parts[p - 1].h.nrows();
+        }
+        for (p, q) in parts.iter().enumerate() {
+            for i in 0..q.h.nrows() {
+                f[place[offset[p] + i]] = q.f[i];
+                for j in 0..q.h.nrows() {
+                    h[(place[offset[p] + i], place[offset[p] + j])] = q.h[(i, j)];
+                }
+            }
+        }
+        let mut penalty = vec![];
+        for (g, &(soft, p, r)) in rows.iter().enumerate() {
+            let q = &parts[p];
+            for j in 0..q.h.nrows() {
+                a[(g, place[offset[p] + j])] = q.a[(r, j)];
+            }
+            lo[g] = q.lo[r];
+            hi[g] = q.hi[r];
+            if soft {
+                penalty.push(q.penalty[r - q.hard]);
+            }
+        }
+        let hard = rows.iter().filter(|r| !r.0).count();
+        let qp = RandomQp {
+            h,
+            f,
+            a,
+            lo,
+            hi,
+            hard,
+            penalty: DVector::from_vec(penalty),
+        };
+        (qp, parts.len())
+    })
+}
+
 struct Solved {
     z: DVector<f64>,
     multipliers: DVector<f64>,
@@ -123,7 +193,14 @@ struct Solved {
 
 fn solve(q: &RandomQp, settings: &QpSettings<f64>) -> Solved {
     let design = DualQpDesign::new(&q.h, &q.a, q.hard, &q.penalty).unwrap();
-    let buffers = design.buffers::<f64>();
+    solve_buffers(q, &design.buffers::<f64>(), settings)
+}
+
+fn solve_buffers(
+    q: &RandomQp,
+    buffers: &mpc_core::design::constraints::DualQpBuffers<f64>,
+    settings: &QpSettings<f64>,
+) -> Solved {
     let data = buffers.data().unwrap();
     let (n, m) = (q.h.nrows(), q.a.nrows());
     let mut floats = vec![0.0; QpWork::<f64>::floats_len(n)];
@@ -196,40 +273,115 @@ fn scale_of(q: &RandomQp) -> f64 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: std::env::var("PROPTEST_CASES").ok().and_then(|c| c.parse().ok()).unwrap_or(400), ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: std::env::var("PROPTEST_CASES").ok().and_then(|c| c.parse().ok()).unwrap_or(400), max_global_rejects: 1 << 20, ..ProptestConfig::default() })]
 
     #[test]
     fn dual_active_set_matches_clarabel(q in random_qp()) {
         let settings = QpSettings { max_iterations: 1000, ..QpSettings::default() };
-        let mine = solve(&q, &settings);
-        match oracle::soft_qp(&q.h, &q.f, &q.a, &q.lo, &q.hi, q.hard, &q.penalty) {
-            Err(OracleError::Infeasible) => {
-                prop_assert_eq!(mine.report.status, QpStatus::Infeasible, "{:?}", mine.report);
-            }
-            Err(e) => {
-                // Clarabel stalls on some degenerate instances (parallel rows with equal
-                // bounds: no unique multipliers); the solution is then certified by its KKT
-                // conditions instead, which are sufficient for this convex problem.
-                let failures = ORACLE_FAILURES.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                eprintln!("oracle: {e} ({failures} so far); checking KKT instead");
-                prop_assert_eq!(mine.report.status, QpStatus::Converged);
-                let kkt = kkt_residual(&q, &mine);
-                prop_assert!(kkt <= 1e-9, "KKT residual {kkt:e}");
-            }
-            Ok(o) => {
-                prop_assert_eq!(mine.report.status, QpStatus::Converged, "{:?} vs {:?}", mine.report, o.cost);
-                let rel = (mine.report.cost - o.cost).abs() / o.cost.abs().max(1.0);
-                prop_assert!(rel <= 1e-6, "cost {} vs {} (rel {rel:e})", mine.report.cost, o.cost);
-                let scale = scale_of(&q);
-                prop_assert!(mine.report.hard_violation <= 1e-6 * scale, "hard {:e}", mine.report.hard_violation);
-                prop_assert!((mine.report.soft_violation - o.soft_violation).abs() <= 1e-6 * scale,
-                    "soft {:e} vs {:e}", mine.report.soft_violation, o.soft_violation);
-                // H ≻ 0 makes z unique.
-                let dz = (&mine.z - &o.z).amax() / (1.0 + o.z.amax());
-                prop_assert!(dz <= 1e-5, "z differs by {dz:e}");
-                let kkt = kkt_residual(&q, &mine);
-                prop_assert!(kkt <= 1e-9, "KKT residual {kkt:e}");
+        check_against_clarabel(&q, &solve(&q, &settings))?;
+    }
+
+    /// Decoupled blocks: found by the design, solved one by one, the same optimum as Clarabel
+    /// on the whole QP and as the dense solve; then warm-started on a perturbed linear term.
+    #[test]
+    fn decoupled_blocks_match_clarabel_and_the_dense_solve((q, parts) in decoupled_qp(), df in prop::collection::vec(-0.5f64..0.5, 32)) {
+        let settings = QpSettings { max_iterations: 1000, ..QpSettings::default() };
+        let design = DualQpDesign::new(&q.h, &q.a, q.hard, &q.penalty).unwrap();
+        let (n, m) = (q.h.nrows(), q.a.nrows());
+        // The design falls back to one dense block when the blocks' workspace would not fit
+        // the dense one's (many rows on few variables): that is the other test's QP. (Were
+        // blocks never found, proptest would fail on the rejections.)
+        prop_assume!(design.blocks.is_some());
+        let found = design.blocks.as_ref().map_or(0, Vec::len);
+        prop_assert!(found >= parts, "{found} blocks in {parts} parts");
+        let blocked = solve_buffers(&q, &design.buffers::<f64>(), &settings);
+        check_against_clarabel(&q, &blocked).map_err(|e| TestCaseError::fail(format!("blocked, cold: {e}")))?;
+        let dense = solve_buffers(&q, &design.dense_buffers::<f64>(), &settings);
+        // Feasible QPs (the blocks converged, as Clarabel did): the dense solve of the whole
+        // finds the same unique z. (On infeasible ones the dense solve is not compared: it may
+        // stop at its cap, or — a defect of the dense method on some infeasible hard rows,
+        // not of the blocks — report convergence with hard rows violated.)
+        if blocked.report.status == QpStatus::Converged {
+            prop_assert_ne!(dense.report.status, QpStatus::Infeasible);
+            if dense.report.status == QpStatus::Converged {
+                let dz = (&blocked.z - &dense.z).amax() / (1.0 + dense.z.amax());
+                prop_assert!(dz <= 1e-6, "blocked and dense z differ by {dz:e}");
             }
         }
+        // Warm start: the same workspace, a new linear term.
+        let mut q2 = q.clone();
+        for i in 0..n {
+            q2.f[i] += df[i % df.len()];
+        }
+        let buffers = design.buffers::<f64>();
+        let data = buffers.data().unwrap();
+        let mut floats = vec![0.0; QpWork::<f64>::floats_len(n)];
+        let mut indices = vec![0u16; QpWork::<f64>::indices_len(n, m)];
+        let mut work = QpWork::new(&mut floats, &mut indices);
+        let mut z = vec![0.0; n];
+        qp::solve(&data, q.f.as_slice(), q.lo.as_slice(), q.hi.as_slice(), &mut z, &mut work, &settings);
+        let warm = QpSettings { warm_start: true, ..settings };
+        let report = qp::solve(&data, q2.f.as_slice(), q2.lo.as_slice(), q2.hi.as_slice(), &mut z, &mut work, &warm);
+        let mut multipliers = vec![0.0; m];
+        work.multipliers(&data, &mut multipliers);
+        let warm_solved = Solved { z: DVector::from_vec(z), multipliers: DVector::from_vec(multipliers), report };
+        check_against_clarabel(&q2, &warm_solved).map_err(|e| TestCaseError::fail(format!("blocked, warm: {e}")))?;
     }
+}
+
+fn check_against_clarabel(q: &RandomQp, mine: &Solved) -> Result<(), TestCaseError> {
+    match oracle::soft_qp(&q.h, &q.f, &q.a, &q.lo, &q.hi, q.hard, &q.penalty) {
+        Err(OracleError::Infeasible) => {
+            prop_assert_eq!(
+                mine.report.status,
+                QpStatus::Infeasible,
+                "{:?}",
+                mine.report
+            );
+        }
+        Err(e) => {
+            // Clarabel stalls on some degenerate instances (parallel rows with equal
+            // bounds: no unique multipliers); the solution is then certified by its KKT
+            // conditions instead, which are sufficient for this convex problem.
+            let failures = ORACLE_FAILURES.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            eprintln!("oracle: {e} ({failures} so far); checking KKT instead");
+            prop_assert_eq!(mine.report.status, QpStatus::Converged);
+            let kkt = kkt_residual(q, mine);
+            prop_assert!(kkt <= 1e-9, "KKT residual {kkt:e}");
+        }
+        Ok(o) => {
+            prop_assert_eq!(
+                mine.report.status,
+                QpStatus::Converged,
+                "{:?} vs {:?}",
+                mine.report,
+                o.cost
+            );
+            let rel = (mine.report.cost - o.cost).abs() / o.cost.abs().max(1.0);
+            prop_assert!(
+                rel <= 1e-6,
+                "cost {} vs {} (rel {rel:e})",
+                mine.report.cost,
+                o.cost
+            );
+            let scale = scale_of(q);
+            prop_assert!(
+                mine.report.hard_violation <= 1e-6 * scale,
+                "hard {:e}",
+                mine.report.hard_violation
+            );
+            prop_assert!(
+                (mine.report.soft_violation - o.soft_violation).abs() <= 1e-6 * scale,
+                "soft {:e} vs {:e}",
+                mine.report.soft_violation,
+                o.soft_violation
+            );
+            // H ≻ 0 makes z unique.
+            let dz = (&mine.z - &o.z).amax() / (1.0 + o.z.amax());
+            prop_assert!(dz <= 1e-5, "z differs by {dz:e}");
+            let kkt = kkt_residual(q, mine);
+            prop_assert!(kkt <= 1e-9, "KKT residual {kkt:e}");
+        }
+    }
+    Ok(())
 }

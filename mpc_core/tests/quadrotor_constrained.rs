@@ -126,7 +126,8 @@ fn k0_constrained_quadrotor_qp() {
         "J = {tracking:.12}"
     );
     assert!((oracle.soft_violation - 0.042277594728).abs() <= 1e-11);
-    assert_eq!((q64.iterations, q32.iterations), (24, 23));
+    // Summed over the QP's four decoupled blocks (thrust, roll, pitch, yaw).
+    assert_eq!((q64.iterations, q32.iterations), (27, 26));
     let hover = QuadrotorParams::default().hover_input();
     let expected = [hover[0] - 0.1, -0.03, 0.03, -0.01];
     for (u, e) in r64.first_move.iter().zip(expected) {

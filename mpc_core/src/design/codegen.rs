@@ -453,17 +453,20 @@ fn render_linear(config: &ControllerConfig) -> Result<String> {
             vec![
                 (
                     "DUAL_FACTOR",
-                    "Upper Cholesky factor R of the scaled Hessian (H = Rᵀ R), n × n.",
+                    "Upper Cholesky factor R of the scaled Hessian (H = Rᵀ R), n × n; with \
+                     DUAL_BLOCKS, each block's R_b (n_b × n_b) one after another.",
                     &cb.qp.factor,
                 ),
                 (
                     "DUAL_ROWS",
-                    "M = A R⁻¹, m × n: the rows box, rate, soft output in the dual metric.",
+                    "M = A R⁻¹, m × n: the rows box, rate, soft output in the dual metric; with \
+                     DUAL_BLOCKS, each block's M_b (m_b × n_b) one after another.",
                     &cb.qp.rows,
                 ),
                 (
                     "DUAL_PENALTY",
-                    "Exact-penalty weight ρ of each soft row, m − CONSTRAINT_HARD_ROWS.",
+                    "Exact-penalty weight ρ of each soft row, m − CONSTRAINT_HARD_ROWS (in block \
+                     order with DUAL_BLOCKS).",
                     &cb.qp.penalty,
                 ),
                 (
@@ -501,17 +504,25 @@ fn render_linear(config: &ControllerConfig) -> Result<String> {
     };
     let index_arrays: Vec<IndexArray<'_>> = match &constraints {
         None => Vec::new(),
-        Some(c) => vec![(
-            "OUTPUT_INDEX",
-            "The constrained output (index into y_c) of each soft row.",
-            &c.buffers.output_index,
-        )],
+        Some(c) => vec![
+            (
+                "OUTPUT_INDEX",
+                "The constrained output (index into y_c) of each soft row.",
+                &c.buffers.output_index,
+            ),
+            (
+                "DUAL_BLOCKS",
+                "The QP's decoupled blocks, solved one by one (qp::DualQpParts::blocks: \
+                 [B, (n_b, m_b, h_b) per block, variables, rows]); empty: one dense block.",
+                &c.buffers.qp.blocks,
+            ),
+        ],
     };
     let all_arrays: Vec<Array<'_>> = arrays.iter().chain(&constraint_arrays).copied().collect();
     let mut dims = vec![b.nx, b.nu, b.ny, b.nc];
     if let Some(c) = &constraints {
         // Without constraints the hash is the box-only one (what older boards announce).
-        dims.extend([c.buffers.qp.rows.len() / n, c.buffers.qp.hard_rows]);
+        dims.extend([c.buffers.qp.m, c.buffers.qp.hard_rows]);
     }
     let controller_hash = hash_with_indices(
         &dims,
@@ -629,7 +640,7 @@ fn render_linear(config: &ControllerConfig) -> Result<String> {
              /// Iteration cap of the dual active-set solve.\n\
              pub const CONSTRAINT_ITERATIONS: u32 = {};\n\
              /// Its relative feasibility tolerance.\npub const CONSTRAINT_TOLERANCE: f32 = {:?};\n",
-            cb.qp.rows.len() / n,
+            cb.qp.m,
             cb.qp.hard_rows,
             cb.output_min.len(),
             c.settings.max_iterations,
@@ -966,10 +977,7 @@ mod tests {
                 constrained
             );
             if let Some(c) = &c {
-                assert_eq!(
-                    constant(&text, "CONSTRAINT_ROWS"),
-                    c.qp.rows.len() / b.nc / b.nu
-                );
+                assert_eq!(constant(&text, "CONSTRAINT_ROWS"), c.qp.m);
                 assert_eq!(constant(&text, "CONSTRAINT_HARD_ROWS"), c.qp.hard_rows);
                 for name in [
                     "DUAL_FACTOR",

@@ -120,7 +120,7 @@ pub fn check_input_rate_max(
 }
 
 /// A strictly convex QP with general rows in the dual solver's form (f64): H = Rᵀ R and
-/// M = A R⁻¹.
+/// M = A R⁻¹, and, when no Hessian entry or row couples them, its decoupled blocks.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DualQpDesign {
     /// R, upper triangular, H = Rᵀ R.
@@ -133,10 +133,79 @@ pub struct DualQpDesign {
     pub hard_rows: usize,
     /// ρ of each soft row.
     pub penalty: DVector<f64>,
+    /// The decoupled blocks the runtime solves one by one, when there are at least two and
+    /// their workspace fits in the dense one's; `None`: one dense QP.
+    pub blocks: Option<Vec<DualBlock>>,
+}
+
+/// One decoupled block of a [`DualQpDesign`]: variables and rows that no Hessian entry and no
+/// row connects to the rest, exactly (entries that are exactly 0).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DualBlock {
+    /// Its variables (global indices, increasing).
+    pub vars: Vec<usize>,
+    /// Its rows (global indices): the hard ones, then the soft ones, each increasing.
+    pub rows: Vec<usize>,
+    /// Hard rows among them.
+    pub hard_rows: usize,
+    /// R_b, H_b = R_bᵀ R_b for H_b = H restricted to the block.
+    pub factor: DMatrix<f64>,
+    /// M_b = A_b R_b⁻¹ (rows × vars of the block).
+    pub dual_rows: DMatrix<f64>,
+}
+
+/// The connected components of the variables: i ~ j when H_ij ≠ 0 or a row has non-zero
+/// entries in both columns. Each is listed with its variables increasing, ordered by its first
+/// variable; rows without any non-zero entry go with the first component.
+fn decoupled_blocks(hessian: &DMatrix<f64>, rows: &DMatrix<f64>) -> Vec<Vec<usize>> {
+    let n = hessian.nrows();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    let join = |parent: &mut Vec<usize>, a: usize, b: usize| {
+        let (ra, rb) = (root(parent, a), root(parent, b));
+        if ra != rb {
+            parent[ra.max(rb)] = ra.min(rb);
+        }
+    };
+    for i in 0..n {
+        for j in 0..i {
+            if hessian[(i, j)] != 0.0 || hessian[(j, i)] != 0.0 {
+                join(&mut parent, i, j);
+            }
+        }
+    }
+    for r in 0..rows.nrows() {
+        let mut first = None;
+        for j in 0..n {
+            if rows[(r, j)] != 0.0 {
+                match first {
+                    None => first = Some(j),
+                    Some(f) => join(&mut parent, f, j),
+                }
+            }
+        }
+    }
+    let mut blocks: Vec<Vec<usize>> = vec![];
+    let mut of_root = vec![usize::MAX; n];
+    for i in 0..n {
+        let r = root(&mut parent, i);
+        if of_root[r] == usize::MAX {
+            of_root[r] = blocks.len();
+            blocks.push(vec![]);
+        }
+        blocks[of_root[r]].push(i);
+    }
+    blocks
 }
 
 impl DualQpDesign {
-    /// Factorises H and transforms the rows.
+    /// Factorises H and transforms the rows; finds the decoupled blocks and factorises each.
     ///
     /// # Errors
     /// A message if H is not square and positive definite, or the sizes do not fit.
@@ -160,33 +229,117 @@ impl DualQpDesign {
             return Err("one penalty per soft row".into());
         }
         let symmetric = (hessian + hessian.transpose()) * 0.5;
-        let chol = symmetric
-            .cholesky()
-            .ok_or_else(|| "H is not positive definite".to_string())?;
-        let lower = chol.l();
-        let dual_rows = lower
-            .solve_lower_triangular(&rows.transpose())
-            .ok_or_else(|| "singular factor".to_string())?
-            .transpose();
-        Ok(Self {
-            factor: lower.transpose(),
+        let (factor, dual_rows) = factor_and_rows(&symmetric, rows)?;
+        let mut design = Self {
+            factor,
             rows: rows.clone(),
             dual_rows,
             hard_rows,
             penalty: penalty.clone(),
-        })
+            blocks: None,
+        };
+        let components = decoupled_blocks(&symmetric, rows);
+        if components.len() >= 2 && rows.nrows() <= usize::from(u16::MAX) {
+            let mut blocks = vec![];
+            let mut row_block = vec![0; rows.nrows()];
+            for (b, vars) in components.iter().enumerate() {
+                for r in 0..rows.nrows() {
+                    if vars.iter().any(|&j| rows[(r, j)] != 0.0) {
+                        row_block[r] = b;
+                    }
+                }
+            }
+            for (b, vars) in components.iter().enumerate() {
+                let mine = |r: &usize| row_block[*r] == b;
+                let mut list: Vec<usize> = (0..hard_rows).filter(mine).collect();
+                let hard = list.len();
+                list.extend((hard_rows..rows.nrows()).filter(mine));
+                let h =
+                    DMatrix::from_fn(vars.len(), vars.len(), |i, j| symmetric[(vars[i], vars[j])]);
+                let a = DMatrix::from_fn(list.len(), vars.len(), |r, j| rows[(list[r], vars[j])]);
+                let (factor, dual_rows) = factor_and_rows(&h, &a)?;
+                blocks.push(DualBlock {
+                    vars: vars.clone(),
+                    rows: list,
+                    hard_rows: hard,
+                    factor,
+                    dual_rows,
+                });
+            }
+            let widest = blocks.iter().map(|b| b.vars.len()).max().unwrap_or(0);
+            let tallest = blocks.iter().map(|b| b.rows.len()).max().unwrap_or(0);
+            // The runtime's rule (qp::dual): the blocks' workspace within the dense one's.
+            if n + widest * widest + 8 * widest + 2 * tallest <= n * n + 7 * n {
+                design.blocks = Some(blocks);
+            }
+        }
+        Ok(design)
     }
 
-    /// The runtime data in precision `R`.
+    /// The runtime data in precision `R`: blocked when [`DualQpDesign::blocks`] is set.
     pub fn buffers<R: Real>(&self) -> DualQpBuffers<R> {
+        let Some(blocks) = &self.blocks else {
+            return self.dense_buffers();
+        };
+        let n = self.factor.nrows();
+        let mut structure = vec![blocks.len() as u16];
+        let (mut factor, mut rows, mut penalty) = (vec![], vec![], vec![]);
+        for b in blocks {
+            structure.extend([b.vars.len(), b.rows.len(), b.hard_rows].map(|x| x as u16));
+            factor.extend(row_major::<R>(&b.factor));
+            rows.extend(row_major::<R>(&b.dual_rows));
+            penalty.extend(
+                b.rows[b.hard_rows..]
+                    .iter()
+                    .map(|&r| R::from_f64(self.penalty[r - self.hard_rows])),
+            );
+        }
+        for b in blocks {
+            structure.extend(b.vars.iter().map(|&v| v as u16));
+        }
+        for b in blocks {
+            structure.extend(b.rows.iter().map(|&r| r as u16));
+        }
+        DualQpBuffers {
+            n,
+            m: self.rows.nrows(),
+            factor,
+            rows,
+            hard_rows: self.hard_rows,
+            penalty,
+            blocks: structure,
+        }
+    }
+
+    /// The runtime data of the whole QP as one dense block, in precision `R`.
+    pub fn dense_buffers<R: Real>(&self) -> DualQpBuffers<R> {
         DualQpBuffers {
             n: self.factor.nrows(),
+            m: self.rows.nrows(),
             factor: row_major(&self.factor),
             rows: row_major(&self.dual_rows),
             hard_rows: self.hard_rows,
             penalty: self.penalty.iter().map(|x| R::from_f64(*x)).collect(),
+            blocks: vec![],
         }
     }
+}
+
+/// R (upper, H = Rᵀ R) and M = A R⁻¹.
+fn factor_and_rows(
+    hessian: &DMatrix<f64>,
+    rows: &DMatrix<f64>,
+) -> Result<(DMatrix<f64>, DMatrix<f64>), String> {
+    let chol = hessian
+        .clone()
+        .cholesky()
+        .ok_or_else(|| "H is not positive definite".to_string())?;
+    let lower = chol.l();
+    let dual_rows = lower
+        .solve_lower_triangular(&rows.transpose())
+        .ok_or_else(|| "singular factor".to_string())?
+        .transpose();
+    Ok((lower.transpose(), dual_rows))
 }
 
 fn row_major<R: Real>(m: &DMatrix<f64>) -> Vec<R> {
@@ -208,10 +361,13 @@ fn to_vec<R: Real>(v: &DVector<f64>) -> Vec<R> {
 #[allow(missing_docs)] // fields as in DualQpParts
 pub struct DualQpBuffers<R> {
     pub n: usize,
+    /// Rows m (the block layout's `rows` holds fewer than m·n entries).
+    pub m: usize,
     pub factor: Vec<R>,
     pub rows: Vec<R>,
     pub hard_rows: usize,
     pub penalty: Vec<R>,
+    pub blocks: Vec<u16>,
 }
 
 impl<R: Real> DualQpBuffers<R> {
@@ -223,6 +379,7 @@ impl<R: Real> DualQpBuffers<R> {
             rows: &self.rows,
             hard_rows: self.hard_rows,
             penalty: &self.penalty,
+            blocks: &self.blocks,
         }
     }
 

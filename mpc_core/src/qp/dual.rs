@@ -90,6 +90,15 @@ pub struct DualQpParts<'a, R> {
     pub hard_rows: usize,
     /// ρ_r of each soft row (m − hard_rows entries, > 0).
     pub penalty: &'a [R],
+    /// Decoupled blocks, or empty for one dense block (the layout above). With B blocks:
+    /// `[B, n₀, m₀, h₀, …, n_{B−1}, m_{B−1}, h_{B−1}, vars…, rows…]`: block b owns n_b
+    /// variables and m_b rows, its first h_b rows hard (global index < `hard_rows`) and the
+    /// others soft; `vars` (n) lists the variables block after block, `rows` (m) the rows
+    /// (global indices). Then `factor` holds the blocks' factors R_b (n_b × n_b each, one after
+    /// another), `rows` their M_b = A_b R_b⁻¹ (m_b × n_b, local row order) and `penalty` the soft
+    /// rows' ρ in block order. No row or Hessian entry may couple two blocks: the QP is then the
+    /// sum of B independent QPs, each solved by itself (method §2.4.3).
+    pub blocks: &'a [u16],
 }
 
 /// Constant data of the QP (flash): H = Rᵀ R as its factor, the rows M = A R⁻¹ and the soft
@@ -105,6 +114,39 @@ pub struct DualQp<'a, R> {
     factor: &'a [R],
     rows: &'a [R],
     penalty: &'a [R],
+    blocks: &'a [u16],
+}
+
+/// Where a block's variables and rows sit in the whole QP.
+#[derive(Clone, Copy, Debug)]
+pub enum BlockLists<'a> {
+    /// The block is the whole (dense) QP.
+    Identity,
+    /// Global indices of the block's variables and rows.
+    Listed {
+        /// Variables (n_b).
+        vars: &'a [u16],
+        /// Rows (m_b), hard ones first.
+        rows: &'a [u16],
+    },
+}
+
+/// Whether `list` holds each of 0..len exactly once.
+fn is_permutation(list: &[u16], len: usize) -> bool {
+    if list.len() != len {
+        return false;
+    }
+    // No allocation and no scratch in a no_std setup check: pairwise, O(len²), once at setup.
+    list.iter()
+        .enumerate()
+        .all(|(a, &x)| usize::from(x) < len && list[..a].iter().all(|&y| y != x))
+}
+
+/// Floats of the blocked solve's workspace: the multipliers of every block (n), then, reused
+/// block after block, a dense workspace for the widest block without its multipliers
+/// (n_b² + 6n_b), the block's f and z (2n_b) and its right-hand sides (2m_b).
+const fn block_floats(n: usize, widest: usize, tallest: usize) -> usize {
+    n + widest * widest + 8 * widest + 2 * tallest
 }
 
 impl<'a, R: Real> DualQp<'a, R> {
@@ -115,6 +157,9 @@ impl<'a, R: Real> DualQp<'a, R> {
     /// [`SetupError::Value`] for a non-finite entry, a non-positive diagonal of R or a
     /// non-positive penalty.
     pub fn new(p: DualQpParts<'a, R>) -> Result<Self, SetupError> {
+        if !p.blocks.is_empty() {
+            return Self::new_blocks(p);
+        }
         let n = p.n;
         if n == 0 || p.factor.len() != n * n {
             return Err(SetupError::Dimension("factor must be n×n with n ≥ 1"));
@@ -147,7 +192,157 @@ impl<'a, R: Real> DualQp<'a, R> {
             factor: p.factor,
             rows: p.rows,
             penalty: p.penalty,
+            blocks: &[],
         })
+    }
+
+    /// [`DualQp::new`] for parts with decoupled blocks: every block is checked as a dense QP
+    /// of its own, the lists as permutations, and the blocks' workspace against
+    /// [`QpWork::floats_len`]`(n)`.
+    fn new_blocks(p: DualQpParts<'a, R>) -> Result<Self, SetupError> {
+        let (n, s) = (p.n, p.blocks);
+        let count = usize::from(s[0]);
+        if count == 0 || s.len() < 1 + 3 * count {
+            return Err(SetupError::Dimension(
+                "blocks: B ≥ 1 and three sizes per block",
+            ));
+        }
+        let sizes = &s[1..1 + 3 * count];
+        let sum = |k: usize| {
+            (0..count)
+                .map(|b| usize::from(sizes[3 * b + k]))
+                .sum::<usize>()
+        };
+        let m = sum(1);
+        if n == 0 || sum(0) != n || m > MAX_ROWS || s.len() != 1 + 3 * count + n + m {
+            return Err(SetupError::Dimension(
+                "blocks: the sizes must add up to n and m, with n + m listed indices",
+            ));
+        }
+        if p.hard_rows > m || p.penalty.len() != m - p.hard_rows || sum(2) != p.hard_rows {
+            return Err(SetupError::Dimension(
+                "penalty must have one entry per soft row (m − hard_rows), and the blocks' hard rows add up to hard_rows",
+            ));
+        }
+        let (vars, rows) = s[1 + 3 * count..].split_at(n);
+        if !is_permutation(vars, n) || !is_permutation(rows, m) {
+            return Err(SetupError::Dimension(
+                "blocks: vars and rows must list every variable and row once",
+            ));
+        }
+        let qp = Self {
+            n,
+            m,
+            hard_rows: p.hard_rows,
+            factor: p.factor,
+            rows: p.rows,
+            penalty: p.penalty,
+            blocks: s,
+        };
+        let (mut factor_len, mut rows_len, mut widest, mut tallest) = (0, 0, 0, 0);
+        for b in 0..count {
+            let (nb, mb, hb) = qp.block_size(b);
+            let (_, block_rows) = qp.block_lists(b);
+            let hard_first = block_rows[..hb]
+                .iter()
+                .all(|&r| usize::from(r) < p.hard_rows)
+                && block_rows[hb..]
+                    .iter()
+                    .all(|&r| usize::from(r) >= p.hard_rows);
+            if nb == 0 || hb > mb || !hard_first {
+                return Err(SetupError::Dimension(
+                    "blocks: each block has ≥ 1 variable and its hard rows first",
+                ));
+            }
+            factor_len += nb * nb;
+            rows_len += mb * nb;
+            widest = widest.max(nb);
+            tallest = tallest.max(mb);
+        }
+        if p.factor.len() != factor_len || p.rows.len() != rows_len {
+            return Err(SetupError::Dimension(
+                "blocks: factor must hold Σ n_b² and rows Σ m_b·n_b entries",
+            ));
+        }
+        if block_floats(n, widest, tallest) > QpWork::<R>::floats_len(n) {
+            return Err(SetupError::Dimension(
+                "blocks: their workspace exceeds the dense one (n² + 7n); use one block",
+            ));
+        }
+        for b in 0..count {
+            // Each block's own checks (finite entries, diagonal, penalties).
+            Self::new(qp.block(b).0.parts())?;
+        }
+        Ok(qp)
+    }
+
+    /// The parts this QP was built from.
+    pub fn parts(&self) -> DualQpParts<'a, R> {
+        DualQpParts {
+            n: self.n,
+            factor: self.factor,
+            rows: self.rows,
+            hard_rows: self.hard_rows,
+            penalty: self.penalty,
+            blocks: self.blocks,
+        }
+    }
+
+    /// Decoupled blocks B (1 for a dense QP).
+    pub fn block_count(&self) -> usize {
+        if self.blocks.is_empty() {
+            1
+        } else {
+            usize::from(self.blocks[0])
+        }
+    }
+
+    /// (n_b, m_b, h_b) of block `b` (of a blocked QP).
+    fn block_size(&self, b: usize) -> (usize, usize, usize) {
+        let s = &self.blocks[1 + 3 * b..4 + 3 * b];
+        (usize::from(s[0]), usize::from(s[1]), usize::from(s[2]))
+    }
+
+    /// The global variables and rows of block `b` (of a blocked QP).
+    fn block_lists(&self, b: usize) -> (&'a [u16], &'a [u16]) {
+        let count = self.block_count();
+        let lists = &self.blocks[1 + 3 * count..];
+        let (vars, rows) = lists.split_at(self.n);
+        let (mut v0, mut r0) = (0, 0);
+        for c in 0..b {
+            let (nc, mc, _) = self.block_size(c);
+            v0 += nc;
+            r0 += mc;
+        }
+        let (nb, mb, _) = self.block_size(b);
+        (&vars[v0..v0 + nb], &rows[r0..r0 + mb])
+    }
+
+    /// Block `b` as a dense QP of its own, with its global variables and rows. A dense QP is
+    /// its own single block.
+    pub fn block(&self, b: usize) -> (DualQp<'a, R>, BlockLists<'a>) {
+        if self.blocks.is_empty() {
+            return (*self, BlockLists::Identity);
+        }
+        let (mut f0, mut r0, mut p0) = (0, 0, 0);
+        for c in 0..b {
+            let (nc, mc, hc) = self.block_size(c);
+            f0 += nc * nc;
+            r0 += mc * nc;
+            p0 += mc - hc;
+        }
+        let (nb, mb, hb) = self.block_size(b);
+        let (vars, rows) = self.block_lists(b);
+        let sub = DualQp {
+            n: nb,
+            m: mb,
+            hard_rows: hb,
+            factor: &self.factor[f0..f0 + nb * nb],
+            rows: &self.rows[r0..r0 + mb * nb],
+            penalty: &self.penalty[p0..p0 + mb - hb],
+            blocks: &[],
+        };
+        (sub, BlockLists::Listed { vars, rows })
     }
 
     /// Variables n.
@@ -188,12 +383,29 @@ impl<'a, R: Real> DualQp<'a, R> {
         }
     }
 
-    /// Row activities `A z` (m) of a point `z`, using `scratch` (n) for `R z`.
+    /// Row activities `A z` (m) of a point `z`, using `scratch` (n) for `R z` (block by block
+    /// for a blocked QP).
     pub fn activities(&self, z: &[R], scratch: &mut [R], out: &mut [R]) {
         let n = self.n;
-        upper_times(self.factor, z, &mut scratch[..n], n);
-        for r in 0..self.m.min(out.len()) {
-            out[r] = dot(self.row(r), &scratch[..n]);
+        if self.blocks.is_empty() {
+            upper_times(self.factor, z, &mut scratch[..n], n);
+            for r in 0..self.m.min(out.len()) {
+                out[r] = dot(self.row(r), &scratch[..n]);
+            }
+            return;
+        }
+        for b in 0..self.block_count() {
+            let (sub, lists) = self.block(b);
+            let BlockLists::Listed { vars, rows } = lists else {
+                unreachable!("a blocked QP lists its blocks")
+            };
+            let u = &mut scratch[..sub.n];
+            block_times(&sub, vars, z, u);
+            for (r, &g) in rows.iter().enumerate() {
+                if let Some(o) = out.get_mut(usize::from(g)) {
+                    *o = dot(sub.row(r), u);
+                }
+            }
         }
     }
 }
@@ -302,6 +514,9 @@ impl<R: Real> QpReport<R> {
 /// # Memory
 /// [`QpWork::floats_len`]`(n) = n² + 7n` scalars and [`QpWork::indices_len`]`(n, m) = m + n`
 /// `u16` (quadrotor with rate and angle limits, n = 12, m = 60: 228 floats and 72 indices).
+/// The floats start with the working set's multipliers (n), then the solver's scratch; the
+/// indices hold each row's state and the working set, block after block for a blocked QP
+/// (block b: its m_b row states, then its n_b working-set slots, in local row indices).
 pub struct QpWork<'a, R, I = u16> {
     floats: &'a mut [R],
     indices: &'a mut [I],
@@ -338,7 +553,7 @@ impl<'a, R: Real, I: Slot> QpWork<'a, R, I> {
 
     /// A scratch n-vector (the last of the work vectors; not part of the warm-start state).
     pub(crate) fn scratch(&mut self, n: usize) -> &mut [R] {
-        let start = n * n + 6 * n;
+        let start = n * n + 6 * n; // never the multipliers (0..n)
         &mut self.floats[start..start + n]
     }
 
@@ -357,9 +572,8 @@ impl<'a, R: Real, I: Slot> QpWork<'a, R, I> {
 
     /// The working set's multipliers (n entries, the first [`QpWork::warm_rows`] meaningful).
     pub fn warm_multipliers(&mut self, n: usize) -> &mut [R] {
-        let start = (n * n + 2 * n).min(self.floats.len());
-        let end = (start + n).min(self.floats.len());
-        &mut self.floats[start..end]
+        let end = n.min(self.floats.len());
+        &mut self.floats[..end]
     }
 
     /// Forgets the working set (the next solve starts cold even with `warm_start`).
@@ -373,27 +587,52 @@ impl<'a, R: Real, I: Slot> QpWork<'a, R, I> {
     /// lengths do not fit or no solve has run.
     pub fn multipliers(&self, qp: &DualQp<'_, R>, out: &mut [R]) {
         let (n, m) = (qp.n, qp.m);
-        if out.len() != m || !self.valid || self.indices.len() < m + n {
+        if out.len() != m || !self.valid || self.indices.len() < m + n || self.floats.len() < n {
             return;
         }
-        let (state, active) = self.indices.split_at(m);
-        let mu = &self.floats[n * n + 2 * n..n * n + 3 * n]; // after v and w_fixed
-        for r in 0..m {
-            out[r] = match state[r].get() {
-                SATURATED_UPPER => qp.cap(r).unwrap_or(R::ZERO),
-                SATURATED_LOWER => -qp.cap(r).unwrap_or(R::ZERO),
-                _ => R::ZERO,
+        let (mut io, mut mo) = (0, 0);
+        for b in 0..qp.block_count() {
+            let (sub, lists) = qp.block(b);
+            let (nb, mb) = (sub.n, sub.m);
+            let (state, active) = self.indices[io..io + mb + nb].split_at(mb);
+            let mu = &self.floats[mo..mo + nb];
+            let global = |r: usize| match lists {
+                BlockLists::Identity => r,
+                BlockLists::Listed { rows, .. } => usize::from(rows[r]),
             };
-        }
-        for a in 0..self.count {
-            let r = usize::from(active[a].get());
-            out[r] = if state[r].get() == ACTIVE_LOWER {
-                -mu[a]
-            } else {
-                mu[a]
+            for r in 0..mb {
+                out[global(r)] = match state[r].get() {
+                    SATURATED_UPPER => sub.cap(r).unwrap_or(R::ZERO),
+                    SATURATED_LOWER => -sub.cap(r).unwrap_or(R::ZERO),
+                    _ => R::ZERO,
+                };
+            }
+            let count = match lists {
+                BlockLists::Identity => self.count,
+                BlockLists::Listed { .. } => active_count(state),
             };
+            for a in 0..count.min(nb) {
+                let r = usize::from(active[a].get());
+                if r < mb {
+                    out[global(r)] = if state[r].get() == ACTIVE_LOWER {
+                        -mu[a]
+                    } else {
+                        mu[a]
+                    };
+                }
+            }
+            io += mb + nb;
+            mo += nb;
         }
     }
+}
+
+/// Rows in the working set (active at a bound) of a block's row states.
+fn active_count<I: Slot>(state: &[I]) -> usize {
+    state
+        .iter()
+        .filter(|s| matches!(s.get(), ACTIVE_UPPER | ACTIVE_LOWER))
+        .count()
 }
 
 /// Dot product with four partial sums (the rows are short, so a single accumulator would make
@@ -778,25 +1017,162 @@ fn solve_with<R: Real, I: Slot>(
         return QpReport::invalid();
     }
     let warm = settings.warm_start && work.valid && work.count <= n;
-    let (factor, rest) = work.floats.split_at_mut(n * n);
+    work.valid = false;
+    let mut r = if qp.blocks.is_empty() {
+        let (mu, scratch) = work.floats.split_at_mut(n);
+        let (state, active) = work.indices.split_at_mut(m);
+        let previous = if warm { Some(work.count) } else { None };
+        let (r, count) = solve_dense(
+            qp,
+            f,
+            lo,
+            hi,
+            z,
+            mu,
+            scratch,
+            state,
+            &mut active[..n],
+            previous,
+            settings,
+        );
+        work.count = count;
+        r
+    } else {
+        let (r, count) = solve_blocks(qp, f, lo, hi, z, work, warm, settings);
+        work.count = count;
+        r
+    };
+    work.valid = true;
+    if report {
+        let e = evaluate(qp, f, lo, hi, z, work.scratch(n));
+        r.objective = e.objective;
+        r.penalty = e.penalty;
+        r.cost = e.objective + e.penalty;
+        r.hard_violation = e.hard_violation;
+        r.soft_violation = e.soft_violation;
+    }
+    r
+}
+
+/// The blocks of a blocked QP one after another (module docs of [`DualQpParts::blocks`]): each
+/// gathers its f and right-hand sides, solves as a dense QP in its part of the workspace, and
+/// scatters its z. The report adds the iterations, rows and saturations up; the status is the
+/// worst block's (infeasible before the iteration limit before converged). Returns the report
+/// (unevaluated) and the working sets' total size.
+#[allow(clippy::too_many_arguments)] // solve's operands
+fn solve_blocks<R: Real, I: Slot>(
+    qp: &DualQp<'_, R>,
+    f: &[R],
+    lo: &[R],
+    hi: &[R],
+    z: &mut [R],
+    work: &mut QpWork<'_, R, I>,
+    warm: bool,
+    settings: &QpSettings<R>,
+) -> (QpReport<R>, usize) {
+    let n = qp.n;
+    let (mut widest, mut tallest) = (0, 0);
+    for b in 0..qp.block_count() {
+        let (nb, mb, _) = qp.block_size(b);
+        widest = widest.max(nb);
+        tallest = tallest.max(mb);
+    }
+    let (mu_all, rest) = work.floats.split_at_mut(n);
+    let (scratch, rest) = rest.split_at_mut(widest * widest + 6 * widest);
+    let (fb, rest) = rest.split_at_mut(widest);
+    let (zb, rest) = rest.split_at_mut(widest);
+    let (lob, rest) = rest.split_at_mut(tallest);
+    let hib = &mut rest[..tallest];
+    let mut total = QpReport {
+        status: QpStatus::Converged,
+        ..QpReport::invalid()
+    };
+    let (mut io, mut mo, mut count) = (0, 0, 0);
+    for b in 0..qp.block_count() {
+        let (sub, lists) = qp.block(b);
+        let BlockLists::Listed { vars, rows } = lists else {
+            unreachable!("a blocked QP lists its blocks")
+        };
+        let (nb, mb) = (sub.n, sub.m);
+        for (x, &v) in fb.iter_mut().zip(vars) {
+            *x = f[usize::from(v)];
+        }
+        for ((l, h), &r) in lob.iter_mut().zip(hib.iter_mut()).zip(rows) {
+            *l = lo[usize::from(r)];
+            *h = hi[usize::from(r)];
+        }
+        let (state, active) = work.indices[io..io + mb + nb].split_at_mut(mb);
+        // Every slot is offered to the warm start: the block's working set is the rows whose
+        // state is active, which the slots list first (the rest is checked and dropped).
+        let previous = warm.then_some(nb);
+        let (r, c) = solve_dense(
+            &sub,
+            &fb[..nb],
+            &lob[..mb],
+            &hib[..mb],
+            &mut zb[..nb],
+            &mut mu_all[mo..mo + nb],
+            scratch,
+            state,
+            active,
+            previous,
+            settings,
+        );
+        for (&x, &v) in zb.iter().zip(vars) {
+            z[usize::from(v)] = x;
+        }
+        total.status = match (total.status, r.status) {
+            (QpStatus::Infeasible, _) | (_, QpStatus::Infeasible) => QpStatus::Infeasible,
+            (QpStatus::IterationLimit, _) | (_, QpStatus::IterationLimit) => {
+                QpStatus::IterationLimit
+            }
+            _ => QpStatus::Converged,
+        };
+        total.iterations += r.iterations;
+        total.active += r.active;
+        total.saturated += r.saturated;
+        count += c;
+        io += mb + nb;
+        mo += nb;
+    }
+    (total, count)
+}
+
+/// The dense solve (one block): `mu` (n) holds the working set's multipliers, `scratch` at
+/// least n² + 6n floats, `state` (m) and `active` (n) the row states and the working set,
+/// `previous` the working set's size of the solve to warm-start from. Returns the report
+/// (unevaluated) and the size of the final working set.
+#[allow(clippy::too_many_arguments)] // solve's operands, split
+fn solve_dense<R: Real, I: Slot>(
+    qp: &DualQp<'_, R>,
+    f: &[R],
+    lo: &[R],
+    hi: &[R],
+    z: &mut [R],
+    mu: &mut [R],
+    scratch: &mut [R],
+    state: &mut [I],
+    active: &mut [I],
+    previous: Option<usize>,
+    settings: &QpSettings<R>,
+) -> (QpReport<R>, usize) {
+    let n = qp.n;
+    let (factor, rest) = scratch.split_at_mut(n * n);
     let (v, rest) = rest.split_at_mut(n);
     let (w_fixed, rest) = rest.split_at_mut(n);
-    let (mu, rest) = rest.split_at_mut(n);
     let (w, rest) = rest.split_at_mut(n);
     let (target, rest) = rest.split_at_mut(n);
     let (tmp, rest) = rest.split_at_mut(n);
     let direction = &mut rest[..n];
-    let (state, active) = work.indices.split_at_mut(m);
-    let active = &mut active[..n];
+    let warm = previous.is_some();
     let inf = R::from_f64(f64::INFINITY);
 
     let mut count = 0;
-    if warm {
-        count = sanitise_warm_start(qp, lo, hi, state, active, mu, work.count);
+    if let Some(previous) = previous {
+        count = sanitise_warm_start(qp, lo, hi, state, active, mu, previous);
     } else {
         state.fill(I::put(FREE));
     }
-    work.valid = false;
     let tolerance = settings.tolerance;
     let mut ws = Working {
         qp,
@@ -966,39 +1342,23 @@ fn solve_with<R: Real, I: Slot>(
         }
         fixed_force(qp, ws.state, v, w_fixed);
     }
-    work.count = ws.count;
-    work.valid = true;
     if status != QpStatus::Converged {
         // The point of the working set reached (dual feasible, maybe primal infeasible).
         ws.primal(lo, hi, w_fixed, w, z, tmp, target, direction);
     }
-    let active_count = ws.count as u16;
     let saturated = ws
         .state
         .iter()
         .filter(|s| matches!(s.get(), SATURATED_UPPER | SATURATED_LOWER))
         .count() as u16;
-    let e = if report {
-        evaluate(qp, f, lo, hi, z, tmp)
-    } else {
-        Evaluation {
-            objective: R::ZERO,
-            penalty: R::ZERO,
-            hard_violation: R::ZERO,
-            soft_violation: R::ZERO,
-        }
-    };
-    QpReport {
+    let report = QpReport {
         status,
         iterations,
-        cost: e.objective + e.penalty,
-        objective: e.objective,
-        penalty: e.penalty,
-        hard_violation: e.hard_violation,
-        soft_violation: e.soft_violation,
-        active: active_count,
+        active: ws.count as u16,
         saturated,
-    }
+        ..QpReport::invalid()
+    };
+    (report, ws.count)
 }
 
 /// The row to add or release judged from an accurate z: `u` = R z (n). Free rows violated by
@@ -1153,7 +1513,8 @@ pub struct Evaluation<R> {
 }
 
 /// Evaluates `z` (n) against the QP: objective ½‖R z‖² + fᵀz and the violations of every row,
-/// with `scratch` (n) for R z. Returns zeros if lengths do not fit.
+/// with `scratch` (n) for R z. Returns zeros if lengths do not fit. A blocked QP is evaluated
+/// block by block (the objective and penalty added up, the violations' maxima taken).
 pub fn evaluate<R: Real>(
     qp: &DualQp<'_, R>,
     f: &[R],
@@ -1172,6 +1533,74 @@ pub fn evaluate<R: Real>(
     if f.len() != n || z.len() != n || scratch.len() < n || lo.len() != m || hi.len() != m {
         return e;
     }
+    if qp.blocks.is_empty() {
+        return evaluate_dense(qp, f, lo, hi, z, scratch);
+    }
+    for b in 0..qp.block_count() {
+        let (sub, lists) = qp.block(b);
+        let BlockLists::Listed { vars, rows } = lists else {
+            unreachable!("a blocked QP lists its blocks")
+        };
+        let u = &mut scratch[..sub.n];
+        block_times(&sub, vars, z, u);
+        let mut linear = R::ZERO;
+        for &v in vars {
+            linear += f[usize::from(v)] * z[usize::from(v)];
+        }
+        e.objective += R::from_f64(0.5) * dot(u, u) + linear;
+        for (r, &g) in rows.iter().enumerate() {
+            let g = usize::from(g);
+            let az = dot(sub.row(r), u);
+            let v = if az > hi[g] {
+                az - hi[g]
+            } else if az < lo[g] {
+                lo[g] - az
+            } else {
+                R::ZERO
+            };
+            if r < sub.hard_rows {
+                if v > e.hard_violation {
+                    e.hard_violation = v;
+                }
+            } else {
+                if v > e.soft_violation {
+                    e.soft_violation = v;
+                }
+                e.penalty += sub.penalty[r - sub.hard_rows] * v;
+            }
+        }
+    }
+    e
+}
+
+/// `u = R_b z_b` of block `sub` with variables `vars`, read from the whole `z`.
+fn block_times<R: Real>(sub: &DualQp<'_, R>, vars: &[u16], z: &[R], u: &mut [R]) {
+    let nb = sub.n;
+    for i in 0..nb {
+        let mut acc = R::ZERO;
+        for j in i..nb {
+            acc += sub.factor[i * nb + j] * z[usize::from(vars[j])];
+        }
+        u[i] = acc;
+    }
+}
+
+/// [`evaluate`] of a dense QP.
+fn evaluate_dense<R: Real>(
+    qp: &DualQp<'_, R>,
+    f: &[R],
+    lo: &[R],
+    hi: &[R],
+    z: &[R],
+    scratch: &mut [R],
+) -> Evaluation<R> {
+    let (n, m) = (qp.n, qp.m);
+    let mut e = Evaluation {
+        objective: R::ZERO,
+        penalty: R::ZERO,
+        hard_violation: R::ZERO,
+        soft_violation: R::ZERO,
+    };
     let u = &mut scratch[..n];
     upper_times(qp.factor, z, u, n);
     e.objective = R::from_f64(0.5) * dot(u, u) + dot(f, z);
@@ -1227,6 +1656,7 @@ mod tests {
             rows,
             hard_rows: hard,
             penalty,
+            blocks: &[],
         })
         .unwrap();
         let mut floats = [0.0; QpWork::<f64>::floats_len(2)];
@@ -1295,6 +1725,7 @@ mod tests {
             rows: &[],
             hard_rows: 0,
             penalty: &[],
+            blocks: &[],
         };
         assert!(DualQp::<f64>::new(parts).is_err());
     }

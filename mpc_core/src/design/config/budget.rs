@@ -364,6 +364,9 @@ pub struct ConstrainedFootprint {
     pub rate: bool,
     /// Whether the constrained outputs have their own map C_c (NYC × NX).
     pub output_map: bool,
+    /// Decoupled blocks of the QP (`None`: one dense block): the factors' floats Σ n_b², the
+    /// rows' Σ m_b·n_b, and the block lists' `u16` entries (1 + 3B + n + m).
+    pub blocks: Option<(usize, usize, usize)>,
 }
 
 impl LinearFootprint {
@@ -372,18 +375,22 @@ impl LinearFootprint {
         b: &super::super::condense::ControllerBuffers<f32>,
         c: Option<&super::super::constraints::ConstraintBuffers<f32>>,
     ) -> Self {
-        let n = b.nc * b.nu;
         Self {
             nx: b.nx,
             nu: b.nu,
             ny: b.ny,
             nc: b.nc,
             constraints: c.map(|c| ConstrainedFootprint {
-                rows: c.qp.rows.len() / n.max(1),
+                rows: c.qp.m,
                 hard_rows: c.qp.hard_rows,
                 nyc: c.output_min.len(),
                 rate: !c.rate_max.is_empty(),
                 output_map: !c.output_map.is_empty(),
+                blocks: (!c.qp.blocks.is_empty()).then_some((
+                    c.qp.factor.len(),
+                    c.qp.rows.len(),
+                    c.qp.blocks.len(),
+                )),
             }),
         }
     }
@@ -398,7 +405,8 @@ impl LinearFootprint {
     /// (3n), the input box and the reference envelope (2 NU + 2 NY), C (NY · NX), the initial
     /// input (NU); with constraints the factor R (n²), the rows M (m · n), the soft penalties,
     /// δ, C_c, the output limits (2 NYC), E and V (soft rows · (NX + NU)) and the soft rows'
-    /// output indices.
+    /// output indices (with decoupled blocks, their factors and rows instead of R and M, and
+    /// the block lists).
     pub fn constant_bytes(&self) -> u64 {
         let (nx, nu, ny, n) = (self.nx, self.nu, self.ny, self.n());
         let mut floats = mul(&[2, n, n])
@@ -410,15 +418,19 @@ impl LinearFootprint {
         let mut indices = 0u64;
         if let Some(c) = &self.constraints {
             let soft = c.rows.saturating_sub(c.hard_rows);
+            let (factor, rows, lists) = match c.blocks {
+                Some((f, r, l)) => (f as u64, r as u64, l as u64),
+                None => (mul(&[n, n]), mul(&[c.rows, n]), 0),
+            };
             floats = floats
-                .saturating_add(mul(&[n, n]))
-                .saturating_add(mul(&[c.rows, n]))
+                .saturating_add(factor)
+                .saturating_add(rows)
                 .saturating_add(soft as u64)
                 .saturating_add(if c.rate { nu as u64 } else { 0 })
                 .saturating_add(if c.output_map { mul(&[c.nyc, nx]) } else { 0 })
                 .saturating_add(mul(&[2, c.nyc]))
                 .saturating_add(mul(&[soft, nx + nu]));
-            indices = soft as u64;
+            indices = (soft as u64).saturating_add(lists);
         }
         floats
             .saturating_mul(4)
