@@ -168,7 +168,11 @@ fn an_unreachable_box_is_approached_at_the_maximal_rate() {
     ] {
         first_move_is_hard_feasible(&r).unwrap();
         // The held torques drive the angles far out: 38 of the 40 soft rows saturate, each one
-        // an iteration; 111 in all (the default cap is 200).
+        // an iteration (printed; the default cap of 200 applies to each of the four blocks).
+        println!(
+            "unreachable box: {} iterations, {} soft rows saturated",
+            r.report.qp.iterations, r.report.qp.saturated
+        );
         assert_eq!(r.report.qp.status, QpStatus::Converged, "{:?}", r.report);
         assert_eq!(r.report.relaxed_moves, 3);
         let u = &r.first_move;
