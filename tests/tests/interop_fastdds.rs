@@ -526,21 +526,30 @@ impl Proc {
         self.wait_for_line(timeout, |l| l == want)
     }
 
-    fn wait_for_line(&mut self, timeout: Duration, mut done: impl FnMut(&str) -> bool) {
+    fn wait_for_line(&mut self, timeout: Duration, done: impl FnMut(&str) -> bool) {
+        if self.try_wait_for_line(timeout, done) {
+            return;
+        }
+        panic!(
+            "{}: the awaited line did not come within {timeout:?}; output so far: {:?}",
+            self.name, self.seen
+        );
+    }
+
+    /// Whether a stdout line for which `done` holds (called on every line, in order) came
+    /// within `timeout`.
+    fn try_wait_for_line(&mut self, timeout: Duration, mut done: impl FnMut(&str) -> bool) -> bool {
         let start = Instant::now();
         while start.elapsed() < timeout {
             if let Ok(line) = self.lines.recv_timeout(Duration::from_millis(50)) {
                 let found = done(&line);
                 self.seen.push(line);
                 if found {
-                    return;
+                    return true;
                 }
             }
         }
-        panic!(
-            "{}: the awaited line did not come within {timeout:?}; output so far: {:?}",
-            self.name, self.seen
-        );
+        false
     }
 
     /// The exit status, or `None` after `timeout`.
@@ -678,9 +687,16 @@ fn run_loop(duration: f64, peer_extra: &[&str]) -> LoopRun {
         ],
     );
     if !peer_extra.is_empty() {
-        peer.wait_for_line(Duration::from_secs(30), |line| {
+        let matched = peer.try_wait_for_line(Duration::from_secs(30), |line| {
             line.contains("\"event\":\"matched\"") && line.contains("\"entity\":\"writer\"")
         });
+        assert!(
+            matched,
+            "the peer's reference writer ({}) matched no reader of mpc_node within 30 s; the \
+             peer's QoS conflicts: {:?}",
+            peer_extra[5],
+            conflicts(&peer.seen)
+        );
     }
     let mut sim = Proc::node(
         &bins.sim,
