@@ -131,6 +131,56 @@ pub enum BlockLists<'a> {
     },
 }
 
+/// The blocks of a [`DualQp`], in order ([`DualQp::blocks`]): running offsets into the
+/// concatenated factors, rows, penalties and lists.
+#[derive(Clone, Copy, Debug)]
+pub struct Blocks<'a, R> {
+    qp: DualQp<'a, R>,
+    next: usize,
+    factor: usize,
+    rows: usize,
+    penalty: usize,
+    vars: usize,
+    row_list: usize,
+}
+
+impl<'a, R: Real> Iterator for Blocks<'a, R> {
+    type Item = (DualQp<'a, R>, BlockLists<'a>);
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let qp = &self.qp;
+        if self.next >= qp.block_count() {
+            return None;
+        }
+        self.next += 1;
+        if qp.blocks.is_empty() {
+            return Some((*qp, BlockLists::Identity));
+        }
+        let (nb, mb, hb) = qp.block_size(self.next - 1);
+        let lists = &qp.blocks[1 + 3 * qp.block_count()..];
+        let (vars, rows) = lists.split_at(qp.n);
+        let sub = DualQp {
+            n: nb,
+            m: mb,
+            hard_rows: hb,
+            factor: &qp.factor[self.factor..self.factor + nb * nb],
+            rows: &qp.rows[self.rows..self.rows + mb * nb],
+            penalty: &qp.penalty[self.penalty..self.penalty + mb - hb],
+            blocks: &[],
+        };
+        let lists = BlockLists::Listed {
+            vars: &vars[self.vars..self.vars + nb],
+            rows: &rows[self.row_list..self.row_list + mb],
+        };
+        self.factor += nb * nb;
+        self.rows += mb * nb;
+        self.penalty += mb - hb;
+        self.vars += nb;
+        self.row_list += mb;
+        Some((sub, lists))
+    }
+}
+
 /// Whether `list` holds each of 0..len exactly once.
 fn is_permutation(list: &[u16], len: usize) -> bool {
     if list.len() != len {
@@ -240,13 +290,14 @@ impl<'a, R: Real> DualQp<'a, R> {
             blocks: s,
         };
         let (mut factor_len, mut rows_len, mut widest, mut tallest) = (0, 0, 0, 0);
+        let (mut v0, mut r0) = (0, 0);
         for b in 0..count {
             let (nb, mb, hb) = qp.block_size(b);
-            let (_, block_rows) = qp.block_lists(b);
-            let hard_first = block_rows[..hb]
+            let block_rows = &rows[r0..r0 + mb];
+            let hard_first = block_rows[..hb.min(mb)]
                 .iter()
                 .all(|&r| usize::from(r) < p.hard_rows)
-                && block_rows[hb..]
+                && block_rows[hb.min(mb)..]
                     .iter()
                     .all(|&r| usize::from(r) >= p.hard_rows);
             if nb == 0 || hb > mb || !hard_first {
@@ -258,7 +309,10 @@ impl<'a, R: Real> DualQp<'a, R> {
             rows_len += mb * nb;
             widest = widest.max(nb);
             tallest = tallest.max(mb);
+            v0 += nb;
+            r0 += mb;
         }
+        debug_assert_eq!((v0, r0), (n, m));
         if p.factor.len() != factor_len || p.rows.len() != rows_len {
             return Err(SetupError::Dimension(
                 "blocks: factor must hold Σ n_b² and rows Σ m_b·n_b entries",
@@ -269,9 +323,9 @@ impl<'a, R: Real> DualQp<'a, R> {
                 "blocks: their workspace exceeds the dense one (n² + 7n); use one block",
             ));
         }
-        for b in 0..count {
+        for (sub, _) in qp.blocks() {
             // Each block's own checks (finite entries, diagonal, penalties).
-            Self::new(qp.block(b).0.parts())?;
+            Self::new(sub.parts())?;
         }
         Ok(qp)
     }
@@ -303,46 +357,24 @@ impl<'a, R: Real> DualQp<'a, R> {
         (usize::from(s[0]), usize::from(s[1]), usize::from(s[2]))
     }
 
-    /// The global variables and rows of block `b` (of a blocked QP).
-    fn block_lists(&self, b: usize) -> (&'a [u16], &'a [u16]) {
-        let count = self.block_count();
-        let lists = &self.blocks[1 + 3 * count..];
-        let (vars, rows) = lists.split_at(self.n);
-        let (mut v0, mut r0) = (0, 0);
-        for c in 0..b {
-            let (nc, mc, _) = self.block_size(c);
-            v0 += nc;
-            r0 += mc;
-        }
-        let (nb, mb, _) = self.block_size(b);
-        (&vars[v0..v0 + nb], &rows[r0..r0 + mb])
+    /// Block `b` as a dense QP of its own, with its global variables and rows (a dense QP is
+    /// its own single block); `None` past the last block.
+    pub fn block(&self, b: usize) -> Option<(DualQp<'a, R>, BlockLists<'a>)> {
+        self.blocks().nth(b)
     }
 
-    /// Block `b` as a dense QP of its own, with its global variables and rows. A dense QP is
-    /// its own single block.
-    pub fn block(&self, b: usize) -> (DualQp<'a, R>, BlockLists<'a>) {
-        if self.blocks.is_empty() {
-            return (*self, BlockLists::Identity);
+    /// The blocks in order, each as a dense QP of its own with its global variables and rows
+    /// (a dense QP: itself, once).
+    pub fn blocks(&self) -> Blocks<'a, R> {
+        Blocks {
+            qp: *self,
+            next: 0,
+            factor: 0,
+            rows: 0,
+            penalty: 0,
+            vars: 0,
+            row_list: 0,
         }
-        let (mut f0, mut r0, mut p0) = (0, 0, 0);
-        for c in 0..b {
-            let (nc, mc, hc) = self.block_size(c);
-            f0 += nc * nc;
-            r0 += mc * nc;
-            p0 += mc - hc;
-        }
-        let (nb, mb, hb) = self.block_size(b);
-        let (vars, rows) = self.block_lists(b);
-        let sub = DualQp {
-            n: nb,
-            m: mb,
-            hard_rows: hb,
-            factor: &self.factor[f0..f0 + nb * nb],
-            rows: &self.rows[r0..r0 + mb * nb],
-            penalty: &self.penalty[p0..p0 + mb - hb],
-            blocks: &[],
-        };
-        (sub, BlockLists::Listed { vars, rows })
     }
 
     /// Variables n.
@@ -394,8 +426,7 @@ impl<'a, R: Real> DualQp<'a, R> {
             }
             return;
         }
-        for b in 0..self.block_count() {
-            let (sub, lists) = self.block(b);
+        for (sub, lists) in self.blocks() {
             let BlockLists::Listed { vars, rows } = lists else {
                 unreachable!("a blocked QP lists its blocks")
             };
@@ -591,8 +622,7 @@ impl<'a, R: Real, I: Slot> QpWork<'a, R, I> {
             return;
         }
         let (mut io, mut mo) = (0, 0);
-        for b in 0..qp.block_count() {
-            let (sub, lists) = qp.block(b);
+        for (sub, lists) in qp.blocks() {
             let (nb, mb) = (sub.n, sub.m);
             let (state, active) = self.indices[io..io + mb + nb].split_at(mb);
             let mu = &self.floats[mo..mo + nb];
@@ -1088,8 +1118,7 @@ fn solve_blocks<R: Real, I: Slot>(
         ..QpReport::invalid()
     };
     let (mut io, mut mo, mut count) = (0, 0, 0);
-    for b in 0..qp.block_count() {
-        let (sub, lists) = qp.block(b);
+    for (sub, lists) in qp.blocks() {
         let BlockLists::Listed { vars, rows } = lists else {
             unreachable!("a blocked QP lists its blocks")
         };
@@ -1536,8 +1565,7 @@ pub fn evaluate<R: Real>(
     if qp.blocks.is_empty() {
         return evaluate_dense(qp, f, lo, hi, z, scratch);
     }
-    for b in 0..qp.block_count() {
-        let (sub, lists) = qp.block(b);
+    for (sub, lists) in qp.blocks() {
         let BlockLists::Listed { vars, rows } = lists else {
             unreachable!("a blocked QP lists its blocks")
         };
