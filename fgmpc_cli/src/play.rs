@@ -46,7 +46,7 @@ impl<M: RosMessage> Outlet for TypedOutlet<M> {
         Ok(self.0.publish(m)?)
     }
     fn subscribers(&self, node: &mut RosNode) -> usize {
-        self.0.inner().get_subscription_count(node.ros2())
+        self.0.subscription_count(node)
     }
 }
 
@@ -112,6 +112,9 @@ fn publisher_for(node: &mut RosNode, channel: &Channel) -> Result<Option<Box<dyn
         );
     };
     let topic = channel.topic.as_str();
+    // A bag recorded before method §5's writers were all reliable (states were best effort)
+    // is still played so that default rclcpp subscriptions get it.
+    let q = mpc_ros::qos::offered_to_stock_readers(topic, q);
     Ok(Some(match channel.type_name.as_str() {
         "rosgraph_msgs/msg/Clock" => outlet::<Clock>(node, topic, q)?,
         "nav_msgs/msg/Odometry" => outlet::<Odometry>(node, topic, q)?,

@@ -140,14 +140,21 @@ impl<M: RosMessage> Tap for TypedTap<M> {
         self.clock
     }
     fn publishers(&self, node: &mut RosNode) -> usize {
-        self.subscription.inner().get_publisher_count(node.ros2())
+        self.subscription.publisher_count(node)
     }
 }
 
-/// Reader QoS: the offered profile with a deep history (history depth is not part of QoS
-/// matching, and a keep-last-5 reader would drop samples a busy recorder has not taken yet).
+/// Reader QoS: the reader profile for the offered one (volatile, so it matches rclcpp's default
+/// publishers too; best effort for the plant state, as mpc_node reads it; method §5) with a deep
+/// history (history depth is not part of QoS matching, and a shallow reader would drop samples
+/// a busy recorder has not taken yet).
 fn deep(q: &QosProfile) -> QosProfile {
-    q.clone().history(History::KeepLast { depth: 100_000 })
+    let reader = if *q == qos::state() {
+        qos::state_reader()
+    } else {
+        qos::reader_for(q.clone())
+    };
+    reader.history(History::KeepLast { depth: 100_000 })
 }
 
 fn tap<M: RosMessage>(

@@ -251,18 +251,18 @@ impl Io {
     fn new(node: &mut RosNode, plant: PlantKind, (nx, ny): (usize, usize)) -> Result<Self> {
         Ok(match plant {
             PlantKind::Quadrotor => Self::Quadrotor {
-                state: node.subscription("state", qos::state())?,
-                reference: node.subscription("reference", qos::reference())?,
+                state: node.subscription("state", qos::state_reader())?,
+                reference: node.subscription("reference", qos::reference_reader())?,
                 cmd: node.publisher("cmd", qos::command())?,
             },
             PlantKind::Ph => Self::Ph {
-                state: node.subscription("state", qos::state())?,
-                reference: node.subscription("reference", qos::reference())?,
+                state: node.subscription("state", qos::state_reader())?,
+                reference: node.subscription("reference", qos::reference_reader())?,
                 cmd: node.publisher("cmd", qos::command())?,
             },
             PlantKind::Linear => Self::Linear {
-                state: node.subscription("state", qos::state())?,
-                reference: node.subscription("reference", qos::reference())?,
+                state: node.subscription("state", qos::state_reader())?,
+                reference: node.subscription("reference", qos::reference_reader())?,
                 cmd: node.publisher("cmd", qos::command())?,
                 nx,
                 ny,

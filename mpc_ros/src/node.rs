@@ -15,7 +15,9 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+use std::collections::{BTreeMap, BTreeSet};
 use std::net::{IpAddr, Ipv4Addr};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -24,7 +26,7 @@ use ros2_client::{
     log::LogLevel, rosout::RosoutRaw, Context, MessageInfo, Name, NodeLoggingHandle, NodeName,
     NodeOptions, QosProfile,
 };
-use rustdds::DomainParticipantBuilder;
+use rustdds::{DomainParticipantBuilder, GUID};
 
 use crate::args::{ArgsError, DdsEnv, NameResolver, RosArgs};
 use crate::msg::{Clock, RosMessage, Time};
@@ -124,18 +126,40 @@ pub fn create_context(domain_id: u16, localhost_only: bool) -> Result<Context, N
     Context::from_domain_participant(participant).map_err(|e| dds_error("ros2-client context", e))
 }
 
-/// A running ROS 2 node: its ros2-client node, the spinner thread that answers discovery
-/// (ros_discovery_info) and parameter services, and name resolution.
+/// What discovery says about a node's own endpoints, kept by its discovery thread.
+#[derive(Default)]
+struct Graph {
+    /// The remote endpoints matched with each endpoint of ours.
+    matched: BTreeMap<GUID, BTreeSet<GUID>>,
+    /// Our endpoints: ("publisher" or "subscription", ROS topic name), for log lines.
+    local: BTreeMap<GUID, (&'static str, String)>,
+    /// (ours, theirs) pairs already reported as incompatible (discovery repeats itself).
+    reported: BTreeSet<(GUID, GUID)>,
+}
+
+/// A running ROS 2 node: its ros2-client node, the thread that follows discovery (matched
+/// endpoints, incompatible QoS), and name resolution.
+///
+/// ros2-client's `Spinner` is not run: besides discovery it subscribes to `/clock` as
+/// `builtin_interfaces/msg/Time` (for its own `use_sim_time`), so the graph would show `/clock`
+/// with two types and `ros2 topic echo /clock` would refuse it (issue 11). Our nodes read
+/// `/clock` as `rosgraph_msgs/msg/Clock` themselves ([`RosNode::clock_subscription`]), and the
+/// parameter services are [`crate::params`]'s. Without the spinner, ros2-client's own
+/// `get_subscription_count`/`get_publisher_count` stay 0: use [`Publisher::subscription_count`]
+/// and [`Subscription::publisher_count`]. One `RosNode` per context: the participant's status
+/// events go to one reader.
 pub struct RosNode {
-    // `Option` so that Drop can drop the node (which stops the spinner) before joining it.
+    // `Option` so that Drop can stop the discovery thread before dropping the node.
     node: Option<ros2_client::Node>,
     names: NameResolver,
     logger: NodeLoggingHandle,
-    spinner: Option<JoinHandle<()>>,
+    graph: Arc<Mutex<Graph>>,
+    stop_discovery: Option<futures::channel::oneshot::Sender<()>>,
+    discovery: Option<JoinHandle<()>>,
 }
 
 impl RosNode {
-    /// Creates the context, the node and its spinner thread.
+    /// Creates the context, the node and its discovery thread.
     ///
     /// # Errors
     /// DDS entities cannot be created.
@@ -153,27 +177,46 @@ impl RosNode {
         let fq = names.fully_qualified_node();
         let node_name = NodeName::new(&names.namespace, &names.node)
             .map_err(|e| dds_error(format!("node name {fq}"), e))?;
-        let mut node = context
+        let node = context
             .new_node(node_name, NodeOptions::new().enable_rosout(config.rosout))
             .map_err(|e| dds_error(format!("node {fq}"), e))?;
-        let spinner = node
-            .spinner()
-            .map_err(|e| dds_error(format!("spinner of {fq}"), e))?;
+        let graph = Arc::new(Mutex::new(Graph::default()));
+        let (stop, stopped) = futures::channel::oneshot::channel();
+        let listener = context.domain_participant().status_listener();
+        let (shared, logger, name) = (
+            Arc::clone(&graph),
+            node.logging_handle(),
+            names.node.clone(),
+        );
         let thread = std::thread::Builder::new()
-            .name(format!("spin {fq}"))
-            .spawn(move || {
-                if let Err(e) = futures::executor::block_on(spinner.spin()) {
-                    eprintln!("ros2-client spinner stopped: {e}");
-                }
-            })
-            .map_err(|e| dds_error(format!("spinner thread of {fq}"), e))?;
+            .name(format!("discovery {fq}"))
+            .spawn(move || follow_discovery(&listener, &shared, &logger, &name, stopped))
+            .map_err(|e| dds_error(format!("discovery thread of {fq}"), e))?;
         let logger = node.logging_handle();
         Ok(Self {
             node: Some(node),
             names,
             logger,
-            spinner: Some(thread),
+            graph,
+            stop_discovery: Some(stop),
+            discovery: Some(thread),
         })
+    }
+
+    fn matched(&self, guid: GUID) -> usize {
+        let graph = self
+            .graph
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        graph.matched.get(&guid).map_or(0, BTreeSet::len)
+    }
+
+    fn register(&self, guid: GUID, kind: &'static str, topic: &str) {
+        let mut graph = self
+            .graph
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        graph.local.insert(guid, (kind, topic.to_string()));
     }
 
     fn node_mut(&mut self) -> &mut ros2_client::Node {
@@ -228,6 +271,7 @@ impl RosNode {
             .node_mut()
             .create_publisher(&topic, Some(qos.clone()))
             .map_err(|e| dds_error(format!("publisher {}", dds_topic_name(&fq)), e))?;
+        self.register(inner.guid(), "publisher", &fq);
         Ok(Publisher {
             inner,
             topic: fq,
@@ -249,6 +293,7 @@ impl RosNode {
             .node_mut()
             .create_subscription(&topic, Some(qos.clone()))
             .map_err(|e| dds_error(format!("subscription {}", dds_topic_name(&fq)), e))?;
+        self.register(inner.guid(), "subscription", &fq);
         Ok(Subscription {
             inner,
             topic: fq,
@@ -258,7 +303,7 @@ impl RosNode {
 
     /// A subscription to `/clock` as `rosgraph_msgs/msg/Clock` with [`qos::clock`].
     /// (ros2-client's own `use_sim_time` reads `/clock` as `builtin_interfaces/msg/Time`, which
-    /// no standard `/clock` publisher on another DDS vendor matches; method §5.)
+    /// no standard `/clock` publisher matches and which is why its spinner is not run; method §5.)
     ///
     /// # Errors
     /// DDS cannot create the reader.
@@ -276,38 +321,160 @@ impl RosNode {
 
     /// Logs `msg` on `/rosout` (stamped `stamp`, e.g. simulated time) and on stderr.
     pub fn log(&self, level: LogLevel, stamp: Time, msg: &str) {
-        let ros_stamp = ros2_client::builtin_interfaces::Time::new(stamp.sec, stamp.nanosec);
-        self.logger.rosout_raw(
-            ros_stamp,
-            level,
-            &self.names.node,
-            msg,
-            file!(),
-            "RosNode::log",
-            line!(),
-        );
-        let level_name = match level {
-            LogLevel::Fatal => "FATAL",
-            LogLevel::Error => "ERROR",
-            LogLevel::Warn => "WARN",
-            LogLevel::Info => "INFO",
-            LogLevel::Debug => "DEBUG",
-        };
-        eprintln!(
-            "[{level_name}] [{:.9}] [{}]: {msg}",
-            stamp.to_secs_f64(),
-            self.names.node
-        );
+        log_line(&self.logger, &self.names.node, level, stamp, msg);
     }
+}
+
+fn log_line(logger: &NodeLoggingHandle, node: &str, level: LogLevel, stamp: Time, msg: &str) {
+    let ros_stamp = ros2_client::builtin_interfaces::Time::new(stamp.sec, stamp.nanosec);
+    logger.rosout_raw(
+        ros_stamp,
+        level,
+        node,
+        msg,
+        file!(),
+        "RosNode::log",
+        line!(),
+    );
+    let level_name = match level {
+        LogLevel::Fatal => "FATAL",
+        LogLevel::Error => "ERROR",
+        LogLevel::Warn => "WARN",
+        LogLevel::Info => "INFO",
+        LogLevel::Debug => "DEBUG",
+    };
+    eprintln!(
+        "[{level_name}] [{:.9}] [{node}]: {msg}",
+        stamp.to_secs_f64()
+    );
+}
+
+/// "reliable, transient local" of a discovered QoS (unset policies as their DDS defaults).
+fn qos_summary(q: &rustdds::QosPolicies, reader: bool) -> String {
+    let reliable = match q.reliability() {
+        Some(r) => matches!(r, rustdds::policy::Reliability::Reliable { .. }),
+        // DDS defaults: writers reliable, readers best effort.
+        None => !reader,
+    };
+    let durability = match q.durability() {
+        Some(rustdds::policy::Durability::Volatile) | None => "volatile",
+        Some(rustdds::policy::Durability::TransientLocal) => "transient local",
+        Some(rustdds::policy::Durability::Transient) => "transient",
+        Some(rustdds::policy::Durability::Persistent) => "persistent",
+    };
+    format!(
+        "{}, {durability}",
+        if reliable { "reliable" } else { "best effort" }
+    )
+}
+
+/// The discovery thread of a node: keeps [`Graph::matched`] up to date from the participant's
+/// status events and logs every incompatible-QoS event of one of our endpoints (a remote
+/// endpoint on our topic that does not match because of its QoS), until `stop` fires.
+fn follow_discovery(
+    listener: &rustdds::DomainParticipantStatusListener,
+    graph: &Mutex<Graph>,
+    logger: &NodeLoggingHandle,
+    node: &str,
+    stop: futures::channel::oneshot::Receiver<()>,
+) {
+    use futures::FutureExt;
+    use rustdds::DomainParticipantStatusEvent as E;
+    use rustdds::StatusEvented;
+    let events = listener.as_async_status_stream();
+    futures::pin_mut!(events);
+    let mut stop = stop.fuse();
+    futures::executor::block_on(async {
+        loop {
+            let event = futures::select! {
+                _ = stop => break,
+                event = events.select_next_some() => event,
+            };
+            let mut g = graph
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            let incompatible = match event {
+                E::RemoteReaderMatched {
+                    local_writer: ours,
+                    remote_reader: theirs,
+                }
+                | E::RemoteWriterMatched {
+                    local_reader: ours,
+                    remote_writer: theirs,
+                } => {
+                    g.matched.entry(ours).or_default().insert(theirs);
+                    None
+                }
+                E::ReaderLost { guid, .. } | E::WriterLost { guid, .. } => {
+                    for remote in g.matched.values_mut() {
+                        remote.remove(&guid);
+                    }
+                    None
+                }
+                E::RemoteReaderQosIncompatible {
+                    local_writer,
+                    remote_reader,
+                    requested_qos,
+                    offered_qos,
+                } => Some((
+                    (local_writer, remote_reader),
+                    "reader requests",
+                    requested_qos,
+                    offered_qos,
+                    false,
+                )),
+                E::RemoteWriterQosIncompatible {
+                    local_reader,
+                    remote_writer,
+                    requested_qos,
+                    offered_qos,
+                } => Some((
+                    (local_reader, remote_writer),
+                    "writer offers",
+                    offered_qos,
+                    requested_qos,
+                    true,
+                )),
+                _ => None,
+            };
+            let Some((pair, theirs_does, theirs, mine, reader)) = incompatible else {
+                continue;
+            };
+            let Some((kind, topic)) = g.local.get(&pair.0).cloned() else {
+                continue;
+            };
+            if !g.reported.insert(pair) {
+                continue;
+            }
+            drop(g);
+            let msg = format!(
+                "incompatible QoS on {topic}: a remote {theirs_does} {}, our {kind} {} {}; they \
+                 do not match (method §5 lists the topic's QoS)",
+                qos_summary(&theirs, !reader),
+                if reader { "requests" } else { "offers" },
+                qos_summary(&mine, reader),
+            );
+            let now = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .unwrap_or_default();
+            let stamp = Time {
+                sec: i32::try_from(now.as_secs()).unwrap_or(i32::MAX),
+                nanosec: now.subsec_nanos(),
+            };
+            log_line(logger, node, LogLevel::Warn, stamp, &msg);
+        }
+    });
 }
 
 impl Drop for RosNode {
     fn drop(&mut self) {
-        // Dropping the node tells its spinner to stop; then wait for the thread.
-        drop(self.node.take());
-        if let Some(thread) = self.spinner.take() {
+        // Stop the discovery thread (it holds the participant's status listener), then drop
+        // the node.
+        drop(self.stop_discovery.take());
+        if let Some(thread) = self.discovery.take() {
             let _ = thread.join();
         }
+        drop(self.node.take());
     }
 }
 
@@ -337,6 +504,12 @@ impl<M: RosMessage> Publisher<M> {
     /// The offered QoS.
     pub fn qos(&self) -> &QosProfile {
         &self.qos
+    }
+
+    /// Subscriptions matched with this publisher, as discovery reports them (`node` is the one
+    /// that created it).
+    pub fn subscription_count(&self, node: &RosNode) -> usize {
+        node.matched(self.inner.guid())
     }
 
     /// The ros2-client publisher.
@@ -393,6 +566,12 @@ impl<M: RosMessage> Subscription<M> {
     /// The requested QoS.
     pub fn qos(&self) -> &QosProfile {
         &self.qos
+    }
+
+    /// Publishers matched with this subscription, as discovery reports them (`node` is the one
+    /// that created it).
+    pub fn publisher_count(&self, node: &RosNode) -> usize {
+        node.matched(self.inner.guid())
     }
 
     /// The ros2-client subscription (e.g. for `async_stream`).

@@ -1,8 +1,17 @@
 //! The QoS profiles of method §5's table, set explicitly (ros2-client's defaults are not ROS's),
 //! and their rosbag2 `offered_qos_profiles` YAML form.
 //!
-//! A reader and a writer of one topic must use the same profile: a best-effort writer does not
-//! match a reliable reader, and a volatile writer does not match a transient-local reader.
+//! The rule (issue 11): every writer offers at least what a stock rclcpp subscription requests by
+//! default, and every reader requests at most what a stock rclcpp publisher offers by default.
+//! rclcpp's default (`rclcpp::QoS(10)`, rmw's default profile) is reliable, volatile, keep last
+//! 10, for publishers and subscriptions alike. A writer matches a reader when it is at least as
+//! reliable (reliable > best effort) and at least as durable (transient local > volatile) as the
+//! reader asks. So every writer but `/clock`'s is reliable (volatile, or transient local for the
+//! scenario's latched references, which late joiners that ask for it still get), and every reader
+//! is volatile ([`reader_for`]): reliable, or best effort for the plant state
+//! ([`state_reader`]). `/clock` keeps rclcpp's clock QoS (`rclcpp::ClockQoS`: best effort, keep
+//! last 1) on both sides, which rclcpp's time source subscribes with. History depth is not part
+//! of matching.
 
 use ros2_client::qos::{Durability, History, Liveliness, QosProfile, Reliability, WhenFull};
 
@@ -23,11 +32,23 @@ pub const fn clock() -> QosProfile {
         .history(keep_last(1))
 }
 
-/// Plant state (`/quadrotor/state`, `/ph/state`): best effort, keep last 5 (sensor data).
+/// The plant-state writer (`/quadrotor/state`, `/ph/state`, `/linear/state`): reliable,
+/// volatile, keep last 10 (rclcpp's default), so a default rclcpp subscription matches it and
+/// gets every state.
 pub const fn state() -> QosProfile {
     QosProfile::subscription_default()
-        .reliability(Reliability::BestEffort)
-        .history(keep_last(5))
+        .reliability(reliable())
+        .history(keep_last(10))
+}
+
+/// The plant-state readers (mpc_node, the recorder): best effort, volatile, keep last 10. Best
+/// effort requests the least, so it matches every state writer: ours, a default rclcpp
+/// publisher and a sensor-data (`rclcpp::SensorDataQoS`, best-effort) one. It also keeps the
+/// loop's state stream as it was (each state as it arrives): RustDDS reliable readers of the
+/// lockstep state stream stalled in our tests (a reader that fell behind never received the
+/// rest), which a controller must not.
+pub const fn state_reader() -> QosProfile {
+    state().reliability(Reliability::BestEffort)
 }
 
 /// Commands (`/quadrotor/cmd`, `/ph/cmd`): reliable, keep last 10.
@@ -37,13 +58,39 @@ pub const fn command() -> QosProfile {
         .history(keep_last(10))
 }
 
-/// References (`/quadrotor/reference`, `/ph/reference`): reliable, transient local, keep last 1,
-/// so a late-joining controller still gets the last reference ("latched").
+/// The scenario's reference writer (`/quadrotor/reference`, `/ph/reference`,
+/// `/linear/reference`): reliable, transient local, keep last 1, so a late-joining reader that
+/// asks for transient local still gets the last reference ("latched"), and a default
+/// (volatile) reader matches too.
 pub const fn reference() -> QosProfile {
     QosProfile::subscription_default()
         .reliability(reliable())
         .durability(Durability::TransientLocal)
         .history(keep_last(1))
+}
+
+/// The reference readers (mpc_node, the recorder): reliable, volatile, keep last 1, which
+/// matches the scenario's transient-local writer and a default (volatile) rclcpp publisher
+/// alike. (A transient-local reader would not match the latter.)
+pub const fn reference_reader() -> QosProfile {
+    reader_for(reference())
+}
+
+/// The reader profile for a topic whose writers offer `offered`: the same, but volatile, so
+/// that it also matches rclcpp's default (volatile) publishers.
+pub const fn reader_for(offered: QosProfile) -> QosProfile {
+    offered.durability(Durability::Volatile)
+}
+
+/// What a writer that republishes `recorded` (`fgmpc play`) offers: at least reliable, so that a
+/// default rclcpp subscription matches it, except on `/clock` (rclcpp's clock QoS is best
+/// effort, and so are the readers of `/clock`).
+pub fn offered_to_stock_readers(topic: &str, recorded: QosProfile) -> QosProfile {
+    if topic == "/clock" || matches!(recorded.reliability, Reliability::Reliable { .. }) {
+        recorded
+    } else {
+        recorded.reliability(reliable())
+    }
 }
 
 /// Solver reports (`/<plant>/mpc/stats`): reliable, keep last 10.
@@ -105,9 +152,9 @@ mod tests {
     fn profiles_follow_spec_table() {
         assert_eq!(clock().reliability, Reliability::BestEffort);
         assert_eq!(clock().history, keep_last(1));
-        assert_eq!(state().reliability, Reliability::BestEffort);
-        assert_eq!(state().history, keep_last(5));
-        for p in [command(), stats()] {
+        assert_eq!(state_reader().reliability, Reliability::BestEffort);
+        assert_eq!(state_reader().durability, Durability::Volatile);
+        for p in [state(), command(), stats()] {
             assert!(matches!(p.reliability, Reliability::Reliable { .. }));
             assert_eq!(p.durability, Durability::Volatile);
             assert_eq!(p.history, keep_last(10));
@@ -117,6 +164,21 @@ mod tests {
             Reliability::Reliable { .. }
         ));
         assert_eq!(reference().durability, Durability::TransientLocal);
+        assert_eq!(reference_reader().durability, Durability::Volatile);
+        assert!(matches!(
+            reference_reader().reliability,
+            Reliability::Reliable { .. }
+        ));
+    }
+
+    #[test]
+    fn played_topics_are_offered_reliable_but_the_clock() {
+        let best_effort = command().reliability(Reliability::BestEffort);
+        let state = offered_to_stock_readers("/quadrotor/state", best_effort.clone());
+        assert!(matches!(state.reliability, Reliability::Reliable { .. }));
+        assert_eq!(state.history, keep_last(10));
+        assert_eq!(offered_to_stock_readers("/clock", clock()), clock());
+        assert_eq!(offered_to_stock_readers("/x", reference()), reference());
     }
 
     #[test]
@@ -132,8 +194,8 @@ mod tests {
             v[0]["avoid_ros_namespace_conventions"].as_bool(),
             Some(false)
         );
-        assert_eq!(v[1]["reliability"].as_str(), Some("best_effort"));
-        assert_eq!(v[1]["depth"].as_u64(), Some(5));
+        assert_eq!(v[1]["reliability"].as_str(), Some("reliable"));
+        assert_eq!(v[1]["depth"].as_u64(), Some(10));
         let old: serde_yaml::Value =
             serde_yaml::from_str(&offered_qos_profiles(&[command()], 8)).unwrap();
         assert_eq!(old[0]["history"].as_u64(), Some(1));

@@ -88,26 +88,25 @@ impl Io {
     }
 
     /// (state subscribers, reference subscribers, command publishers) as discovery sees them.
-    fn matched(&self, node: &mut RosNode) -> (usize, usize, usize) {
-        let n = node.ros2();
+    fn matched(&self, n: &RosNode) -> (usize, usize, usize) {
         match self {
             Self::Quadrotor {
                 state,
                 cmd,
                 reference,
             } => (
-                state.inner().get_subscription_count(n),
-                reference.inner().get_subscription_count(n),
-                cmd.inner().get_publisher_count(n),
+                state.subscription_count(n),
+                reference.subscription_count(n),
+                cmd.publisher_count(n),
             ),
             Self::Ph {
                 state,
                 cmd,
                 reference,
             } => (
-                state.inner().get_subscription_count(n),
-                reference.inner().get_subscription_count(n),
-                cmd.inner().get_publisher_count(n),
+                state.subscription_count(n),
+                reference.subscription_count(n),
+                cmd.publisher_count(n),
             ),
             Self::Linear {
                 state,
@@ -115,9 +114,9 @@ impl Io {
                 reference,
                 ..
             } => (
-                state.inner().get_subscription_count(n),
-                reference.inner().get_subscription_count(n),
-                cmd.inner().get_publisher_count(n),
+                state.subscription_count(n),
+                reference.subscription_count(n),
+                cmd.publisher_count(n),
             ),
         }
     }

@@ -17,8 +17,8 @@ configured for 127.0.0.1 without multicast through CYCLONEDDS_URI (method §5).
       20 more samples without a state, and from the first sample more than stale_periods (3)
       after the last state on, waits at each for its STALE_STATE report; (3) /clock stops for
       1 s of wall time (node time stops with it: it must not report); (4) one more clock +
-      state, waiting for its command and SolverStats (control resumes). Best-effort messages
-      (/clock, state) are sent again every 250 ms until the answer comes. Prints every received
+      state, waiting for its command and SolverStats (control resumes). /clock (best effort)
+      and the state are sent again every 250 ms until the answer comes. Prints every received
       command and SolverStats as JSON lines tagged with the phase in which they arrived (for
       information: the test judges them by their stamps), and the published clock stamps as
       {"event": "clock", ...}.
@@ -57,7 +57,11 @@ LATCHED_READER = Qos(
 )
 # Writers as method §5's table.
 CLOCK_WRITER = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(1), CDR_V1)
-STATE_WRITER = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(5), CDR_V1)
+STATE_WRITER = Qos(
+    Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
+    Policy.History.KeepLast(10),
+    CDR_V1,
+)
 LATCHED_WRITER = Qos(
     Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
     Policy.Durability.TransientLocal,

@@ -449,9 +449,7 @@ fn record_some(fgmpc: &Path, bag: &Path, steps: u64, flushed: u64) -> std::proce
         .publisher::<PhState>("/ph/state", qos::state())
         .unwrap();
     let start = Instant::now();
-    while clock.inner().get_subscription_count(node.ros2()) == 0
-        || state.inner().get_subscription_count(node.ros2()) == 0
-    {
+    while clock.subscription_count(&node) == 0 || state.subscription_count(&node) == 0 {
         assert!(
             start.elapsed() < Duration::from_secs(30),
             "recorder not discovered"
@@ -619,10 +617,11 @@ fn play_republishes_a_golden_bag_that_record_captures_unchanged() {
                 .unwrap();
             assert!(sent.success());
             assert!(rec.wait().unwrap().success());
-            // Same topics, log times (the recorder logs simulated time) and CDR bytes. Reliable
-            // topics arrive whole; a best-effort one (/clock, state) may lose a sample on a
-            // loaded machine, so there every captured message must be a recorded one and at
-            // most 5 % may be missing.
+            // Same topics, log times (the recorder logs simulated time) and CDR bytes. Topics the
+            // recorder reads reliably arrive whole; one it reads best effort (/clock, and the
+            // states, which are offered reliable but read best effort, method §5) may lose a
+            // sample on a loaded machine, so there every captured message must be a recorded
+            // one and at most 5 % may be missing.
             let (copy, golden) = (Bag::open(&copy).unwrap(), Bag::open(&golden).unwrap());
             for c in golden.channels() {
                 let key = |b: &Bag| -> Vec<(u64, Vec<u8>)> {
@@ -631,7 +630,8 @@ fn play_republishes_a_golden_bag_that_record_captures_unchanged() {
                         .collect()
                 };
                 let (got, want) = (key(&copy), key(&golden));
-                let best_effort = c.offered_qos_profiles().unwrap().contains("reliability: 2");
+                let best_effort = c.offered_qos_profiles().unwrap().contains("reliability: 2")
+                    || c.topic.ends_with("/state");
                 if best_effort {
                     assert!(got.iter().all(|m| want.contains(m)), "{}", c.topic);
                     assert!(

@@ -809,7 +809,7 @@ fn mpc_node_follows_a_clock_that_cyclone_publishes() {
         }
         reports.sort_unstable();
         // The node's time of the last state is that of tick 19, or of tick 18 when the state
-        // overtook its /clock (separate best-effort topics): stale from tick 23, or 22.
+        // overtook its /clock (separate topics): stale from tick 23, or 22.
         assert!(
             reports.iter().all(|s| *s >= at(18 + 4)),
             "stale reports at {reports:?}"

@@ -93,7 +93,7 @@ fn ros_loop(plant: PlantKind, sim_params: &[&str]) -> Recorded {
         match plant {
             PlantKind::Quadrotor => {
                 let s = observer
-                    .subscription::<Odometry>("state", deep(qos::state()))
+                    .subscription::<Odometry>("state", deep(qos::state_reader()))
                     .unwrap();
                 let c = observer
                     .subscription::<WrenchStamped>("cmd", deep(qos::command()))
@@ -119,7 +119,7 @@ fn ros_loop(plant: PlantKind, sim_params: &[&str]) -> Recorded {
             }
             PlantKind::Ph => {
                 let s = observer
-                    .subscription::<PhState>("state", deep(qos::state()))
+                    .subscription::<PhState>("state", deep(qos::state_reader()))
                     .unwrap();
                 let c = observer
                     .subscription::<FlowCommand>("cmd", deep(qos::command()))

@@ -146,7 +146,7 @@ fn linear_lockstep_over_dds_matches_the_offline_loop_exactly() {
                 .subscription::<ReferenceVector>("reference", qos::reference())
                 .unwrap();
             let s = observer
-                .subscription::<LinearState>("state", deep(qos::state()))
+                .subscription::<LinearState>("state", deep(qos::state_reader()))
                 .unwrap();
             let c = observer
                 .subscription::<InputVector>("cmd", deep(qos::command()))

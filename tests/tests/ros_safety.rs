@@ -63,10 +63,10 @@ fn mpc_node_over_dds_holds_safe_commands_and_says_why() {
             let stats: Subscription<SolverStats> =
                 t.subscription("mpc/stats", deep(qos::stats())).unwrap();
             let matched = wait_for(PATIENCE, || {
-                let n = t.ros2();
-                (state.inner().get_subscription_count(n) == 1
-                    && stats.inner().get_publisher_count(n) == 1
-                    && cmd.inner().get_publisher_count(n) == 1)
+                let n = &t;
+                (state.subscription_count(n) == 1
+                    && stats.publisher_count(n) == 1
+                    && cmd.publisher_count(n) == 1)
                     .then_some(())
             });
             assert!(matched.is_some(), "mpc_node not discovered");
