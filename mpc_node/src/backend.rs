@@ -122,6 +122,15 @@ pub trait Backend: Send {
     /// Forgets Δx history and warm start (the next step uses the k = 0 rest convention) and sets
     /// the previous input u(k−1) to `input`.
     fn restart(&mut self, input: &[f64]);
+    /// The plant state of the last step, x(k−1) of the next one (`None` before the first step
+    /// and after a restart, or when the backend does not say).
+    fn previous_state(&self) -> Option<Vec<f64>> {
+        None
+    }
+    /// After a [`Self::restart`]: continue from the previous plant state `x_prev` (the next step
+    /// differences against it), the solve cold. For a backend that replaces another between two
+    /// steps (run-time parameter sets, [`crate::params`]). Ignored where not supported.
+    fn resume(&mut self, _x_prev: &[f64]) {}
 }
 
 impl Backend for Box<dyn Backend> {
@@ -147,6 +156,12 @@ impl Backend for Box<dyn Backend> {
     }
     fn restart(&mut self, input: &[f64]) {
         (**self).restart(input)
+    }
+    fn previous_state(&self) -> Option<Vec<f64>> {
+        (**self).previous_state()
+    }
+    fn resume(&mut self, x_prev: &[f64]) {
+        (**self).resume(x_prev)
     }
 }
 
@@ -292,6 +307,15 @@ impl Backend for FuzzyBackend {
         }
         self.x_prev = None;
     }
+    fn previous_state(&self) -> Option<Vec<f64>> {
+        self.x_prev.clone()
+    }
+    fn resume(&mut self, x_prev: &[f64]) {
+        if x_prev.len() == self.buffers.nx {
+            self.controller.state.resume(x_prev);
+            self.x_prev = Some(x_prev.to_vec());
+        }
+    }
 }
 
 /// The linear MPC of `mpc_core` in this process, f64.
@@ -397,6 +421,15 @@ impl Backend for CoreBackend {
         self.controller.restart();
         self.controller.set_input(input);
         self.x_prev = None;
+    }
+    fn previous_state(&self) -> Option<Vec<f64>> {
+        self.x_prev.clone()
+    }
+    fn resume(&mut self, x_prev: &[f64]) {
+        if x_prev.len() == self.controller.dims().nx {
+            self.controller.state.resume(x_prev);
+            self.x_prev = Some(x_prev.to_vec());
+        }
     }
 }
 

@@ -8,4 +8,5 @@
 pub mod backend;
 pub mod link;
 pub mod node;
+pub mod params;
 pub mod safety;

@@ -22,6 +22,11 @@
 //! | `stale_periods` | 3 | samples without a usable state before the safe hold |
 //! | `report_solve_time` | true | false: `solve_time_us` = 0 (bit-identical bags in lockstep) |
 //! | `backend` | `inprocess` | where the controller runs: `inprocess`, `serial:DEV[@BAUD]`, `tcp:127.0.0.1:PORT` or `qemu[:IMAGE]` (the board over the link, [`crate::link`]) |
+//! | `controller.*` | the configuration's | the controller's fields (`controller.output_weights`, `controller.solver.iterations`, …), settable while the node runs ([`crate::params`]) |
+//!
+//! The node answers the `rcl_interfaces` parameter services (list, describe, get, set); a set
+//! of `controller.*` parameters is designed off the control path and swapped in between two
+//! steps, or refused with the reason ([`crate::params`]).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -52,6 +57,8 @@ pub struct NodeOptions {
     pub plant: PlantKind,
     /// The controller.
     pub controller: ControllerSpec,
+    /// The `config` parameter (the controller file), if given.
+    pub config_path: Option<String>,
     /// Node time from `/clock`.
     pub use_sim_time: bool,
     /// u(−1).
@@ -108,6 +115,7 @@ impl NodeOptions {
         Self {
             plant,
             controller,
+            config_path: None,
             use_sim_time: false,
             initial_input: u.clone(),
             safe_input: u,
@@ -126,11 +134,12 @@ impl NodeOptions {
         let plant = PlantKind::parse(&p.string("plant")?.unwrap_or_else(|| "quadrotor".into()))
             .map_err(anyhow::Error::msg)
             .context("parameter plant")?;
-        let controller = match p.string("config")? {
+        let config_path = p.string("config")?;
+        let controller = match &config_path {
             Some(path) => {
-                let text = std::fs::read_to_string(Path::new(&path))
+                let text = std::fs::read_to_string(Path::new(path))
                     .with_context(|| format!("parameter config: reading {path}"))?;
-                Some(ControllerSpec::from_yaml(&text, &path)?)
+                Some(ControllerSpec::from_yaml(&text, path)?)
             }
             None => None,
         };
@@ -151,6 +160,12 @@ impl NodeOptions {
                 o
             }
         };
+        o.config_path = config_path;
+        // `controller.*` parameters given at start override the file's fields (the same names
+        // as at run time, crate::params).
+        o.controller = crate::params::from_start_parameters(&o.controller, p)
+            .map_err(anyhow::Error::msg)
+            .context("controller parameters")?;
         let nu = o.initial_input.len();
         if let Some(u) = array(p, "initial_input", nu)? {
             o.initial_input = u;
@@ -357,6 +372,22 @@ pub fn run(node: &mut RosNode, options: &NodeOptions, stop: &AtomicBool) -> Resu
         Ok(())
     };
     let clock: Subscription<Clock> = node.clock_subscription()?;
+    // The parameter services (crate::params): a run-time set is designed on their thread and
+    // handed to this loop, which swaps it in between two steps and confirms.
+    let (to_loop, from_retuner) = std::sync::mpsc::sync_channel::<crate::params::Swap>(1);
+    let mut retuner = crate::params::Retuner::new(
+        options.controller.clone(),
+        options.initial_input.clone(),
+        to_loop,
+    );
+    let _parameters = mpc_ros::params::ParameterServer::start(
+        node,
+        crate::params::declarations(options, &**supervisor.backend()),
+        Box::new(move |changes| retuner.set(changes)),
+    )?;
+    // Declared after the server, so dropped before it: a set waiting for this loop's answer
+    // then fails ("the control loop stopped") instead of blocking the server's shutdown.
+    let swaps = from_retuner;
     let ts = options.controller.sample_time();
     // Wake often enough to notice staleness within a fraction of a sample.
     let slice = Duration::from_secs_f64((ts / 5.0).min(0.01));
@@ -381,6 +412,29 @@ pub fn run(node: &mut RosNode, options: &NodeOptions, stop: &AtomicBool) -> Resu
         publish_stats(d, solve_us)
     };
     while !stop.load(Ordering::SeqCst) {
+        // Between two steps: a controller designed from new parameters takes over here.
+        if let Ok(swap) = swaps.try_recv() {
+            let answer = match supervisor.replace_backend(swap.backend) {
+                Ok(_replaced) => {
+                    let now = if options.use_sim_time {
+                        sim_now.unwrap_or_default()
+                    } else {
+                        wall_ns()
+                    };
+                    node.log(
+                        LogLevel::Info,
+                        Time::from_nanos(now),
+                        &format!(
+                            "parameters set ({}): new controller from the next step",
+                            swap.names
+                        ),
+                    );
+                    Ok(())
+                }
+                Err((_, e)) => Err(e.0),
+            };
+            let _ = swap.done.send(answer);
+        }
         let state = io.next_state(slice)?;
         while let Some((c, _)) = clock.take()? {
             let t = c.clock.to_nanos();

@@ -119,6 +119,8 @@ pub struct Supervisor<B> {
     r_min: Vec<f64>,
     r_max: Vec<f64>,
     safe_input: Vec<f64>,
+    /// The safe input as configured (before clamping into the bounds in use).
+    safe_requested: Vec<f64>,
     last_input: Vec<f64>,
     reference: Vec<f64>,
     rejected_reference: Option<String>,
@@ -171,6 +173,7 @@ impl<B: Backend> Supervisor<B> {
             sample_ns: (sample_time_s * 1e9).round() as i64,
             stale_periods: i64::from(stale_periods.max(1)),
             safe_input: clamp_into(safe_input, &u_min, &u_max),
+            safe_requested: safe_input.to_vec(),
             last_input: initial,
             u_min,
             u_max,
@@ -195,6 +198,50 @@ impl<B: Backend> Supervisor<B> {
     /// The reference in use.
     pub fn reference(&self) -> &[f64] {
         &self.reference
+    }
+
+    /// Replaces the backend between two steps (a run-time parameter set, [`crate::params`]) and
+    /// returns the old one. The new backend continues where the old one stopped: u(k−1) is the
+    /// last command (clamped into the new input bounds), Δx differences against the old
+    /// backend's last state ([`Backend::resume`]), the next solve starts cold (a new design's
+    /// warm start would not be the old one's). The new input bounds and reference envelope hold
+    /// from now on; the safe input is the configured one clamped into the new bounds. The
+    /// stale-state timer, the reference and the answer to a repeated stamp carry over.
+    ///
+    /// # Errors
+    /// Other dimensions than the old backend's, or a reference in use outside the new
+    /// envelope: the new backend is handed back with the reason and nothing changed.
+    pub fn replace_backend(&mut self, mut backend: B) -> Result<B, (B, BackendError)> {
+        let dims = |b: &B| (b.state_dim(), b.output_dim(), b.input_bounds().0.len());
+        if dims(&backend) != dims(&self.backend) {
+            let (old, new) = (dims(&self.backend), dims(&backend));
+            return Err((
+                backend,
+                BackendError(format!(
+                    "the new controller has (NX, NY, NU) = {new:?}, the running one {old:?}"
+                )),
+            ));
+        }
+        let (u_min, u_max) = backend.input_bounds();
+        let (r_min, r_max) = backend.reference_bounds();
+        if let Err(why) = check_reference(&self.reference, &r_min, &r_max) {
+            return Err((
+                backend,
+                BackendError(format!(
+                    "controller.reference_min/max: the reference in use is outside the new \
+                     envelope ({why})"
+                )),
+            ));
+        }
+        let last_input = clamp_into(&self.last_input, &u_min, &u_max);
+        backend.restart(&last_input);
+        if let Some(x_prev) = self.backend.previous_state() {
+            backend.resume(&x_prev);
+        }
+        self.safe_input = clamp_into(&self.safe_requested, &u_min, &u_max);
+        self.last_input = last_input;
+        (self.u_min, self.u_max, self.r_min, self.r_max) = (u_min, u_max, r_min, r_max);
+        Ok(std::mem::replace(&mut self.backend, backend))
     }
 
     fn hold(&self, stamp: Time, input: Vec<f64>, status: u8, reason: String) -> Decision {

@@ -178,7 +178,15 @@ impl RosNode {
         let node_name = NodeName::new(&names.namespace, &names.node)
             .map_err(|e| dds_error(format!("node name {fq}"), e))?;
         let node = context
-            .new_node(node_name, NodeOptions::new().enable_rosout(config.rosout))
+            .new_node(
+                node_name,
+                // The parameter services are crate::params's (descriptors, read-only
+                // parameters, atomic sets). ros2-client creates its own only in its spinner,
+                // which is not run; off, so that they never answer the same topics.
+                NodeOptions::new()
+                    .enable_rosout(config.rosout)
+                    .start_parameter_services(false),
+            )
             .map_err(|e| dds_error(format!("node {fq}"), e))?;
         let graph = Arc::new(Mutex::new(Graph::default()));
         let (stop, stopped) = futures::channel::oneshot::channel();
