@@ -488,7 +488,15 @@ pub fn apply_set(
     };
     // The table is not locked while the node applies the set (a redesign may take a while;
     // get/list/describe keep answering with the values in use).
-    handler(&checked)?;
+    // A panic in the handler (a bug) refuses the set instead of ending the services.
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| handler(&checked))).unwrap_or_else(
+        |_| {
+            Err(
+                "the node failed while applying the set (it panicked); the values were not stored"
+                    .into(),
+            )
+        },
+    )?;
     let mut t = table.lock().unwrap_or_else(|e| e.into_inner());
     for (name, value) in checked {
         t.store(&name, value);
@@ -837,6 +845,22 @@ mod tests {
         assert_eq!(
             t.get("controller.solver.iterations"),
             Some(&ParameterValue::Integer(50))
+        );
+    }
+
+    #[test]
+    fn a_panicking_handler_refuses_the_set_and_the_services_go_on() {
+        let table = Mutex::new(table());
+        let mut handler: SetHandler = Box::new(|_| panic!("a bug"));
+        let set = [(
+            "controller.solver.iterations".to_string(),
+            ParameterValue::Integer(5),
+        )];
+        let e = apply_set(&table, &mut handler, &set).unwrap_err();
+        assert!(e.contains("panicked"), "{e}");
+        assert_eq!(
+            table.lock().unwrap().get("controller.solver.iterations"),
+            Some(&ParameterValue::Integer(30))
         );
     }
 
