@@ -747,13 +747,16 @@ const PEERS: [(&str, &str, &str, &str); 3] = [
         "daqp",
         "daqp",
         "DAQP",
-        "slack form, eps_prox automatic (proximal point); warm: Model.update keeps the working set",
+        "slack form, eps_prox automatic (proximal point); warm: Model.update keeps the working set; \
+         its clock leaves out Model.update, which forms v = R⁻ᵀf and d = b + M v (m·n products; \
+         our solve does the same work inside its time)",
     ),
     (
         "daqp_soft",
         "daqp",
         "DAQP own soft rows",
-        "QP in U, sense 8, w = ρ, ρ_q = 1e8 (not the identical formulation); warm: working set kept",
+        "QP in U, sense 8, w = ρ, ρ_q = 1e8 (not the identical formulation); warm: working set kept; \
+         its clock leaves out Model.update (v = R⁻ᵀf, d = b + M v), which our solve times",
     ),
     (
         "piqp",
