@@ -648,7 +648,8 @@ const PEERS: [(&str, &str, &str); 3] = [
     (
         "daqp",
         "DAQP",
-        "dual active set; keeps the previous working set",
+        "dual active set; keeps the previous working set; its clock leaves out Model.update \
+         (v = R⁻ᵀf and the shifted bounds, which ours computes inside its time)",
     ),
     (
         "piqp",
