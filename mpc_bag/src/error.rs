@@ -284,6 +284,15 @@ pub enum BagError {
         /// The type in the bag.
         found: String,
     },
+    /// A rosbag2 bag folder is not one fgmpc can read (no or a bad `metadata.yaml`, a missing
+    /// file, counts that disagree with the MCAP file), or cannot be written there.
+    #[error("bag folder {dir}: {reason}")]
+    Folder {
+        /// The folder.
+        dir: String,
+        /// What is wrong, naming the `metadata.yaml` field at fault.
+        reason: String,
+    },
     /// The caller handed the writer something a valid bag cannot hold.
     #[error("invalid input to the bag writer: {0}")]
     InvalidInput(String),

@@ -14,6 +14,10 @@
 //! `serialized_metadata` (rosbag2 metadata YAML, version 8), then the summary: schemas,
 //! channels, Statistics, chunk and metadata indexes, summary offsets, footer.
 //!
+//! - Bag folders: [`BagWriter::create`] on a path ending in `/` (or an existing directory)
+//!   writes a rosbag2 bag folder as `ros2 bag record -o DIR` does (`DIR/DIR_0.mcap`, and
+//!   `DIR/metadata.yaml` at finish); [`Bag::open`] and [`Bag::recover`] read a folder or a
+//!   file ([`locate`]).
 //! - Deterministic: the same calls give the same bytes (no clocks, no threads, ids in call
 //!   order). The rosbag2 YAML names the output file: pin [`WriterOptions::file_name`] to compare
 //!   bags written under different names.
@@ -27,6 +31,7 @@
 #![warn(missing_docs)]
 
 mod error;
+mod folder;
 mod info;
 mod parse;
 mod qos;
@@ -35,6 +40,10 @@ mod repair;
 mod writer;
 
 pub use error::{BagError, Location, RecordKind};
+pub use folder::{
+    folder_file_name, is_folder_path, locate, locate_lenient, metadata_file_text, read_metadata,
+    BagLocation, FolderMetadata, MAX_METADATA_VERSION, METADATA_FILE,
+};
 pub use info::{info, BagInfo, TopicInfo};
 pub use qos::{offered_qos_profiles, ros2msg_schema, Durability, History, Qos, Reliability};
 pub use reader::{Bag, Channel, MessageRef, Metadata, ReadLimits, Recovery, Schema, Statistics};

@@ -220,9 +220,12 @@ enum Mode {
 
 impl Bag {
     /// Opens a bag strictly: any damage, a missing footer or a non-ROS 2 file is an error.
+    /// `path` is an MCAP file or a rosbag2 bag folder (a directory with `metadata.yaml`, see
+    /// [`crate::locate`]); a folder's file must hold the counts its `metadata.yaml` gives.
     ///
     /// # Errors
-    /// [`BagError`] naming what is wrong and where (record kind, byte offset).
+    /// [`BagError`] naming what is wrong and where (record kind, byte offset; for a folder,
+    /// [`BagError::Folder`] naming the `metadata.yaml` field).
     pub fn open(path: impl AsRef<Path>) -> Result<Self, BagError> {
         Self::open_with(path, ReadLimits::default())
     }
@@ -232,12 +235,19 @@ impl Bag {
     /// # Errors
     /// As [`Bag::open`].
     pub fn open_with(path: impl AsRef<Path>, limits: ReadLimits) -> Result<Self, BagError> {
-        Self::from_bytes_with(&read_file(path.as_ref())?, limits)
+        let found = crate::folder::locate(path.as_ref())?;
+        let bag = Self::from_bytes_with(&read_file(&found.file)?, limits)?;
+        if let Some((dir, metadata)) = &found.folder {
+            crate::folder::check_counts(dir, metadata, &found.file, &bag)?;
+        }
+        Ok(bag)
     }
 
     /// Opens a bag leniently: reads up to the first damaged or incomplete record (for a file
     /// whose recorder was killed: up to its last complete chunk) and says in
     /// [`Bag::recovery`] what was left out. Foreign (non-ROS 2) content is still an error.
+    /// `path` is an MCAP file or a bag folder: the file its `metadata.yaml` names, or without
+    /// one (an unfinished recording) the folder's only `.mcap` file ([`crate::locate_lenient`]).
     ///
     /// # Errors
     /// [`BagError`] when not even the start of the file is a ROS 2 MCAP bag.
@@ -250,7 +260,8 @@ impl Bag {
     /// # Errors
     /// As [`Bag::recover`].
     pub fn recover_with(path: impl AsRef<Path>, limits: ReadLimits) -> Result<Self, BagError> {
-        Self::from_bytes_lenient_with(&read_file(path.as_ref())?, limits)
+        let found = crate::folder::locate_lenient(path.as_ref())?;
+        Self::from_bytes_lenient_with(&read_file(&found.file)?, limits)
     }
 
     /// [`Bag::open`] on bytes in memory.

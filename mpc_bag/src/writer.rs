@@ -121,16 +121,38 @@ pub struct BagWriter<W: Write + Seek> {
     chunk_bytes: u64,
     chunk_first_log_time: Option<u64>,
     bounds: Option<(u64, u64)>,
+    /// The bag folder whose `metadata.yaml` is written at finish (`None`: a bare MCAP file).
+    folder: Option<std::path::PathBuf>,
 }
 
 impl BagWriter<BufWriter<File>> {
     /// Creates (truncates) a bag file, and its directory if that is missing.
     ///
+    /// A folder path (ending in `/` or an existing directory, see [`crate::is_folder_path`])
+    /// makes a rosbag2 bag folder instead: the folder (created if missing), the MCAP file
+    /// `<folder name>_0.mcap` in it ([`WriterOptions::file_name`] if set), and at finish
+    /// `metadata.yaml` with the same rosbag2 metadata as the file's `rosbag2` record (see the
+    /// crate's `folder` docs).
+    ///
     /// # Errors
     /// [`BagError::Io`] if the file cannot be created, [`BagError::Mcap`] if the header cannot
-    /// be written.
+    /// be written, [`BagError::Folder`] for a folder path without a folder name (`/`).
     pub fn create(path: impl AsRef<Path>, options: WriterOptions) -> Result<Self, BagError> {
         let path = path.as_ref();
+        if crate::folder::is_folder_path(path) {
+            let name = match &options.file_name {
+                Some(n) => n.clone(),
+                None => crate::folder::folder_file_name(path)?,
+            };
+            std::fs::create_dir_all(path)
+                .map_err(|e| BagError::io(format!("creating directory {}", path.display()), e))?;
+            let file_path = path.join(&name);
+            let file = File::create(&file_path)
+                .map_err(|e| BagError::io(format!("creating {}", file_path.display()), e))?;
+            let mut writer = Self::with_file_name(BufWriter::new(file), options, name)?;
+            writer.folder = Some(path.to_path_buf());
+            return Ok(writer);
+        }
         // Like `ros2 bag record -o`, a missing output directory is created.
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir)
@@ -191,6 +213,7 @@ impl<W: Write + Seek> BagWriter<W> {
             chunk_bytes: 0,
             chunk_first_log_time: None,
             bounds: None,
+            folder: None,
         })
     }
 
@@ -361,17 +384,36 @@ impl<W: Write + Seek> BagWriter<W> {
     }
 
     /// Finishes the bag: last chunk, the `rosbag2` metadata record, summary (schemas, channels,
-    /// Statistics, indexes) and footer. Returns the underlying writer.
+    /// Statistics, indexes) and footer; then flushes the underlying writer and, for a bag
+    /// folder, writes its `metadata.yaml`. Returns the underlying writer.
     ///
     /// # Errors
-    /// [`BagError::Mcap`] if writing fails.
+    /// [`BagError::Mcap`] if writing fails, [`BagError::Io`] if flushing or writing
+    /// `metadata.yaml` fails.
     pub fn finish(mut self) -> Result<W, BagError> {
+        self.close()
+    }
+
+    /// Whether this writer makes a bag folder (its `metadata.yaml` is written at finish).
+    pub fn folder(&self) -> Option<&Path> {
+        self.folder.as_deref()
+    }
+
+    fn close(&mut self) -> Result<W, BagError> {
         self.finish_in_place()?;
+        let yaml = self.rosbag2_yaml();
         let mcap = self
             .mcap
             .take()
             .ok_or_else(|| BagError::InvalidInput("the bag is already finished".into()))?;
-        Ok(mcap.into_inner())
+        let mut out = mcap.into_inner();
+        // The MCAP file is whole on disk before metadata.yaml says it is.
+        out.flush()
+            .map_err(|e| BagError::io(format!("writing {}", self.file_name), e))?;
+        if let Some(dir) = &self.folder {
+            crate::folder::write_metadata_file(dir, &yaml)?;
+        }
+        Ok(out)
     }
 
     fn finish_in_place(&mut self) -> Result<(), BagError> {
@@ -437,7 +479,7 @@ impl<W: Write + Seek> BagWriter<W> {
 impl<W: Write + Seek> Drop for BagWriter<W> {
     fn drop(&mut self) {
         if self.mcap.is_some() {
-            let _ = self.finish_in_place();
+            let _ = self.close();
         }
     }
 }
