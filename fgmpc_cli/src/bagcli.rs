@@ -1,5 +1,13 @@
-//! `fgmpc bag info FILE` and `fgmpc bag repair IN -o OUT`: what a bag holds, and a damaged or
+//! `fgmpc bag info BAG` and `fgmpc bag repair IN -o OUT`: what a bag holds, and a damaged or
 //! unfinished bag rewritten whole.
+//!
+//! A bag is an MCAP file or a rosbag2 bag folder (`metadata.yaml` beside its MCAP file, as
+//! `ros2 bag record` and `fgmpc record -o DIR/` write it; see [`mpc_bag::locate`]). A folder
+//! whose recorder was killed has no `metadata.yaml` (it is written at the end, as rosbag2 does):
+//! `info` shows its MCAP file's readable part, and `repair DIR -o FIXED/` writes a complete
+//! folder, `metadata.yaml` with the recovered counts included, leaving the damaged one as it is
+//! (what `ros2 bag reindex` does for a rosbag2 folder, with the MCAP file rewritten too: a killed
+//! recorder's file has no summary).
 //!
 //! Both say what is wrong with a bad file and where (record kind and byte offset, from
 //! [`mpc_bag::BagError`]) and never panic. A bag whose recorder was killed is not valid as it
@@ -27,6 +35,46 @@ fn file_name(path: &Path) -> String {
         || path.display().to_string(),
         |n| n.to_string_lossy().into_owned(),
     )
+}
+
+/// The name `info` prints for a bag: its MCAP file's (for a folder, the file in it).
+fn bag_file_name(path: &Path) -> String {
+    match mpc_bag::locate_lenient(path) {
+        Ok(found) => file_name(&found.file),
+        Err(_) => file_name(path),
+    }
+}
+
+/// The line `info` adds for a bag folder.
+fn folder_line(path: &Path, out: &mut String) {
+    if !path.is_dir() {
+        return;
+    }
+    let _ = match mpc_bag::read_metadata(path) {
+        Ok(m) => writeln!(
+            out,
+            "Bag folder:        {} ({}, rosbag2 metadata version {}, {} file)",
+            path.display(),
+            mpc_bag::METADATA_FILE,
+            m.version,
+            m.relative_file_paths.len()
+        ),
+        Err(_) => writeln!(
+            out,
+            "Bag folder:        {} (no usable {})",
+            path.display(),
+            mpc_bag::METADATA_FILE
+        ),
+    };
+}
+
+/// What to call the output of `repair` in the hint: a folder for a folder.
+fn fixed_hint(path: &Path) -> &'static str {
+    if path.is_dir() {
+        "FIXED/"
+    } else {
+        "FIXED.mcap"
+    }
 }
 
 fn info_text(bag: &Bag, name: &str) -> String {
@@ -77,10 +125,11 @@ pub fn info(path: &Path) -> Result<InfoOutcome> {
 /// # Errors
 /// As [`info`], and a bag that would decompress past the limits.
 pub fn info_with(path: &Path, limits: ReadLimits) -> Result<InfoOutcome> {
-    let name = file_name(path);
+    let name = bag_file_name(path);
     match Bag::open_with(path, limits) {
         Ok(bag) => {
             let mut text = info_text(&bag, &name);
+            folder_line(path, &mut text);
             fgmpc_lines(&bag, &mut text);
             Ok(InfoOutcome { text, damage: None })
         }
@@ -98,8 +147,9 @@ pub fn info_with(path: &Path, limits: ReadLimits) -> Result<InfoOutcome> {
             let mut text = format!(
                 "DAMAGED OR UNFINISHED BAG: {strict}\n\
                  Readable part (up to the last complete chunk) follows; \
-                 `fgmpc bag repair {} -o FIXED.mcap` rewrites it as a complete bag.\n",
-                path.display()
+                 `fgmpc bag repair {} -o {}` rewrites it as a complete bag.\n",
+                path.display(),
+                fixed_hint(path)
             );
             if let Some(r) = bag.recovery() {
                 let _ = writeln!(
@@ -114,6 +164,7 @@ pub fn info_with(path: &Path, limits: ReadLimits) -> Result<InfoOutcome> {
                 );
             }
             text.push_str(&info_text(&bag, &name));
+            folder_line(path, &mut text);
             fgmpc_lines(&bag, &mut text);
             Ok(InfoOutcome {
                 text,
@@ -134,7 +185,9 @@ pub struct RepairOutcome {
 
 /// Rewrites the readable part of `input` (all of a valid bag; up to the last complete chunk of a
 /// damaged one) as a complete bag `output`, metadata records included. The output names itself
-/// in its rosbag2 metadata.
+/// in its rosbag2 metadata. Either may be a bag folder: `input` a folder with or without its
+/// `metadata.yaml`, `output` a path ending in `/` or an existing folder, which gets
+/// `OUT_0.mcap` and a `metadata.yaml` with the counts written.
 ///
 /// # Errors
 /// `input` equals `output`, or the input is not even partly a ROS 2 bag (the error names what and
@@ -148,12 +201,22 @@ pub fn repair(input: &Path, output: &Path) -> Result<RepairOutcome> {
 /// # Errors
 /// As [`repair`], and an input that would decompress past the limits.
 pub fn repair_with(input: &Path, output: &Path, limits: ReadLimits) -> Result<RepairOutcome> {
-    if input == output
-        || (output.exists()
-            && std::fs::canonicalize(input).ok() == std::fs::canonicalize(output).ok())
-    {
+    let same = |a: &Path, b: &Path| {
+        a == b || (b.exists() && std::fs::canonicalize(a).ok() == std::fs::canonicalize(b).ok())
+    };
+    // The files themselves too: a folder's MCAP file given as the output, or the folder whose
+    // file is the input.
+    let input_file =
+        mpc_bag::locate_lenient(input).map_or_else(|_| input.to_path_buf(), |f| f.file);
+    let output_file = if mpc_bag::is_folder_path(output) {
+        mpc_bag::folder_file_name(output).map_or_else(|_| output.to_path_buf(), |n| output.join(n))
+    } else {
+        output.to_path_buf()
+    };
+    if same(input, output) || same(&input_file, &output_file) || same(&input_file, output) {
         bail!(
-            "bag repair: the output {} is the input; write the repaired bag to another file",
+            "bag repair: the output {} is the input; write the repaired bag to another file or \
+             folder",
             output.display()
         );
     }
@@ -189,6 +252,15 @@ pub fn repair_with(input: &Path, output: &Path, limits: ReadLimits) -> Result<Re
             );
         }
     }
+    if mpc_bag::is_folder_path(output) {
+        let _ = writeln!(
+            text,
+            "bag folder {}: {} and {} written",
+            output.display(),
+            file_name(&output_file),
+            mpc_bag::METADATA_FILE
+        );
+    }
     let _ = writeln!(
         text,
         "{} metadata record(s) copied; the output passes the strict reader",
@@ -209,7 +281,8 @@ pub enum BagCommand {
     /// `ros2 bag info`); for a damaged or unfinished bag, its readable part and where it stops
     /// (exit status 1).
     Info {
-        /// The bag (.mcap).
+        /// The bag: an .mcap file, or a rosbag2 bag folder (its metadata.yaml names the .mcap
+        /// file; a folder without one, an unfinished recording, is read as damaged).
         file: std::path::PathBuf,
         /// Most bytes all chunks together may decompress to (default: 256 × the file size,
         /// at least 64 MiB, at most 16 GiB): a bound against hostile files.
@@ -217,11 +290,13 @@ pub enum BagCommand {
         max_decompressed: Option<u64>,
     },
     /// Rewrites the readable part of a damaged or unfinished bag (a killed recorder: up to its
-    /// last complete chunk) as a complete bag.
+    /// last complete chunk) as a complete bag: a file, or a bag folder with a metadata.yaml of
+    /// the counts written (`ros2 bag reindex` for a folder whose recorder was killed).
     Repair {
-        /// The damaged bag.
+        /// The damaged bag: an .mcap file or a bag folder (with or without metadata.yaml).
         input: std::path::PathBuf,
-        /// Where to write the repaired bag.
+        /// Where to write the repaired bag: an .mcap file, or a bag folder (a path ending in `/`
+        /// or an existing folder: OUT/OUT_0.mcap and OUT/metadata.yaml). Not the input.
         #[arg(short = 'o', long = "output")]
         output: std::path::PathBuf,
         /// As for `info`.

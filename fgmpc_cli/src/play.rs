@@ -1,4 +1,5 @@
-//! `fgmpc play FILE [--rate R] [--loop]`: republishes a bag like `ros2 bag play`.
+//! `fgmpc play BAG [--rate R] [--loop]`: republishes a bag (an MCAP file or a rosbag2 bag
+//! folder) like `ros2 bag play`.
 //!
 //! Every message is published on its recorded topic with its recorded timing (log-time gaps
 //! divided by `--rate`) and the QoS the bag says was offered (`offered_qos_profiles` of its
@@ -204,10 +205,10 @@ pub fn play(path: &Path, options: &PlayOptions, stop: &AtomicBool) -> Result<u64
     Ok(published)
 }
 
-/// `fgmpc play FILE [--rate R] [--loop]`.
+/// `fgmpc play BAG [--rate R] [--loop]`.
 #[derive(Debug, clap::Args)]
 pub struct PlayArgs {
-    /// The bag.
+    /// The bag: an .mcap file, or a rosbag2 bag folder (metadata.yaml and its .mcap file).
     pub file: std::path::PathBuf,
     /// Playback speed factor.
     #[arg(long, default_value_t = 1.0)]

@@ -818,7 +818,8 @@ fn resimulate(
 /// `fgmpc replay FILE [--tolerance T] [--resimulate] [--config FILE]`.
 #[derive(Debug, clap::Args)]
 pub struct ReplayArgs {
-    /// A bag recorded by `fgmpc run` (it carries its controller in metadata `fgmpc`).
+    /// A bag recorded by `fgmpc run` (it carries its controller in metadata `fgmpc`): the .mcap
+    /// file, or the bag folder `--record DIR/` wrote.
     pub file: std::path::PathBuf,
     /// Largest accepted |computed − recorded| per channel, in the channel's units.
     #[arg(long, default_value_t = DEFAULT_TOLERANCE)]

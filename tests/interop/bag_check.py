@@ -2,8 +2,17 @@
 """Check that an MCAP file is a ROS 2 bag that third-party readers open and decode (method §6).
 
 Usage:
-    python3 tests/interop/bag_check.py FILE.mcap [--expect TOPIC=COUNT ...]
+    python3 tests/interop/bag_check.py BAG [--expect TOPIC=COUNT ...]
         [--check 'TOPIC[INDEX].FIELD.PATH=VALUE' ...] [--quiet]
+
+BAG is an .mcap file or a rosbag2 bag folder (metadata.yaml and the .mcap file it names). For a
+folder, the checks below run on its .mcap file with `rosbags` reading the folder instead
+(rosbags.rosbag2.Reader / AnyReader on the directory, which go through metadata.yaml), and:
+  * metadata.yaml: key rosbag2_bagfile_information, version 8, storage_identifier mcap, one
+    relative file path that exists, no compression, files[0] naming that file with the bag's
+    count, start and duration; the whole mapping equal to the .mcap's `rosbag2` record;
+  * rosbags.rosbag2.Reader: message count, start time, duration (rosbags adds 1 ns), topics with
+    their types, counts and offered QoS (parsed by rosbags) equal to the .mcap's channels.
 
 Checks, each failure printed and counted (exit status 1 if any, 2 on bad usage):
   * raw MCAP (`mcap` package): header profile `ros2`; every schema encoding `ros2msg`; every
@@ -161,6 +170,79 @@ def read_mcap_ros2(path: Path) -> dict[str, list]:
     return out
 
 
+def check_folder(folder: Path) -> Path:
+    """metadata.yaml against rosbags' folder reader and the MCAP file; returns that file."""
+    from mcap.reader import make_reader
+    from rosbags.rosbag2 import Reader
+    from ruamel.yaml import YAML
+
+    yaml = YAML(typ="safe")
+    meta_path = folder / "metadata.yaml"
+    if not meta_path.is_file():
+        raise FileNotFoundError(f"{meta_path} does not exist")
+    doc = yaml.load(meta_path.read_text())
+    info = doc["rosbag2_bagfile_information"]
+    paths = info["relative_file_paths"]
+    if len(paths) != 1:
+        raise ValueError(f"relative_file_paths {paths!r}: expected one file")
+    mcap_path = folder / paths[0]
+    if info.get("version") != 8:
+        fail(f"metadata.yaml version {info.get('version')!r}, expected 8")
+    if info.get("storage_identifier") != "mcap":
+        fail(f"metadata.yaml storage_identifier {info.get('storage_identifier')!r}")
+    if info.get("compression_mode") or info.get("compression_format"):
+        fail("metadata.yaml names a compression: the file is plain MCAP")
+    with mcap_path.open("rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        records = [m for m in reader.iter_metadata() if m.name == "rosbag2"]
+        if summary is None or len(records) != 1:
+            raise ValueError(f"{mcap_path.name}: no summary or no single rosbag2 record")
+        embedded = yaml.load(records[0].metadata["serialized_metadata"])
+        channels = {c.topic: c for c in summary.channels.values()}
+        stats = summary.statistics
+    if embedded != info:
+        fail(f"metadata.yaml differs from the rosbag2 record of {mcap_path.name}")
+    files = info.get("files") or []
+    want_file = {
+        "path": paths[0],
+        "starting_time": {"nanoseconds_since_epoch": stats.message_start_time},
+        "duration": {"nanoseconds": stats.message_end_time - stats.message_start_time},
+        "message_count": stats.message_count,
+    }
+    if files != [want_file]:
+        fail(f"metadata.yaml files {files!r}, expected [{want_file!r}]")
+    with Reader(folder) as bag:
+        if bag.message_count != stats.message_count:
+            fail(f"rosbags: folder has {bag.message_count} messages, MCAP {stats.message_count}")
+        if bag.start_time != stats.message_start_time:
+            fail(f"rosbags: start {bag.start_time}, MCAP {stats.message_start_time}")
+        # rosbags counts the duration inclusive of the last nanosecond.
+        if bag.duration != stats.message_end_time - stats.message_start_time + 1:
+            fail(f"rosbags: duration {bag.duration}")
+        topics = {c.topic: c for c in bag.connections}
+        if set(topics) != set(channels):
+            fail(f"rosbags: topics {sorted(topics)}, MCAP {sorted(channels)}")
+        for name in sorted(set(topics) & set(channels)):
+            conn, channel = topics[name], channels[name]
+            schema = summary.schemas[channel.schema_id]
+            if conn.msgtype != schema.name:
+                fail(f"rosbags: {name} has type {conn.msgtype}, MCAP {schema.name}")
+            if conn.msgcount != stats.channel_message_counts.get(channel.id, 0):
+                fail(f"rosbags: {name} count {conn.msgcount}")
+            if conn.ext.serialization_format != "cdr":
+                fail(f"rosbags: {name} serialization {conn.ext.serialization_format}")
+            # The QoS the folder offers is the channel's, as rosbags parses both.
+            from rosbags.rosbag2.metadata import parse_qos
+
+            offered = channel.metadata.get("offered_qos_profiles", "")
+            if conn.ext.offered_qos_profiles != parse_qos(offered):
+                fail(f"rosbags: {name} QoS {conn.ext.offered_qos_profiles} vs channel {offered!r}")
+            if offered and not conn.ext.offered_qos_profiles:
+                fail(f"rosbags: {name} QoS not parsed")
+    return mcap_path
+
+
 def read_rosbags(path: Path) -> dict[str, list]:
     from rosbags.highlevel import AnyReader
 
@@ -195,15 +277,28 @@ def main() -> int:
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args()
     path: Path = args.file
-    if not path.is_file():
-        print(f"no such file: {path}", file=sys.stderr)
+    if not path.is_file() and not path.is_dir():
+        print(f"no such file or folder: {path}", file=sys.stderr)
         return 2
 
-    steps = [("raw mcap", check_raw), ("mcap_ros2", read_mcap_ros2), ("rosbags", read_rosbags)]
-    results = {}
-    for name, step in steps:
+    # A folder: the MCAP readers read its file, rosbags reads the folder.
+    file, bag = path, path
+    if path.is_dir():
         try:
-            results[name] = step(path)
+            file = check_folder(path)
+        except Exception as exc:  # any reader error is a failure of the bag
+            fail(f"folder: {type(exc).__name__}: {exc}")
+            print(f"{path}: {len(failures)} failure(s)", file=sys.stderr)
+            return 1
+    steps = [
+        ("raw mcap", check_raw, file),
+        ("mcap_ros2", read_mcap_ros2, file),
+        ("rosbags", read_rosbags, bag),
+    ]
+    results = {}
+    for name, step, target in steps:
+        try:
+            results[name] = step(target)
         except Exception as exc:  # any reader error is a failure of the bag
             fail(f"{name}: {type(exc).__name__}: {exc}")
             results[name] = None
