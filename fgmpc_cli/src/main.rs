@@ -53,7 +53,8 @@ enum Command {
         /// Simulated seconds (default: the scenario's length, 10 s / 180 min / the file's or 10 s).
         #[arg(long)]
         duration: Option<f64>,
-        /// Write every topic of the loop to this bag.
+        /// Write every topic of the loop to this bag: an .mcap file, or for a path ending in `/`
+        /// (or an existing folder) a rosbag2 bag folder DIR/DIR_0.mcap + DIR/metadata.yaml.
         #[arg(long)]
         record: Option<PathBuf>,
         /// Paced time with this real-time factor. Without it the loop runs in lockstep
@@ -74,14 +75,15 @@ enum Command {
         #[arg(long, value_name = "IP:PORT")]
         foxglove: Option<String>,
     },
-    /// Bag tools: `info` (like `ros2 bag info`), `repair` (a damaged or unfinished bag).
+    /// Bag tools: `info` (like `ros2 bag info`), `repair` (a damaged or unfinished bag); a bag
+    /// is an .mcap file or a rosbag2 bag folder (metadata.yaml + its .mcap file).
     #[command(subcommand)]
     Bag(fgmpc::bagcli::BagCommand),
     /// The regression check: rebuild the bag's controller, feed it the recorded states and
     /// references, compare its commands with the recorded ones.
     Replay(fgmpc::replay::ReplayArgs),
-    /// Record fgmpc topics into a rosbag2 MCAP bag (like `ros2 bag record`); SIGINT/SIGTERM
-    /// finish the file.
+    /// Record fgmpc topics into a rosbag2 MCAP bag (like `ros2 bag record`): an .mcap file, or
+    /// with `-o DIR/` a bag folder (metadata.yaml written at the end); SIGINT/SIGTERM finish it.
     Record(fgmpc::recorder::RecordArgs),
     /// Republish a bag with its recorded timing and QoS, /clock included (like `ros2 bag play`),
     /// in a loopback-only network namespace.
