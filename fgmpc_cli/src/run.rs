@@ -11,8 +11,11 @@
 //! one topic (the simulator repeats step 0 until the controller answers) are stored once. The bag
 //! carries the controller configuration in a metadata record `fgmpc` (`controller`: the YAML of
 //! [`ControllerSpec`], `plant`, `mode`, `duration_s`; `initial_input` when the scenario sets
-//! one), so `fgmpc replay` can rebuild the controller. The summary is computed from decoded
-//! copies of the stored messages, handed over by [`Recorder::poll_with`].
+//! one), so `fgmpc replay` can rebuild the controller. The summary is computed from the stored
+//! messages as [`Recorder::poll_with`] hands them over, streaming: counts, running maxima,
+//! "last sample outside the band" for settling, the references (one per set-point change);
+//! only the newest 256 states and commands wait, to be folded in stamp order, so
+//! the memory of a run does not grow with its length (`cargo bench -p fgmpc --bench soak`).
 //!
 //! `fgmpc run linear --config FILE` simulates the configuration's own `model:` block (sim_node's
 //! `linear` plant) under its controller; the file's optional `scenario` section
@@ -20,7 +23,7 @@
 //! initial state and input (default zero) — for any plant. A controller with input-rate bounds
 //! or output limits also has `mpc/constraints` (`mpc_msgs/ConstraintStats`) recorded.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -39,7 +42,7 @@ use mpc_ros::msg::{
 };
 use mpc_ros::node::{NodeConfig, RosNode};
 use mpc_ros::{netns, signals};
-use sim_node::run::SimSummary;
+use sim_node::run::{SimProgress, SimSummary};
 
 use crate::live::{self, LiveView};
 use crate::recorder::Recorder;
@@ -171,24 +174,212 @@ fn plant_topics(plant: PlantKind, constraints: bool) -> Vec<String> {
     topics
 }
 
-/// Decoded copies of the recorded messages, for the summary: state by stamp, command by stamp,
-/// solver status counts, references (time, value) in arrival order; a linear plant's outputs by
-/// stamp; the constraint reports (status counts, largest soft violation, most iterations).
+/// How many of the newest stamps wait before their state or command is folded into the summary
+/// statistics: messages of a step may reach the recorder out of order (the pH reference is
+/// handed over once the next `/clock` has arrived), and the statistics need them in stamp order
+/// with the reference in force known. 256 samples is far more than any DDS delivery skew.
+const ANALYSIS_LAG: usize = 256;
+
+/// How many states wait for the first reference at most (a scenario whose first reference comes
+/// late: the summary measures the samples before it against that first one); beyond, they are
+/// folded without one.
+const ANALYSIS_REFERENCE_WAIT: usize = 1 << 16;
+
+/// "Settled from when on": the stamp of the sample after the last one outside a band, folded
+/// sample by sample in stamp order.
+#[derive(Default, Clone, Copy)]
+struct Settling {
+    /// Some sample was outside the band.
+    left: bool,
+    /// The last sample was outside the band (not settled yet).
+    outside: bool,
+    /// The stamp of the first sample after the last one outside.
+    since: Option<i64>,
+}
+
+impl Settling {
+    fn fold(&mut self, t: i64, outside: bool) {
+        if outside {
+            self.left = true;
+            self.outside = true;
+            self.since = None;
+        } else if self.outside {
+            self.outside = false;
+            self.since = Some(t);
+        }
+    }
+
+    /// `None`: never outside; `Some(None)`: outside at the last sample; `Some(Some(t))`: inside
+    /// from `t` on.
+    fn result(&self) -> Option<Option<i64>> {
+        self.left.then_some(self.since)
+    }
+}
+
+/// One output of a linear plant: when it last left a band that is known only at the end (1 % of
+/// the largest reference step, over all references recorded), folded in stamp order. Kept: the
+/// samples whose |error| exceeds that of every later sample (the only candidates for "the last
+/// sample outside" of any band), above the band the references so far give (the final band is
+/// at least that), with the stamp of the sample after each.
 #[derive(Default)]
+struct LinearOutput {
+    first: Option<i64>,
+    last_error: f64,
+    /// (|error|, stamp of the next sample), |error| strictly decreasing.
+    candidates: Vec<(f64, Option<i64>)>,
+    /// The newest candidate is the newest sample (its successor is not known yet).
+    newest_is_candidate: bool,
+}
+
+impl LinearOutput {
+    fn fold(&mut self, t: i64, error: f64, band_so_far: f64) {
+        if self.newest_is_candidate {
+            if let Some(c) = self.candidates.last_mut() {
+                c.1 = Some(t);
+            }
+        }
+        self.first.get_or_insert(t);
+        self.last_error = error;
+        let e = error.abs();
+        while self
+            .candidates
+            .last()
+            .is_some_and(|c| c.0 <= e || c.0 <= band_so_far)
+        {
+            self.candidates.pop();
+        }
+        self.newest_is_candidate = e > band_so_far;
+        if self.newest_is_candidate {
+            self.candidates.push((e, None));
+        }
+    }
+
+    /// From when on the output stays within ±`band` (`None`: not within the run).
+    fn settled(&self, band: f64) -> Option<i64> {
+        match self.candidates.iter().rev().find(|c| c.0 > band) {
+            Some(c) => c.1,
+            None => self.first,
+        }
+    }
+}
+
+/// One set-point of the pH programme: its samples' settling (±0.1) and final error.
+struct PhSegment {
+    start: i64,
+    reference: f64,
+    last: Option<f64>,
+    settling: Settling,
+}
+
+/// The summary statistics of the recorded loop, computed as the messages arrive (streaming: the
+/// memory does not grow with the length of the run, see [`ANALYSIS_LAG`]): counts of states and
+/// commands, solver status counts, the references (time, value) in arrival order (one per
+/// set-point change), the settling and final errors, the largest bound and rate violation of
+/// the commands, the largest output-limit violation of a linear plant, the constraint reports
+/// (status counts, largest soft violation, most iterations).
 struct Analysis {
-    states: BTreeMap<i64, Vec<f64>>,
-    commands: BTreeMap<i64, Vec<f64>>,
+    plant: PlantKind,
+    /// [`ANALYSIS_LAG`] (smaller in the tests).
+    lag: usize,
+    /// Input box, hard rate bounds and their slack (see [`Analysis::new`]).
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    rate_max: Option<Vec<f64>>,
+    ulp: f64,
+    output_min: Option<Vec<f64>>,
+    output_max: Option<Vec<f64>>,
+    /// Received, not folded yet: states (with a linear plant's outputs) and commands by stamp.
+    pending_states: BTreeMap<i64, (Vec<f64>, Vec<f64>)>,
+    pending_commands: BTreeMap<i64, Vec<f64>>,
+    states: u64,
+    commands: u64,
+    /// Newest stamp of a command and of solver statistics received.
+    newest_command: Option<i64>,
+    newest_stats: Option<i64>,
     statuses: BTreeMap<u8, u64>,
     references: Vec<(i64, Vec<f64>)>,
-    outputs: BTreeMap<i64, Vec<f64>>,
     qp_statuses: BTreeMap<u8, u64>,
     qp_soft_violation: f64,
     qp_iterations: u32,
+    previous_command: Option<Vec<f64>>,
+    bound_violation: f64,
+    rate_violation: f64,
+    /// Quadrotor: settling of position and yaw, last (position error, yaw error).
+    quad: Settling,
+    quad_last: Option<(f64, f64)>,
+    /// pH: one entry per set-point (consecutive equal references merged).
+    ph: Vec<PhSegment>,
+    /// Linear: the first output, the largest reference step so far, per-output folding, the
+    /// largest output-limit violation.
+    y0: Option<Vec<f64>>,
+    linear_step: f64,
+    linear_steps_from: usize,
+    linear_previous: Vec<f64>,
+    linear: Vec<LinearOutput>,
+    output_violation: f64,
 }
 
 impl Analysis {
-    /// Takes one stored message (the first of its stamp on its topic) of `plant`'s loop.
-    fn observe(&mut self, plant: PlantKind, topic: &str, t: i64, cdr: &[u8]) {
+    /// For `plant`'s loop under `limits`; `f32` when the controller computes in single precision
+    /// (a board).
+    fn new(plant: PlantKind, limits: &Limits, f32_controller: bool) -> Self {
+        let (lo, hi) = match plant {
+            PlantKind::Quadrotor => {
+                let q = QuadrotorParams::default();
+                (q.input_lower().to_vec(), q.input_upper().to_vec())
+            }
+            PlantKind::Ph => {
+                let p = PhParams::default();
+                (vec![p.base_flow_min], vec![p.base_flow_max])
+            }
+            PlantKind::Linear => (limits.u_min.clone(), limits.u_max.clone()),
+        };
+        // The hard rate bounds, on consecutive recorded commands. Allowed: the rounding of u ± δ
+        // in the controller's precision (f64 in this process; a board computes in f32, where a
+        // few ulps of |u| stay far below δ, which validation keeps at 64 ulps or more).
+        let ulp = if f32_controller {
+            f64::from(f32::EPSILON)
+        } else {
+            f64::EPSILON
+        };
+        Self {
+            plant,
+            lag: ANALYSIS_LAG,
+            lo,
+            hi,
+            rate_max: limits.rate_max.clone(),
+            ulp,
+            output_min: limits.output_min.clone(),
+            output_max: limits.output_max.clone(),
+            pending_states: BTreeMap::new(),
+            pending_commands: BTreeMap::new(),
+            states: 0,
+            commands: 0,
+            newest_command: None,
+            newest_stats: None,
+            statuses: BTreeMap::new(),
+            references: vec![],
+            qp_statuses: BTreeMap::new(),
+            qp_soft_violation: 0.0,
+            qp_iterations: 0,
+            previous_command: None,
+            bound_violation: 0.0,
+            rate_violation: 0.0,
+            quad: Settling::default(),
+            quad_last: None,
+            ph: vec![],
+            y0: None,
+            linear_step: 0.0,
+            linear_steps_from: 0,
+            linear_previous: vec![],
+            linear: vec![],
+            output_violation: 0.0,
+        }
+    }
+
+    /// Takes one stored message (the first of its stamp on its topic) of the loop.
+    fn observe(&mut self, topic: &str, t: i64, cdr: &[u8]) {
+        let plant = self.plant;
         let Some(name) = topic
             .strip_prefix('/')
             .and_then(|s| s.strip_prefix(plant.name()))
@@ -199,6 +390,7 @@ impl Analysis {
             (_, "/mpc/stats") => {
                 if let Ok(m) = from_cdr::<SolverStats>(cdr) {
                     *self.statuses.entry(m.status).or_default() += 1;
+                    self.newest_stats = Some(self.newest_stats.map_or(t, |n| n.max(t)));
                 }
             }
             (_, "/mpc/constraints") => {
@@ -212,13 +404,12 @@ impl Analysis {
             }
             (PlantKind::Linear, "/state") => {
                 if let Ok(m) = from_cdr::<LinearState>(cdr) {
-                    self.states.entry(t).or_insert(m.x);
-                    self.outputs.entry(t).or_insert(m.y);
+                    self.add_state(t, m.x, m.y);
                 }
             }
             (PlantKind::Linear, "/cmd") => {
                 if let Ok(m) = from_cdr::<InputVector>(cdr) {
-                    self.commands.entry(t).or_insert(m.u);
+                    self.add_command(t, m.u);
                 }
             }
             (PlantKind::Linear, "/reference") => {
@@ -231,14 +422,12 @@ impl Analysis {
                     .ok()
                     .and_then(|m| convert::state_from_odometry(&m).ok())
                 {
-                    self.states.entry(t).or_insert(x.to_vec());
+                    self.add_state(t, x.to_vec(), vec![]);
                 }
             }
             (PlantKind::Quadrotor, "/cmd") => {
                 if let Ok(m) = from_cdr::<WrenchStamped>(cdr) {
-                    self.commands
-                        .entry(t)
-                        .or_insert(convert::input_from_wrench(&m).to_vec());
+                    self.add_command(t, convert::input_from_wrench(&m).to_vec());
                 }
             }
             (PlantKind::Quadrotor, "/reference") => {
@@ -251,14 +440,12 @@ impl Analysis {
             }
             (PlantKind::Ph, "/state") => {
                 if let Ok(m) = from_cdr::<PhState>(cdr) {
-                    self.states
-                        .entry(t)
-                        .or_insert(vec![m.acid, m.base, m.buffer, m.ph]);
+                    self.add_state(t, vec![m.acid, m.base, m.buffer, m.ph], vec![]);
                 }
             }
             (PlantKind::Ph, "/cmd") => {
                 if let Ok(m) = from_cdr::<FlowCommand>(cdr) {
-                    self.commands.entry(t).or_insert(vec![m.base_flow]);
+                    self.add_command(t, vec![m.base_flow]);
                 }
             }
             (PlantKind::Ph, "/reference") => {
@@ -267,6 +454,144 @@ impl Analysis {
                 }
             }
             _ => {}
+        }
+        self.fold(false);
+    }
+
+    fn add_state(&mut self, t: i64, x: Vec<f64>, y: Vec<f64>) {
+        if let std::collections::btree_map::Entry::Vacant(e) = self.pending_states.entry(t) {
+            e.insert((x, y));
+            self.states += 1;
+        }
+    }
+
+    fn add_command(&mut self, t: i64, u: Vec<f64>) {
+        self.newest_command = Some(self.newest_command.map_or(t, |n| n.max(t)));
+        if let std::collections::btree_map::Entry::Vacant(e) = self.pending_commands.entry(t) {
+            e.insert(u);
+            self.commands += 1;
+        }
+    }
+
+    /// Folds the states and commands older than the newest [`ANALYSIS_LAG`] ones (`all`: every
+    /// one, at the end of the run) into the statistics, in stamp order.
+    fn fold(&mut self, all: bool) {
+        while all || self.pending_commands.len() > self.lag {
+            let Some((_, u)) = self.pending_commands.pop_first() else {
+                break;
+            };
+            self.fold_command(u);
+        }
+        while all
+            || (self.pending_states.len() > self.lag
+                && (!self.references.is_empty()
+                    || self.pending_states.len() > ANALYSIS_REFERENCE_WAIT))
+        {
+            let Some((t, (x, y))) = self.pending_states.pop_first() else {
+                break;
+            };
+            self.fold_state(t, &x, &y);
+        }
+    }
+
+    fn fold_command(&mut self, u: Vec<f64>) {
+        for (v, (l, h)) in u.iter().zip(self.lo.iter().zip(&self.hi)) {
+            self.bound_violation = self.bound_violation.max((l - v).max(v - h).max(0.0));
+        }
+        if let (Some(d), Some(a)) = (&self.rate_max, &self.previous_command) {
+            for ((a, b), d) in a.iter().zip(&u).zip(d) {
+                let slack = 4.0 * self.ulp * (a.abs().max(b.abs()) + d);
+                self.rate_violation = self
+                    .rate_violation
+                    .max(((b - a).abs() - d - slack).max(0.0));
+            }
+        }
+        self.previous_command = Some(u);
+    }
+
+    /// The reference in force at `t`: the last received with a time ≤ `t`, else the first.
+    fn reference_at(&self, t: i64) -> Option<&Vec<f64>> {
+        self.references
+            .iter()
+            .rev()
+            .find(|(rt, _)| *rt <= t)
+            .or(self.references.first())
+            .map(|(_, v)| v)
+    }
+
+    fn fold_state(&mut self, t: i64, x: &[f64], y: &[f64]) {
+        match self.plant {
+            PlantKind::Quadrotor => {
+                // Position error and yaw error against the reference in force.
+                let r = match self.reference_at(t) {
+                    Some(r) if r.len() == 6 => r.clone(),
+                    _ => vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+                };
+                let e = ((x[quadrotor::X] - r[0]).powi(2)
+                    + (x[quadrotor::Y] - r[1]).powi(2)
+                    + (x[quadrotor::Z] - r[2]).powi(2))
+                .sqrt();
+                let yaw = (x[quadrotor::PSI] - r[5]).abs();
+                self.quad
+                    .fold(t, e > QUADROTOR_BAND || yaw > QUADROTOR_BAND);
+                self.quad_last = Some((e, yaw));
+            }
+            PlantKind::Ph => {
+                // The set-points so far, consecutive equal ones merged (the first kept).
+                let known: usize = self.ph.len();
+                let mut merged = 0;
+                let mut previous: Option<f64> = None;
+                for (rt, v) in &self.references {
+                    if previous != Some(v[0]) {
+                        if merged >= known {
+                            self.ph.push(PhSegment {
+                                start: *rt,
+                                reference: v[0],
+                                last: None,
+                                settling: Settling::default(),
+                            });
+                        }
+                        merged += 1;
+                    }
+                    previous = Some(v[0]);
+                }
+                let segment = (0..self.ph.len()).find(|i| {
+                    self.ph[*i].start <= t && self.ph.get(i + 1).is_none_or(|n| t < n.start)
+                });
+                if let Some(s) = segment.map(|i| &mut self.ph[i]) {
+                    let ph = x[3];
+                    s.settling.fold(t, (ph - s.reference).abs() > 0.1);
+                    s.last = Some(ph);
+                }
+            }
+            PlantKind::Linear => {
+                if self.y0.is_none() {
+                    self.y0 = Some(y.to_vec());
+                    self.linear_previous = y.to_vec();
+                    self.linear = (0..y.len()).map(|_| LinearOutput::default()).collect();
+                }
+                // The largest reference step so far (references in arrival order, from y0).
+                for (_, r) in &self.references[self.linear_steps_from..] {
+                    for (a, b) in r.iter().zip(&self.linear_previous) {
+                        self.linear_step = self.linear_step.max((a - b).abs());
+                    }
+                    self.linear_previous = r.clone();
+                }
+                self.linear_steps_from = self.references.len();
+                let band = 0.01 * self.linear_step;
+                let r = self.reference_at(t).cloned();
+                for (i, out) in self.linear.iter_mut().enumerate() {
+                    if let Some(e) = r.as_ref().and_then(|r| Some(y.get(i)? - r.get(i)?)) {
+                        out.fold(t, e, band);
+                    }
+                }
+                if let (Some(lo), Some(hi)) = (&self.output_min, &self.output_max) {
+                    for (v, (l, h)) in y.iter().zip(lo.iter().zip(hi)) {
+                        self.output_violation =
+                            self.output_violation.max((l - v).max(v - h).max(0.0));
+                    }
+                }
+            }
         }
     }
 }
@@ -287,15 +612,19 @@ pub struct RunReport {
 }
 
 /// The last `TAG {json}` line of an exited node's stdout (read to its end: the reader thread
-/// may still be forwarding the last lines when the process has exited).
+/// may still be forwarding the last lines when the process has exited), `last` if none is left;
+/// the other lines go to `other`.
 fn summary_line<T: serde::de::DeserializeOwned>(
     rx: &mpsc::Receiver<String>,
     tag: &str,
+    mut last: Option<String>,
+    mut other: impl FnMut(&str),
 ) -> Option<T> {
-    let mut last = None;
     while let Ok(line) = rx.recv_timeout(Duration::from_secs(10)) {
         if let Some(s) = line.strip_prefix(tag) {
             last = Some(s.trim().to_string());
+        } else {
+            other(&line);
         }
     }
     last.and_then(|s| serde_json::from_str(&s).ok())
@@ -354,6 +683,34 @@ fn wait_with_timeout(child: &mut Child, timeout: Duration) -> Result<std::proces
 /// # Errors
 /// Missing binaries, a node that fails, DDS or bag errors.
 pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
+    run_with_progress(options, stop, &mut |_| {})
+}
+
+/// What a run reports while it goes ([`run_with_progress`]): the simulator's progress line
+/// and the nodes' process ids (to read their memory from `/proc`).
+#[derive(Clone, Debug)]
+pub struct Progress {
+    /// The simulator's figures over the last interval.
+    pub sim: SimProgress,
+    /// States received by this process so far.
+    pub states: u64,
+    /// Process id of `mpc_node`.
+    pub mpc_pid: u32,
+    /// Process id of `sim_node`.
+    pub sim_pid: u32,
+}
+
+/// As [`run`], handing `progress` every progress line of the simulator: with the environment
+/// variable [`sim_node::run::PROGRESS_VAR`] set to N, sim_node reports every N steps (the soak
+/// bench, `cargo bench -p fgmpc --bench soak`).
+///
+/// # Errors
+/// As [`run`].
+pub fn run_with_progress(
+    options: &RunOptions,
+    stop: &AtomicBool,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<RunReport> {
     let sim_bin = sibling_binary("sim_node")?;
     let mpc_bin = sibling_binary("mpc_node")?;
     let plant = options.plant;
@@ -421,7 +778,8 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
         metadata.insert("initial_input".to_string(), list(u));
     }
     recorder.add_metadata("fgmpc", metadata)?;
-    let mut analysis = Analysis::default();
+    let analysis =
+        std::cell::RefCell::new(Analysis::new(plant, &limits, options.backend.is_some()));
     let mut live = match options.foxglove {
         Some(addr) => {
             let view = LiveView::start(addr, &topics)?;
@@ -512,22 +870,37 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
     }
     let (mut sim, sim_out) = spawn(&sim_bin, &sim_args, &dir.join("sim_node.log"))?;
     let ts = controller.sample_time();
-    // Stamps of the commands and stats stored so far, to know when the last ones are in.
-    let stored = std::cell::RefCell::new((BTreeSet::new(), BTreeSet::new()));
     let mut observe = |topic: &str, t: i64, cdr: &[u8]| {
-        let mut s = stored.borrow_mut();
-        if topic.ends_with("/cmd") {
-            s.0.insert(t);
-        } else if topic.ends_with("/mpc/stats") {
-            s.1.insert(t);
-        }
         if let Some(view) = live.as_mut() {
             view.log(topic, t, cdr);
         }
-        analysis.observe(plant, topic, t, cdr)
+        analysis.borrow_mut().observe(topic, t, cdr)
     };
+    // The simulator's stdout while it runs: its progress lines go to `progress`, its summary
+    // line is kept.
+    let (mpc_pid, sim_pid) = (mpc.id(), sim.id());
+    let mut on_sim_line = |line: &str| {
+        if let Some(p) = line
+            .strip_prefix(sim_node::run::PROGRESS_TAG)
+            .and_then(|s| serde_json::from_str::<SimProgress>(s.trim()).ok())
+        {
+            progress(&Progress {
+                sim: p,
+                states: analysis.borrow().states,
+                mpc_pid,
+                sim_pid,
+            });
+        }
+    };
+    let mut sim_summary_line = None;
     let sim_status = loop {
         let n = recorder.poll_with(&mut observe)?;
+        while let Ok(line) = sim_out.try_recv() {
+            match line.strip_prefix("SIM_SUMMARY") {
+                Some(s) => sim_summary_line = Some(s.trim().to_string()),
+                None => on_sim_line(&line),
+            }
+        }
         if let Some(s) = sim.try_wait()? {
             break s;
         }
@@ -547,7 +920,8 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
             std::thread::sleep(Duration::from_micros(200));
         }
     };
-    let sim_summary: Option<SimSummary> = summary_line(&sim_out, "SIM_SUMMARY");
+    let sim_summary: Option<SimSummary> =
+        summary_line(&sim_out, "SIM_SUMMARY", sim_summary_line, on_sim_line);
     // The last command and stats may still be on their way. In lockstep the simulator received
     // that command, so both were published (reliably): wait until the recorder has them. Paced,
     // the last state may have gone unanswered: allow a moment.
@@ -559,8 +933,8 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
         let n = recorder.poll_with(&mut observe)?;
         // Stored while the simulator ran or just now: both count.
         let last_in = last_stamp.is_some_and(|t| {
-            let s = stored.borrow();
-            s.0.contains(&t) && s.1.contains(&t)
+            let a = analysis.borrow();
+            a.newest_command.is_some_and(|c| c >= t) && a.newest_stats.is_some_and(|s| s >= t)
         });
         let patience = match options.mode {
             TimeMode::Lockstep if last_stamp.is_some() => Duration::from_secs(30),
@@ -584,7 +958,7 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
         );
         view.stop();
     }
-    let node_summary: Option<NodeSummary> = summary_line(&mpc_out, "MPC_SUMMARY");
+    let node_summary: Option<NodeSummary> = summary_line(&mpc_out, "MPC_SUMMARY", None, |_| {});
     if !sim_status.success() || sim_summary.is_none() {
         bail!(
             "sim_node failed ({sim_status}); its log:\n{}",
@@ -604,7 +978,15 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunReport> {
         recorded,
         ..Default::default()
     };
-    report.text = summarise(plant, &analysis, &mut report, ts, options, &limits);
+    let states = analysis.borrow().states;
+    if states < report.sim.steps {
+        eprintln!(
+            "fgmpc run: warning: {states} of the simulator's {} states recorded (this process \
+             fell behind by more than the samples its readers keep)",
+            report.sim.steps
+        );
+    }
+    report.text = summarise(plant, &mut analysis.borrow_mut(), &mut report, ts, options);
     Ok(report)
 }
 
@@ -654,57 +1036,20 @@ impl Limits {
     }
 }
 
+/// The settling band of the quadrotor's summary: position (m) and yaw (rad).
+const QUADROTOR_BAND: f64 = 0.02;
+
 fn summarise(
     plant: PlantKind,
-    rec: &Analysis,
+    rec: &mut Analysis,
     report: &mut RunReport,
     ts: f64,
     options: &RunOptions,
-    limits: &Limits,
 ) -> String {
     use std::fmt::Write;
+    rec.fold(true);
     let mut out = String::new();
-    let (lo, hi) = match plant {
-        PlantKind::Quadrotor => {
-            let q = QuadrotorParams::default();
-            (q.input_lower().to_vec(), q.input_upper().to_vec())
-        }
-        PlantKind::Ph => {
-            let p = PhParams::default();
-            (vec![p.base_flow_min], vec![p.base_flow_max])
-        }
-        PlantKind::Linear => (limits.u_min.clone(), limits.u_max.clone()),
-    };
-    // The hard rate bounds, on consecutive recorded commands. Allowed: the rounding of u ± δ in
-    // the controller's precision (f64 in this process; a board computes in f32, where a few ulps
-    // of |u| stay far below δ, which validation keeps at 64 ulps or more).
-    let ulp = if options.backend.is_some() {
-        f64::from(f32::EPSILON)
-    } else {
-        f64::EPSILON
-    };
-    let rate_violation = limits.rate_max.as_ref().map_or(0.0, |d| {
-        rec.commands
-            .values()
-            .zip(rec.commands.values().skip(1))
-            .flat_map(|(a, b)| {
-                a.iter().zip(b).zip(d).map(|((a, b), d)| {
-                    let slack = 4.0 * ulp * (a.abs().max(b.abs()) + d);
-                    ((b - a).abs() - d - slack).max(0.0)
-                })
-            })
-            .fold(0.0, f64::max)
-    });
-    let violation = rec
-        .commands
-        .values()
-        .flat_map(|u| {
-            u.iter()
-                .zip(lo.iter().zip(&hi))
-                .map(|(v, (l, h))| (l - v).max(v - h).max(0.0))
-        })
-        .fold(0.0, f64::max);
-    let violation = violation.max(rate_violation);
+    let violation = rec.bound_violation.max(rec.rate_violation);
     report.bound_violation = violation;
     let _ = writeln!(
         out,
@@ -714,44 +1059,13 @@ fn summarise(
             TimeMode::Lockstep => "lockstep".to_string(),
             TimeMode::Realtime(f) => format!("real-time factor {f}"),
         },
-        rec.states.len(),
-        rec.commands.len()
+        rec.states,
+        rec.commands
     );
-    let reference_at = |t: i64| -> Vec<f64> {
-        rec.references
-            .iter()
-            .rev()
-            .find(|(rt, _)| *rt <= t)
-            .or(rec.references.first())
-            .map(|(_, v)| v.clone())
-            .unwrap_or_default()
-    };
     match plant {
         PlantKind::Quadrotor => {
-            // Position error and yaw error against the reference in force.
-            let errors: Vec<(i64, f64, f64)> = rec
-                .states
-                .iter()
-                .map(|(t, x)| {
-                    let r = reference_at(*t);
-                    let r = if r.len() == 6 {
-                        r
-                    } else {
-                        vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
-                    };
-                    let e = ((x[quadrotor::X] - r[0]).powi(2)
-                        + (x[quadrotor::Y] - r[1]).powi(2)
-                        + (x[quadrotor::Z] - r[2]).powi(2))
-                    .sqrt();
-                    (*t, e, (x[quadrotor::PSI] - r[5]).abs())
-                })
-                .collect();
-            let band = 0.02;
-            let settle = errors
-                .iter()
-                .rposition(|(_, e, yaw)| *e > band || *yaw > band)
-                .map(|i| errors.get(i + 1).map(|s| s.0));
-            let _ = match settle {
+            let band = QUADROTOR_BAND;
+            let _ = match rec.quad.result() {
                 None => writeln!(
                     out,
                     "  settling time (|Δp| ≤ {band} m, |Δψ| ≤ {band} rad): 0 s"
@@ -763,7 +1077,7 @@ fn summarise(
                 ),
                 Some(None) => writeln!(out, "  settling time: not settled within the run"),
             };
-            if let Some((_, e, yaw)) = errors.last() {
+            if let Some((e, yaw)) = rec.quad_last {
                 let _ = writeln!(
                     out,
                     "  final position error {e:.2e} m, yaw error {yaw:.2e} rad"
@@ -771,39 +1085,28 @@ fn summarise(
             }
         }
         PlantKind::Ph => {
-            let mut segments: Vec<(i64, f64)> =
-                rec.references.iter().map(|(t, v)| (*t, v[0])).collect();
-            segments.dedup_by(|a, b| a.1 == b.1);
-            for (i, (start, ph_ref)) in segments.iter().enumerate() {
-                let end = segments.get(i + 1).map_or(i64::MAX, |s| s.0);
-                let inside: Vec<(i64, f64)> = rec
-                    .states
-                    .range(*start..end)
-                    .map(|(t, s)| (*t, s[3]))
-                    .collect();
-                let Some(last) = inside.last() else { continue };
-                let settled = inside
-                    .iter()
-                    .rposition(|(_, ph)| (ph - ph_ref).abs() > 0.1)
-                    .map_or(Some(*start), |i| inside.get(i + 1).map(|s| s.0));
+            for s in &rec.ph {
+                let Some(last) = s.last else { continue };
+                let settled = s.settling.result().unwrap_or(Some(s.start));
                 let _ = writeln!(
                     out,
-                    "  pH {ph_ref:.1} from {:.0} min: settled (±0.1) after {}, final error {:.1e}",
-                    *start as f64 / 60e9,
+                    "  pH {:.1} from {:.0} min: settled (±0.1) after {}, final error {:.1e}",
+                    s.reference,
+                    s.start as f64 / 60e9,
                     settled.map_or("not settled".into(), |t| format!(
                         "{:.1} min",
-                        (t - start) as f64 / 60e9
+                        (t - s.start) as f64 / 60e9
                     )),
-                    last.1 - ph_ref
+                    last - s.reference
                 );
             }
         }
-        PlantKind::Linear => summarise_linear(&mut out, rec, limits),
+        PlantKind::Linear => summarise_linear(&mut out, rec),
     }
     let _ = writeln!(
         out,
         "  constraint check: largest bound violation of {} commands: {violation:.1e}",
-        rec.commands.len()
+        rec.commands
     );
     let names = [
         "converged",
@@ -889,18 +1192,10 @@ fn summarise(
 /// A linear plant's summary: per output, the reference in force at the end, the final error,
 /// and when the output last left a band of 1 % of the largest reference step (settling); the
 /// largest output-limit violation at the sample instants (soft limits).
-fn summarise_linear(out: &mut String, rec: &Analysis, limits: &Limits) {
+fn summarise_linear(out: &mut String, rec: &Analysis) {
     use std::fmt::Write;
-    let Some((_, y0)) = rec.outputs.iter().next() else {
+    let Some(y0) = &rec.y0 else {
         return;
-    };
-    let reference_at = |t: i64| -> Option<&Vec<f64>> {
-        rec.references
-            .iter()
-            .rev()
-            .find(|(rt, _)| *rt <= t)
-            .or(rec.references.first())
-            .map(|(_, v)| v)
     };
     let mut step = 0.0_f64;
     let mut previous = y0.clone();
@@ -911,39 +1206,25 @@ fn summarise_linear(out: &mut String, rec: &Analysis, limits: &Limits) {
         previous = r.clone();
     }
     let band = 0.01 * step;
-    for i in 0..y0.len() {
-        let errors: Vec<(i64, f64)> = rec
-            .outputs
-            .iter()
-            .filter_map(|(t, y)| Some((*t, y.get(i)? - reference_at(*t)?.get(i)?)))
-            .collect();
-        let Some((_, last)) = errors.last() else {
+    for (i, output) in rec.linear.iter().enumerate() {
+        if output.first.is_none() {
             continue;
-        };
-        let settled = errors
-            .iter()
-            .rposition(|(_, e)| e.abs() > band)
-            .map_or(Some(errors[0].0), |k| errors.get(k + 1).map(|s| s.0));
+        }
+        let last = output.last_error;
         let _ = writeln!(
             out,
             "  output y{i}: final error {last:.2e}; within ±{band:.3} (1 % of the largest \
              reference step) {}",
-            settled.map_or("not within the run".to_string(), |t| format!(
-                "from {:.2} s on",
-                t as f64 * 1e-9
-            ))
+            output
+                .settled(band)
+                .map_or("not within the run".to_string(), |t| format!(
+                    "from {:.2} s on",
+                    t as f64 * 1e-9
+                ))
         );
     }
-    if let (Some(lo), Some(hi)) = (&limits.output_min, &limits.output_max) {
-        let worst = rec
-            .outputs
-            .values()
-            .flat_map(|y| {
-                y.iter()
-                    .zip(lo.iter().zip(hi))
-                    .map(|(v, (l, h))| (l - v).max(v - h).max(0.0))
-            })
-            .fold(0.0, f64::max);
+    if rec.output_min.is_some() && rec.output_max.is_some() {
+        let worst = rec.output_violation;
         let _ = writeln!(
             out,
             "  output limits (soft): largest violation at the samples {worst:.3e}"
@@ -1011,8 +1292,117 @@ pub fn command(
 }
 
 #[cfg(test)]
+#[path = "run_batch_summary.rs"]
+mod batch_summary;
+
+#[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The summary of each golden bag's messages, streamed (in the bag's order, and with
+    /// neighbouring messages swapped as DDS may deliver them), is the text the batch summary
+    /// (every state and command kept, as `fgmpc run` did before) prints.
+    #[test]
+    fn the_streaming_summary_prints_what_the_batch_one_did() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../bags");
+        let mut checked = 0;
+        for name in [
+            "quadrotor_hover.mcap",
+            "quadrotor_limited.mcap",
+            "ph_setpoints.mcap",
+            "ph_rate_limited.mcap",
+            "afti16.mcap",
+        ] {
+            let bag = mpc_bag::Bag::open(dir.join(name)).unwrap();
+            let meta = &bag.metadata_named("fgmpc").unwrap().entries;
+            let plant = PlantKind::parse(&meta["plant"]).unwrap();
+            let spec = ControllerSpec::from_yaml(&meta["controller"], name).unwrap();
+            let limits = Limits::of(&spec).unwrap();
+            let options = RunOptions {
+                plant,
+                duration: None,
+                record: None,
+                mode: TimeMode::Lockstep,
+                config: None,
+                backend: None,
+                foxglove: None,
+            };
+            let messages: Vec<(String, i64, Vec<u8>)> = bag
+                .messages()
+                .map(|m| (m.channel.topic.clone(), m.log_time as i64, m.data.to_vec()))
+                .collect();
+            let mut batch = batch_summary::Analysis::default();
+            for (topic, t, cdr) in &messages {
+                batch.observe(plant, topic, *t, cdr);
+            }
+            let expected = batch_summary::summarise(
+                plant,
+                &batch,
+                &mut RunReport::default(),
+                spec.sample_time(),
+                &options,
+                &limits,
+            );
+            // Swapped neighbours: every pair of messages of different topics but references.
+            let mut swapped = messages.clone();
+            for pair in swapped.chunks_mut(2) {
+                if pair.len() == 2 && !pair.iter().any(|m| m.0.ends_with("/reference")) {
+                    pair.swap(0, 1);
+                }
+            }
+            // A lag of at least one state: a reference is stored after the state of its stamp.
+            for (order, lag) in [(&messages, ANALYSIS_LAG), (&messages, 1), (&swapped, 2)] {
+                let mut streamed = Analysis::new(plant, &limits, false);
+                streamed.lag = lag;
+                for (topic, t, cdr) in order {
+                    streamed.observe(topic, *t, cdr);
+                }
+                let text = summarise(
+                    plant,
+                    &mut streamed,
+                    &mut RunReport::default(),
+                    spec.sample_time(),
+                    &options,
+                );
+                assert_eq!(text, expected, "{name}");
+            }
+            assert!(expected.contains("commands recorded"), "{expected}");
+            println!("{name}:\n{expected}");
+            checked += 1;
+        }
+        assert_eq!(checked, 5);
+    }
+
+    /// The linear settling candidates answer "from when on within ±band" for any band at the
+    /// end, as the scan over every sample does.
+    #[test]
+    fn linear_settling_candidates_answer_for_any_final_band() {
+        let errors: Vec<f64> = (0..400)
+            .map(|k| {
+                let t = k as f64 * 0.05;
+                (-(t / 3.0)).exp() * (3.0 * t).cos() * 2.0 + if k == 250 { 0.3 } else { 0.0 }
+            })
+            .collect();
+        for band_so_far in [0.0, 0.01, 0.05] {
+            let mut out = LinearOutput::default();
+            for (k, e) in errors.iter().enumerate() {
+                out.fold(k as i64, *e, band_so_far);
+            }
+            for band in [0.05, 0.1, 0.2, 0.29, 0.5, 1.0, 3.0] {
+                let scan = errors
+                    .iter()
+                    .rposition(|e| e.abs() > band)
+                    .map_or(Some(0), |k| (k + 1 < errors.len()).then_some(k as i64 + 1));
+                assert_eq!(out.settled(band), scan, "band {band}");
+            }
+        }
+        // Outside at the last sample: not within the run.
+        let mut out = LinearOutput::default();
+        out.fold(0, 0.0, 0.0);
+        out.fold(1, 1.0, 0.0);
+        assert_eq!(out.settled(0.5), None);
+        assert_eq!(out.candidates.len(), 1);
+    }
 
     #[test]
     fn a_linear_scenario_comes_from_the_file_or_is_ten_seconds_at_zero() {

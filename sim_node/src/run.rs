@@ -45,6 +45,62 @@ pub struct SimSummary {
     pub final_time_s: f64,
 }
 
+/// The environment variable that makes a run report its progress: set to N, the simulator
+/// prints a [`PROGRESS_TAG`] line ([`SimProgress`]) on stdout every N steps (the soak bench of
+/// `fgmpc`; unset or 0: no progress lines).
+pub const PROGRESS_VAR: &str = "FGMPC_SIM_PROGRESS";
+
+/// The prefix of a progress line: `SIM_PROGRESS {json}`.
+pub const PROGRESS_TAG: &str = "SIM_PROGRESS";
+
+/// The figures of one progress interval (the steps since the previous progress line).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
+pub struct SimProgress {
+    /// Steps so far.
+    pub steps: u64,
+    /// Wall seconds since the stepping loop started.
+    pub wall_s: f64,
+    /// State → command latency over the interval's steps.
+    pub latency: LatencyStats,
+    /// The interval's three largest latencies: (step, wall seconds since the loop started, µs).
+    pub worst: Vec<(u64, f64, f64)>,
+    /// Steps of the interval whose latency exceeded 1 ms.
+    pub over_1ms: u64,
+    /// Missed deadlines so far.
+    pub missed_deadlines: u64,
+}
+
+/// The progress interval in steps ([`PROGRESS_VAR`]; 0: none).
+fn progress_every() -> u64 {
+    std::env::var(PROGRESS_VAR)
+        .ok()
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(0)
+}
+
+/// Prints the progress line of the steps whose latencies (µs, with their step and wall time)
+/// are `interval`.
+fn print_progress(summary: &SimSummary, wall_s: f64, interval: &[(u64, f64, f64)]) {
+    use std::io::Write;
+    let samples: Vec<f64> = interval.iter().map(|s| s.2).collect();
+    let mut worst = interval.to_vec();
+    worst.sort_by(|a, b| b.2.total_cmp(&a.2));
+    worst.truncate(3);
+    let p = SimProgress {
+        steps: summary.steps,
+        wall_s,
+        latency: LatencyStats::of(&samples),
+        worst,
+        over_1ms: samples.iter().filter(|us| **us > 1000.0).count() as u64,
+        missed_deadlines: summary.missed_deadlines,
+    };
+    if let Ok(json) = serde_json::to_string(&p) {
+        let mut out = std::io::stdout().lock();
+        let _ = writeln!(out, "{PROGRESS_TAG} {json}");
+        let _ = out.flush();
+    }
+}
+
 /// The plant-specific topics.
 enum Io {
     Quadrotor {
@@ -284,6 +340,8 @@ pub fn run(node: &mut RosNode, config: &SimConfig, stop: &AtomicBool) -> Result<
     let mut next_reference = 0;
     let mut summary = SimSummary::default();
     let mut latencies = Vec::new();
+    let every = progress_every();
+    let mut interval: Vec<(u64, f64, f64)> = vec![];
     let loop_start = Instant::now();
     let mut k: u64 = 0;
     loop {
@@ -346,7 +404,11 @@ pub fn run(node: &mut RosNode, config: &SimConfig, stop: &AtomicBool) -> Result<
             match io.next_command(remaining.min(Duration::from_millis(50)))? {
                 Some((s, input)) if s == stamp => {
                     if !got {
-                        latencies.push(sent.elapsed().as_secs_f64() * 1e6);
+                        let us = sent.elapsed().as_secs_f64() * 1e6;
+                        latencies.push(us);
+                        if every > 0 {
+                            interval.push((k, loop_start.elapsed().as_secs_f64(), us));
+                        }
                     }
                     got = true;
                     u = input;
@@ -369,6 +431,10 @@ pub fn run(node: &mut RosNode, config: &SimConfig, stop: &AtomicBool) -> Result<
                 stamp,
                 &format!("no command for t = {t} s in time: holding the last one"),
             );
+        }
+        if every > 0 && (summary.steps % every == 0 || last_step.is_some_and(|n| k >= n)) {
+            print_progress(&summary, loop_start.elapsed().as_secs_f64(), &interval);
+            interval.clear();
         }
         if last_step.is_some_and(|n| k >= n) {
             break;

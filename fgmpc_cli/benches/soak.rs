@@ -1,0 +1,181 @@
+//! Soak (a benchmark, not a test): a long lockstep run of the quadrotor loop, exactly as
+//! `fgmpc run quadrotor` runs it (this bench calls [`fgmpc::run::run_with_progress`], which
+//! starts the release binaries `sim_node` and `mpc_node` next to `target/release/`), printing
+//! at intervals the resident memory (`VmRSS` of `/proc/PID/status`) of this process — the
+//! `fgmpc run` side: recorder, summary, optionally the bag writer — and of both nodes, and the
+//! state → command latency (measured by sim_node) of the interval: median, p99, max, how many
+//! steps took over 1 ms, and the three worst steps with their wall time since the loop started.
+//! Memory that grows with the length of a run, or latency that drifts, shows as a trend down
+//! the table.
+//!
+//! `cargo bench -p fgmpc --bench soak [-- STEPS [INTERVAL] [--record BAG]]`: STEPS (default
+//! 100 000, Ts = 0.05 s, so 100 000 steps are 4 999.95 s simulated) in intervals of INTERVAL
+//! steps (default STEPS / 20); `--record BAG` also writes the bag, as `fgmpc run --record`.
+//! The bench builds the two nodes first (`cargo build --release -p sim_node -p mpc_node`) and
+//! re-runs itself inside a loopback-only network namespace (`unshare -n`, root); it refuses to
+//! start DDS anywhere else.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use anyhow::{bail, Context};
+use fgmpc::run::{self, Progress, RunOptions, TimeMode};
+use mpc_ros::convert::PlantKind;
+use mpc_ros::{netns, signals};
+
+/// Sample time of the quadrotor loop, s.
+const TS: f64 = 0.05;
+
+fn build_nodes() -> anyhow::Result<()> {
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let manifest = concat!(env!("CARGO_MANIFEST_DIR"), "/../Cargo.toml");
+    let command = "cargo build --release -p sim_node -p mpc_node";
+    eprintln!("soak: {command}");
+    let status = Command::new(&cargo)
+        .args(["build", "--release", "--quiet", "--manifest-path", manifest])
+        .args(["-p", "sim_node", "-p", "mpc_node"])
+        .status()
+        .with_context(|| format!("starting cargo; build the nodes yourself: {command}"))?;
+    if !status.success() {
+        bail!("building the nodes failed ({status}); run: {command}");
+    }
+    for name in ["sim_node", "mpc_node"] {
+        run::sibling_binary(name).with_context(|| format!("after `{command}`"))?;
+    }
+    Ok(())
+}
+
+/// `VmRSS` of a process in MB (`None` once it has exited).
+fn rss_mb(pid: &str) -> Option<f64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let kb: f64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kb / 1024.0)
+}
+
+fn mb(v: Option<f64>) -> String {
+    v.map_or("-".to_string(), |v| format!("{v:.1}"))
+}
+
+struct Args {
+    steps: u64,
+    interval: Option<u64>,
+    record: Option<PathBuf>,
+}
+
+fn parse_args() -> anyhow::Result<Args> {
+    let mut args = Args {
+        steps: 100_000,
+        interval: None,
+        record: None,
+    };
+    let mut numbers = vec![];
+    let mut it = std::env::args().skip(1);
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--record" => args.record = Some(it.next().context("--record needs a path")?.into()),
+            // cargo bench passes --bench to the harness.
+            "--bench" => {}
+            _ => numbers.push(
+                a.parse::<u64>()
+                    .with_context(|| format!("STEPS and INTERVAL are numbers, got {a:?}"))?,
+            ),
+        }
+    }
+    if let Some(s) = numbers.first() {
+        args.steps = *s;
+    }
+    args.interval = numbers.get(1).copied();
+    if args.steps < 2 {
+        bail!("STEPS must be at least 2, got {}", args.steps);
+    }
+    Ok(args)
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = parse_args()?;
+    let inside = netns::interfaces() == ["lo"];
+    if !inside {
+        build_nodes()?;
+    }
+    if let Some(code) = netns::isolate("soak").map_err(anyhow::Error::msg)? {
+        std::process::exit(code);
+    }
+    if netns::interfaces() != ["lo"] {
+        bail!(
+            "soak runs DDS only inside a loopback-only network namespace (root and `unshare` \
+             needed); interfaces here: {:?}",
+            netns::interfaces()
+        );
+    }
+    let interval = args.interval.unwrap_or((args.steps / 20).max(1));
+    // Inherited by sim_node: a progress line every `interval` steps.
+    std::env::set_var(sim_node::run::PROGRESS_VAR, interval.to_string());
+    let stop = signals::install().map_err(anyhow::Error::msg)?;
+    let options = RunOptions {
+        plant: PlantKind::Quadrotor,
+        duration: Some((args.steps - 1) as f64 * TS),
+        record: args.record.clone(),
+        mode: TimeMode::Lockstep,
+        config: None,
+        backend: None,
+        foxglove: None,
+    };
+    println!(
+        "soak: quadrotor, lockstep, {} steps (Ts = {TS} s), a line every {interval} steps{}; \
+         RSS in MB (VmRSS), latency in µs (state → command, measured by sim_node, over the \
+         interval)",
+        args.steps,
+        args.record
+            .as_ref()
+            .map_or(String::new(), |p| format!(", recording {}", p.display()))
+    );
+    println!(
+        "{:>8} {:>8} {:>7} {:>8} {:>8} {:>7} {:>7} {:>7} {:>6}  worst steps (step@wall s: µs)",
+        "steps", "wall s", "fgmpc", "mpc_node", "sim_node", "median", "p99", "max", ">1ms"
+    );
+    let mut first: Option<(u64, f64)> = None;
+    let mut last: Option<(u64, f64)> = None;
+    let report = run::run_with_progress(&options, stop, &mut |p: &Progress| {
+        let own = rss_mb("self");
+        let l = &p.sim.latency;
+        println!(
+            "{:>8} {:>8.1} {:>7} {:>8} {:>8} {:>7.0} {:>7.0} {:>7.0} {:>6}  {}",
+            p.sim.steps,
+            p.sim.wall_s,
+            mb(own),
+            mb(rss_mb(&p.mpc_pid.to_string())),
+            mb(rss_mb(&p.sim_pid.to_string())),
+            l.median_us,
+            l.p99_us,
+            l.max_us,
+            p.sim.over_1ms,
+            p.sim
+                .worst
+                .iter()
+                .map(|(k, w, us)| format!("{k}@{w:.2}: {us:.0}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        if let Some(own) = own {
+            first.get_or_insert((p.sim.steps, own));
+            last = Some((p.sim.steps, own));
+        }
+    })?;
+    if let (Some((k0, m0)), Some((k1, m1))) = (first, last) {
+        if k1 > k0 {
+            println!(
+                "\nfgmpc RSS from step {k0} to step {k1}: {m0:.1} → {m1:.1} MB ({:+.0} bytes per step)",
+                (m1 - m0) * 1024.0 * 1024.0 / (k1 - k0) as f64
+            );
+        }
+    }
+    println!("\n`fgmpc run`'s summary of the same run:\n{}", report.text);
+    Ok(())
+}
