@@ -12,10 +12,31 @@
 //! ```
 //! (the output columns of K are 1 ⊗ I, so y(k) and yʳ enter only through yʳ − y). The runtime
 //! iterates on z = D⁻¹ U with D diagonal, H = D H_U D, f = D f_U and the box divided by D.
+//!
+//! How it is computed ([`CondensingForm`]): at long horizons not as written. L T⁻¹ = M is the
+//! predictor in absolute moves (block (i, j) = C A^(i−j) B of the plant, the last column summing
+//! the held input, [`super::predict::paper_input_matrix`]), so H_U = 2 Mᵀ Q̄ M + 2 T⁻ᵀ R̄ T⁻¹
+//! with the second term formed exactly (block tridiagonal), F_Δx = 2 Mᵀ Q̄ K_Δx and
+//! G = −2 Mᵀ Q̄ (1 ⊗ I), Q̄ applied block by block. Forming Lᵀ Q̄ L first and differencing it by
+//! T⁻¹ afterwards, as the formula reads, cancels: L sums the Markov parameters of the
+//! integrating velocity form, so at long horizons Lᵀ Q̄ L is orders of magnitude larger than H_U
+//! (quadrotor, Np = Nc = 400: |L| up to 3.9·10⁶ against |M| ≤ 3.1·10⁴), and its rounding error
+//! exceeded λ_min(H_U) (= 0.081 there): the computed "H" was indefinite. The form in moves has
+//! an error relative to the columns' norms, which the Jacobi scaling divides out. Where the
+//! textbook form's rounding is negligible against what R_Δu guarantees (the shipped
+//! configurations), it is kept, so those designs are bit-identical to earlier ones.
+//!
+//! Where condensing stops being trustworthy: when the scaled Hessian is numerically singular in
+//! f64, i.e. its computed λ_min is not above ε·λ_max (condition number ≥ 1/ε ≈ 4.5·10¹⁵) or it
+//! has no Cholesky factor (the finish needs H⁻¹). Such a design is refused naming that cause
+//! ([`DesignError::IllConditioned`]) rather than the weights when R_Δu is positive definite. The
+//! quadrotor's condition number grows steeply with the horizon (Jacobi-scaled, Np = Nc: 4.3·10³
+//! at the paper's Nc = 3 with Np = 20, 1.0·10¹⁰ at 100, 1.6·10¹² at 200, 1.7·10¹⁴ at 400, where
+//! the computed λ_min = 1.91·10⁻¹² agrees with an SVD of the Gram factor to 0.4 %).
 
 use super::bounds::{iteration_bound, spectrum};
 use super::model::DiscreteModel;
-use super::predict::{move_difference_matrix, prediction_matrices};
+use super::predict::{move_difference_matrix, paper_input_matrix, prediction_matrices};
 use crate::controller::{ControllerData, ControllerParts};
 use crate::fgm::SetupError;
 use crate::real::Real;
@@ -59,17 +80,63 @@ pub struct Problem {
 pub enum DesignError {
     /// A dimension does not fit; the string says which and how.
     Dimension(String),
-    /// The condensed Hessian is not positive definite (λ_min ≤ 0).
-    NotStronglyConvex(f64),
+    /// The condensed Hessian is not (numerically) positive definite, and R_Δu, which would
+    /// make it so, is not positive definite either.
+    NotStronglyConvex {
+        /// The computed λ_min of the scaled Hessian.
+        lambda_min: f64,
+        /// λ_min(R_Δu) ≤ 0.
+        input_rate_weight_min: f64,
+    },
+    /// R_Δu is positive definite, so the condensed Hessian is too in exact arithmetic, but at
+    /// these horizons it is numerically singular in f64: its computed smallest eigenvalue is not
+    /// above ε·λ_max (condition number ≥ 1/ε), or its Cholesky factorisation fails.
+    IllConditioned {
+        /// The computed λ_min of the scaled Hessian (may be ≤ 0: rounding noise).
+        lambda_min: f64,
+        /// The computed λ_max.
+        lambda_max: f64,
+        /// ε·λ_max, the threshold: λ_min must exceed it (condition number below 1/ε).
+        rounding: f64,
+        /// Np.
+        prediction_horizon: usize,
+        /// Nc.
+        control_horizon: usize,
+        /// λ_min(R_Δu) > 0.
+        input_rate_weight_min: f64,
+    },
 }
 
 impl core::fmt::Display for DesignError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             DesignError::Dimension(s) => write!(f, "{s}"),
-            DesignError::NotStronglyConvex(mu) => write!(
+            DesignError::NotStronglyConvex {
+                lambda_min,
+                input_rate_weight_min,
+            } => write!(
                 f,
-                "the condensed Hessian is not positive definite (λ_min = {mu:e}); give R_Δu > 0"
+                "the condensed Hessian is not positive definite (λ_min = {lambda_min:e}), and \
+                 R_Δu, which would make it so, is not either (λ_min(R_Δu) = \
+                 {input_rate_weight_min:e}); give R_Δu > 0"
+            ),
+            DesignError::IllConditioned {
+                lambda_min,
+                lambda_max,
+                rounding,
+                prediction_horizon,
+                control_horizon,
+                input_rate_weight_min,
+            } => write!(
+                f,
+                "the condensed QP is too ill-conditioned for double precision at Np = \
+                 {prediction_horizon}, Nc = {control_horizon}: R_Δu > 0 (λ_min(R_Δu) = \
+                 {input_rate_weight_min:e}) makes its Hessian positive definite, but the \
+                 computed λ_min = {lambda_min:e} against λ_max = {lambda_max:e} is not above \
+                 the rounding of λ_max ({rounding:.1e} = ε·λ_max): the condensed Hessian is \
+                 numerically singular in f64 (condition number ≥ 1/ε, or no Cholesky factor), \
+                 so its FGM constants and H⁻¹ would be rounding noise; shorten the horizons or \
+                 weight the moves more (R_Δu)"
             ),
         }
     }
@@ -148,7 +215,9 @@ impl Design {
     ///
     /// # Errors
     /// [`DesignError::Dimension`] for sizes that do not fit, [`DesignError::NotStronglyConvex`]
-    /// when the Hessian is singular.
+    /// when the Hessian is singular because R_Δu is not positive definite,
+    /// [`DesignError::IllConditioned`] when it is positive definite but numerically singular in
+    /// f64 (its λ_min not above ε·λ_max, or no Cholesky factor).
     pub fn new(problem: Problem, preconditioner: Preconditioner) -> Result<Self, DesignError> {
         let m = &problem.model;
         let (nx, nu, ny) = (m.nx(), m.nu(), m.ny());
@@ -190,28 +259,8 @@ impl Design {
         }
         let augmented = m.augmented();
         let (k, l) = prediction_matrices(&augmented, np, nc);
-        let q_bar = DMatrix::from_fn(np * ny, np * ny, |i, j| {
-            if i / ny == j / ny {
-                problem.output_weight[(i % ny, j % ny)]
-            } else {
-                0.0
-            }
-        });
-        let r_bar = DMatrix::from_fn(nc * nu, nc * nu, |i, j| {
-            if i / nu == j / nu {
-                problem.input_rate_weight[(i % nu, j % nu)]
-            } else {
-                0.0
-            }
-        });
-        let t_inv = move_difference_matrix(nu, nc);
-        let lt_q = l.transpose() * &q_bar * 2.0;
-        let mut hessian_u = t_inv.transpose() * (&lt_q * &l + &r_bar * 2.0) * &t_inv;
-        symmetrise(&mut hessian_u);
-        let state_gain_u = t_inv.transpose() * &lt_q * k.columns(0, nx);
-        let stacked_identity =
-            DMatrix::from_fn(np * ny, ny, |i, j| if i % ny == j { 1.0 } else { 0.0 });
-        let error_gain_u = -(t_inv.transpose() * &lt_q * stacked_identity);
+        let form = CondensingForm::for_problem(&problem, &l);
+        let (hessian_u, state_gain_u, error_gain_u) = condense(&problem, &k, &l, form);
         let stacked_input =
             DMatrix::from_fn(nc * nu, nu, |i, j| if i % nu == j { 1.0 } else { 0.0 });
         let input_gain_u = -(&hessian_u * stacked_input);
@@ -219,12 +268,30 @@ impl Design {
             Preconditioner::None => DVector::from_element(nc * nu, 1.0),
             Preconditioner::Jacobi => hessian_u.diagonal().map(|d| 1.0 / d.sqrt()),
         };
-        let d = DMatrix::from_diagonal(&scaling);
-        let mut hessian = &d * &hessian_u * &d;
+        // D H_U D entry by entry (the same roundings as the dense product with the diagonal D).
+        let mut hessian = DMatrix::from_fn(nc * nu, nc * nu, |i, j| {
+            scaling[i] * hessian_u[(i, j)] * scaling[j]
+        });
         symmetrise(&mut hessian);
         let (convexity, lipschitz) = spectrum(&hessian);
-        if convexity.is_nan() || convexity <= 0.0 {
-            return Err(DesignError::NotStronglyConvex(convexity));
+        // κ ≥ 1/ε: numerically singular in f64 (and H⁻¹ of the finish must exist).
+        let rounding = f64::EPSILON * lipschitz.abs();
+        if convexity.is_nan() || convexity <= rounding || hessian.clone().cholesky().is_none() {
+            let (weight_min, _) = spectrum(&problem.input_rate_weight);
+            if weight_min.is_nan() || weight_min <= 0.0 {
+                return Err(DesignError::NotStronglyConvex {
+                    lambda_min: convexity,
+                    input_rate_weight_min: weight_min,
+                });
+            }
+            return Err(DesignError::IllConditioned {
+                lambda_min: convexity,
+                lambda_max: lipschitz,
+                rounding,
+                prediction_horizon: np,
+                control_horizon: nc,
+                input_rate_weight_min: weight_min,
+            });
         }
         let momentum =
             (lipschitz.sqrt() - convexity.sqrt()) / (lipschitz.sqrt() + convexity.sqrt());
@@ -253,6 +320,11 @@ impl Design {
     pub fn with_constraints(mut self, constraints: super::constraints::ConstraintDesign) -> Self {
         self.constraints = Some(Box::new(constraints));
         self
+    }
+
+    /// How this design's H_U and gains were computed.
+    pub fn condensing(&self) -> CondensingForm {
+        CondensingForm::for_problem(&self.problem, &self.l)
     }
 
     /// Decision variables n = Nc · NU.
@@ -441,6 +513,113 @@ impl Design {
             constraints: self.constraints.as_ref().map(|c| c.buffers()),
         }
     }
+}
+
+/// How H_U and the gains F_Δx, G are computed (see the module's notes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CondensingForm {
+    /// As method §2.4 writes it: T⁻ᵀ · 2 (Lᵀ Q̄ L + R̄) · T⁻¹ with dense Q̄ and R̄. Kept where its
+    /// cancellation cannot matter, so that those designs stay bit-identical to earlier ones.
+    Textbook,
+    /// In absolute moves: 2 Mᵀ Q̄ M + 2 T⁻ᵀ R̄ T⁻¹ with M = L T⁻¹ from the plant's Markov
+    /// parameters, Q̄ applied block by block, the R_Δu part exact.
+    Moves,
+}
+
+impl CondensingForm {
+    /// [`Self::Textbook`] when its rounding, about 4·n·ε·c with c = λ_max(Q_y)·max_j ‖L e_j‖²
+    /// the size of the entries Lᵀ Q̄ L it differences, is below 10⁻⁶ of the smallest eigenvalue
+    /// that R_Δu alone guarantees H_U, 2 λ_min(R_Δu) · 4 sin²(π / (2 (2 Nc + 1))) (the smallest
+    /// eigenvalue of T⁻ᵀ T⁻¹); [`Self::Moves`] otherwise. The paper's quadrotor (Np = 20,
+    /// Nc = 3) and every shipped configuration are textbook; the quadrotor with Np = Nc ≥ 30
+    /// is not.
+    pub fn for_problem(problem: &Problem, l: &DMatrix<f64>) -> Self {
+        let nc = problem.control_horizon;
+        let n = l.ncols();
+        let (_, q_max) = spectrum(&problem.output_weight);
+        let (r_min, _) = spectrum(&problem.input_rate_weight);
+        let column = (0..n)
+            .map(|j| l.column(j).norm_squared())
+            .fold(0.0, f64::max);
+        let rounding = 4.0 * n as f64 * f64::EPSILON * q_max.max(0.0) * column;
+        let s = (core::f64::consts::PI / (2.0 * (2 * nc + 1) as f64)).sin();
+        let guaranteed = 2.0 * r_min * 4.0 * s * s;
+        if rounding <= 1e-6 * guaranteed {
+            Self::Textbook
+        } else {
+            Self::Moves
+        }
+    }
+}
+
+/// (H_U, F_Δx, G) of `problem` with its predictor `k`, `l` (from
+/// [`super::predict::prediction_matrices`]) in the given form.
+pub fn condense(
+    problem: &Problem,
+    k: &DMatrix<f64>,
+    l: &DMatrix<f64>,
+    form: CondensingForm,
+) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+    let m = &problem.model;
+    let (nx, nu, ny) = (m.nx(), m.nu(), m.ny());
+    let (np, nc) = (problem.prediction_horizon, problem.control_horizon);
+    if form == CondensingForm::Textbook {
+        let q_bar = DMatrix::from_fn(np * ny, np * ny, |i, j| {
+            if i / ny == j / ny {
+                problem.output_weight[(i % ny, j % ny)]
+            } else {
+                0.0
+            }
+        });
+        let r_bar = DMatrix::from_fn(nc * nu, nc * nu, |i, j| {
+            if i / nu == j / nu {
+                problem.input_rate_weight[(i % nu, j % nu)]
+            } else {
+                0.0
+            }
+        });
+        let t_inv = move_difference_matrix(nu, nc);
+        let lt_q = l.transpose() * &q_bar * 2.0;
+        let mut hessian_u = t_inv.transpose() * (&lt_q * l + &r_bar * 2.0) * &t_inv;
+        symmetrise(&mut hessian_u);
+        let state_gain_u = t_inv.transpose() * &lt_q * k.columns(0, nx);
+        let stacked_identity =
+            DMatrix::from_fn(np * ny, ny, |i, j| if i % ny == j { 1.0 } else { 0.0 });
+        let error_gain_u = -(t_inv.transpose() * &lt_q * stacked_identity);
+        return (hessian_u, state_gain_u, error_gain_u);
+    }
+    // M = L T⁻¹ straight from the plant's Markov parameters.
+    let moves = paper_input_matrix(m, np, nc);
+    // 2 Q̄ M, block row by block row (Q̄ = I_Np ⊗ Q_y is never formed).
+    let mut q_moves = DMatrix::zeros(np * ny, nc * nu);
+    for i in 0..np {
+        q_moves
+            .rows_mut(i * ny, ny)
+            .copy_from(&(&problem.output_weight * moves.rows(i * ny, ny) * 2.0));
+    }
+    let lt_q = q_moves.transpose();
+    let mut hessian_u = moves.transpose() * &q_moves;
+    // + 2 T⁻ᵀ R̄ T⁻¹, exactly: 4R (2R in the last block) on the diagonal, −2R beside it.
+    let r2 = &problem.input_rate_weight * 2.0;
+    for i in 0..nc {
+        let diagonal = if i + 1 < nc { &r2 * 2.0 } else { r2.clone() };
+        let mut block = hessian_u.view_mut((i * nu, i * nu), (nu, nu));
+        block += diagonal;
+        if i + 1 < nc {
+            let mut below = hessian_u.view_mut(((i + 1) * nu, i * nu), (nu, nu));
+            below -= &r2;
+            let mut beside = hessian_u.view_mut((i * nu, (i + 1) * nu), (nu, nu));
+            beside -= &r2;
+        }
+    }
+    symmetrise(&mut hessian_u);
+    let state_gain_u = &lt_q * k.columns(0, nx);
+    // G = −(2 Mᵀ Q̄ (1 ⊗ I)): the sum negated (so that zero entries are −0 as in the textbook form).
+    let mut summed = DMatrix::<f64>::zeros(nc * nu, ny);
+    for i in 0..np {
+        summed += lt_q.columns(i * ny, ny);
+    }
+    (hessian_u, state_gain_u, -summed)
 }
 
 fn symmetrise(m: &mut DMatrix<f64>) {
