@@ -272,3 +272,26 @@ fn a_numerically_singular_design_is_refused_naming_the_cause() {
         "{text}"
     );
 }
+
+/// The configuration budget (what a bag's YAML may ask for) admits the quadrotor at Nc = Np =
+/// 100 and still refuses Np = Nc = 400 by its size count before anything is allocated (the
+/// design itself, eigensolver and H⁻¹ on 1600 × 1600, takes about 4 s in a release build): a
+/// replayed bag must not be able to make the host spend that.
+#[test]
+fn the_budget_admits_nc_100_and_refuses_400_by_size() {
+    use mpc_core::design::config::budget::DesignSize;
+    let size = |np, nc| DesignSize {
+        nx: 12,
+        nu: 4,
+        ny: 6,
+        np,
+        nc,
+        continuous: false,
+    };
+    assert_eq!(size(100, 100).check("model", 1), Ok(()));
+    // First limit hit: Q̄ = I_Np ⊗ Q_y counted dense (2400² entries; the textbook form forms it).
+    let (field, message) = size(400, 400).check("model", 1).unwrap_err();
+    assert_eq!(field, "prediction_horizon");
+    assert!(message.contains("5760000 entries"), "{message}");
+    assert!(message.contains("MAX_MATRIX_ENTRIES"), "{message}");
+}
