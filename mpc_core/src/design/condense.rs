@@ -531,8 +531,8 @@ impl CondensingForm {
     /// the size of the entries Lᵀ Q̄ L it differences, is below 10⁻⁶ of the smallest eigenvalue
     /// that R_Δu alone guarantees H_U, 2 λ_min(R_Δu) · 4 sin²(π / (2 (2 Nc + 1))) (the smallest
     /// eigenvalue of T⁻ᵀ T⁻¹); [`Self::Moves`] otherwise. The paper's quadrotor (Np = 20,
-    /// Nc = 3) and every shipped configuration are textbook; the quadrotor with Np = Nc ≥ 30
-    /// is not.
+    /// Nc = 3) and every shipped configuration are textbook; the quadrotor with Np = 20 stays
+    /// textbook up to Nc = 10 and is condensed in moves from Nc = 16 on.
     pub fn for_problem(problem: &Problem, l: &DMatrix<f64>) -> Self {
         let nc = problem.control_horizon;
         let n = l.ncols();

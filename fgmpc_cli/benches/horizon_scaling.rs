@@ -1,0 +1,465 @@
+//! Benchmark: the box-only quadrotor QP as the control horizon grows (issue 13 §3).
+//!
+//! For Nc = 3 … 100 (n = 4·Nc = 12 … 400 variables; Np = max(20, Nc)), the QP of
+//! `ControllerConfig::quadrotor` with those horizons along the first [`STEPS`] samples of the
+//! paper scenario's closed loop, driven by that horizon's own controller (200 FGM iterations +
+//! up to 24 finish rounds). Every solver is judged by the same referee as `qp_solvers` (relative
+//! cost gap ≤ 1e-6 against Clarabel at 1e-12, box violation ≤ 1e-7, at every step), with its
+//! loosest passing tolerance; ours (FGM + Jacobi + active-set finish, the controller's solver)
+//! with the fastest passing FGM iteration count. Per step: the median over the timed passes;
+//! then the median and the worst step. Cold: every step from the solver's cold start (ours: from
+//! U = 1⊗u(k−1); OSQP: warm_start off; DAQP: set up anew); warm: ours from the shifted previous
+//! plan, OSQP from its previous x, y, DAQP from its previous working set. Clarabel has no warm
+//! start (one row). Setup times (the others' factorisations; ours has none at run time) are
+//! reported separately. Also: our cost per FGM iteration (200 iterations, no finish) against n².
+//!
+//! Run: `cargo bench -p fgmpc --bench horizon_scaling` (a few minutes; needs DAQP in `.venv`,
+//! see `qp_solvers`). Writes `target/horizon_scaling.png` (`-- --figure PATH` elsewhere).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use fgmpc::plot::{Figure, Panel, Series, Stroke};
+use fgmpc::report::{self, VARIANTS};
+use mpc_core::design::quadrotor::{paper_problem, paper_scenario, PREDICTION_HORIZON};
+use mpc_core::design::{Design, HostController, Preconditioner, Problem};
+use mpc_core::plant::quadrotor::{QuadrotorParams, SAMPLE_TIME_S};
+use mpc_core::sim::closed_loop::{run, LoopOptions, Observer};
+use mpc_core::sim::{Plant, QuadrotorPlant};
+use serde_json::{json, Value};
+
+#[allow(dead_code)] // qp_solvers uses the rest
+mod common;
+
+use common::*;
+
+/// Control horizons swept.
+const HORIZONS: [usize; 8] = [3, 5, 10, 16, 20, 30, 50, 100];
+/// Closed-loop samples per horizon (the first 2 s of the paper scenario: the transient, where
+/// the box is active, and the approach to the hover).
+const STEPS: usize = 40;
+/// FGM iteration counts tried before the finish.
+const FGM_COUNTS: [u32; 9] = [0, 1, 2, 3, 5, 10, 20, 50, 100];
+/// Largest n at which the FGM alone is searched (beyond, κ ≥ 10⁶ asks for more iterations than
+/// the search's 65 536 or minutes of wall time).
+const FGM_ALONE_MAX_N: usize = 120;
+/// A solver whose single untimed pass along the loop takes longer is not tried at tighter
+/// tolerances or larger n.
+const PASS_BUDGET_S: f64 = 20.0;
+
+fn passes(n: usize) -> usize {
+    match n {
+        0..=40 => 30,
+        41..=200 => 10,
+        _ => 5,
+    }
+}
+
+fn problem(nc: usize) -> Problem {
+    Problem {
+        prediction_horizon: PREDICTION_HORIZON.max(nc),
+        control_horizon: nc,
+        ..paper_problem(&QuadrotorParams::default())
+    }
+}
+
+/// One solver at one horizon and mode.
+#[derive(Clone, Debug)]
+struct Cell {
+    setting: String,
+    verdict: Verdict,
+    setup: Option<f64>,
+    times: StepTimes,
+}
+
+fn fmt_cell(c: &Option<Cell>) -> String {
+    match c {
+        Some(c) => format!(
+            "{:>9.2} {:>9.2} {:>9}",
+            c.times.median,
+            c.times.worst,
+            c.setup.map_or("-".into(), |s| format!("{s:.0}"))
+        ),
+        None => format!("{:>9} {:>9} {:>9}", "fails", "-", "-"),
+    }
+}
+
+/// Ours: the fastest passing FGM count before the finish, warm or cold.
+fn ours(design: &Design, seq: &Sequence, overhead: f64, warm: bool) -> Option<Cell> {
+    // The finish's round cap raised with n (the shipped 12 stop it short from n = 80 on: the
+    // active set changes in more places per step at long horizons).
+    let finish = report::Variant {
+        polish_rounds: VARIANTS[2].polish_rounds.max(design.n() as u32),
+        ..VARIANTS[2]
+    };
+    let mut best: Option<Cell> = None;
+    for i in FGM_COUNTS {
+        let settings = loop_settings::<f64>(finish, i, warm);
+        let (plans, rounds) = fgm_loop(design, seq, settings, None);
+        let verdict = judge_all(&seq.referees, &plans);
+        if !verdict.pass() {
+            continue;
+        }
+        let times = step_times(
+            &time_fgm_loop(design, seq, settings, passes(design.n())),
+            overhead,
+        );
+        let max_rounds = rounds.iter().copied().max().unwrap_or(0);
+        if best.as_ref().is_none_or(|b| times.median < b.times.median) {
+            best = Some(Cell {
+                setting: format!("{i} it + ≤{max_rounds} rounds"),
+                verdict,
+                setup: None,
+                times,
+            });
+        }
+    }
+    best
+}
+
+/// Ours without the finish (FGM + Jacobi alone, warm-started): the smallest iteration count that
+/// passes at every step, searched up to 65 536 where n ≤ [`FGM_ALONE_MAX_N`].
+fn ours_fgm_alone(design: &Design, seq: &Sequence, overhead: f64) -> Option<Cell> {
+    if design.n() > FGM_ALONE_MAX_N {
+        return None;
+    }
+    let v = VARIANTS[1];
+    let i = loop_iterations::<f64>(design, seq, v)?;
+    let settings = loop_settings::<f64>(v, i, true);
+    let (plans, _) = fgm_loop(design, seq, settings, None);
+    Some(Cell {
+        setting: format!("{i} it"),
+        verdict: judge_all(&seq.referees, &plans),
+        setup: None,
+        times: step_times(
+            &time_fgm_loop(design, seq, settings, passes(design.n())),
+            overhead,
+        ),
+    })
+}
+
+/// Our cost of one FGM iteration (no finish, cold, 200 iterations per step), ns.
+fn ns_per_iteration(design: &Design, seq: &Sequence, overhead: f64) -> f64 {
+    let plain_fgm = mpc_core::controller::Settings::<f64> {
+        polish_rounds: 0,
+        ..loop_settings(VARIANTS[1], 200, false)
+    };
+    let t = step_times(&time_fgm_loop(design, seq, plain_fgm, 3), overhead);
+    t.median * 1e3 / 200.0
+}
+
+/// A Rust solver's loosest passing tolerance and its timed passes; `None` if none passes or a
+/// pass exceeds [`PASS_BUDGET_S`] (`slow` is then set).
+fn rust_solver(
+    seq: &Sequence,
+    overhead: f64,
+    n: usize,
+    slow: &mut bool,
+    mut pass: impl FnMut(f64, Option<(&mut Vec<f64>, &mut Vec<f64>)>) -> Vec<nalgebra::DVector<f64>>,
+) -> Option<Cell> {
+    if *slow {
+        return None;
+    }
+    for eps in LADDER {
+        let (zs, t) = timed(|| pass(eps, None));
+        if t * 1e-6 > PASS_BUDGET_S {
+            *slow = true;
+            return None;
+        }
+        if !judge_all(&seq.referees, &zs).pass() {
+            continue;
+        }
+        let (mut setups, mut samples) = (vec![], vec![]);
+        let mut verdict = Verdict::worst_of([]);
+        for _ in 0..passes(n) {
+            let mut t = vec![];
+            let zs = pass(eps, Some((&mut setups, &mut t)));
+            verdict = verdict.worst(judge_all(&seq.referees, &zs));
+            samples.push(t);
+        }
+        if verdict.pass() {
+            return Some(Cell {
+                setting: format!("{eps:.0e}"),
+                verdict,
+                setup: Some(median(&setups)),
+                times: step_times(&samples, overhead),
+            });
+        }
+    }
+    None
+}
+
+/// DAQP (Python, own clock) cold and warm along the sequence.
+fn daqp(seq: &Sequence, n: usize) -> (Option<Cell>, Option<Cell>, String) {
+    let qp = &seq.referees[0].qp;
+    let spec = |jobs: Vec<Value>| {
+        json!({
+            "H": (0..n).map(|i| qp.hessian.row(i).iter().copied().collect::<Vec<_>>()).collect::<Vec<_>>(),
+            "lb": qp.lower.iter().copied().collect::<Vec<_>>(),
+            "ub": qp.upper.iter().copied().collect::<Vec<_>>(),
+            "sequences": {"loop": vectors(seq.referees.iter().map(|r| r.qp.linear.clone()))},
+            "jobs": jobs,
+        })
+    };
+    let mut ladder = vec![];
+    for mode in ["cold", "warm"] {
+        for eps in LADDER {
+            ladder.push(json!({"solver": "daqp", "eps": eps, "sequence": "loop", "mode": mode, "passes": 1}));
+        }
+    }
+    let (versions, results) = run_peers(&spec(ladder), "horizon-ladder");
+    let chosen = |mode: &str| {
+        results
+            .iter()
+            .filter(|r| r["mode"] == mode)
+            .find(|r| judge_all(&seq.referees, &peer_z(r)).pass())
+            .and_then(|r| r["eps"].as_f64())
+    };
+    let mut jobs = vec![];
+    for mode in ["cold", "warm"] {
+        if let Some(eps) = chosen(mode) {
+            jobs.push(json!({"solver": "daqp", "eps": eps, "sequence": "loop", "mode": mode, "passes": passes(n)}));
+        }
+    }
+    let (_, timing) = run_peers(&spec(jobs), "horizon-timing");
+    let cell = |mode: &str| {
+        timing.iter().find(|r| r["mode"] == mode).map(|r| Cell {
+            setting: format!("{:.0e}", r["eps"].as_f64().unwrap_or(f64::NAN)),
+            verdict: judge_all(&seq.referees, &peer_z(r)),
+            setup: Some(median(&f64s(&r["setup_us"]))),
+            times: step_times(&peer_solve_us(r), 0.0),
+        })
+    };
+    let version = versions["daqp"].as_str().unwrap_or("?").to_string();
+    (cell("cold"), cell("warm"), version)
+}
+
+/// The QPs of the horizon's own closed loop.
+fn sequence(plain: &Design, jacobi: &Design) -> Sequence {
+    let params = QuadrotorParams::default();
+    let scenario = paper_scenario(&params);
+    let buffers = jacobi.buffers::<f64>();
+    let mut controller =
+        HostController::new(&buffers, exact_settings(), &scenario.u_prev).expect("buffers");
+    let mut plant = QuadrotorPlant::new(params);
+    plant.set_state(&scenario.x0).expect("the scenario's state");
+    let reference = scenario.reference.to_vec();
+    let trajectory = run(
+        &mut plant,
+        &mut controller,
+        &mut Observer::FullState,
+        &|_t: f64| reference.clone(),
+        LoopOptions {
+            steps: STEPS,
+            sample_time_s: SAMPLE_TIME_S,
+            measure_time: false,
+        },
+    )
+    .expect("the closed loop runs");
+    sequence_of(plain, &scenario, &trajectory)
+}
+
+struct Line {
+    np: usize,
+    n: usize,
+    design_s: f64,
+    kappa: f64,
+    ns_iter: f64,
+    cells: Vec<(String, Option<Cell>, Option<Cell>)>,
+}
+
+fn main() {
+    let started = Instant::now();
+    let args: Vec<String> = std::env::args().collect();
+    let figure = args
+        .iter()
+        .position(|a| a == "--figure")
+        .and_then(|i| args.get(i + 1))
+        .map(PathBuf::from)
+        .unwrap_or_else(|| workspace_root().join("target/horizon_scaling.png"));
+    let overhead = timer_overhead_us();
+    println!(
+        "box-only quadrotor QP (method §3.1) against the control horizon: Np = max(20, Nc), n = 4·Nc; \
+         {STEPS} closed-loop steps per horizon"
+    );
+    println!(
+        "referee: (J − J*)/|J*| ≤ {GOAL:e} against Clarabel at 1e-12 and box ≤ {BOX_TOL:e} at every step; times in µs \
+         (median step, worst step, setup), per step the median over the timed passes"
+    );
+    let mut lines: Vec<Line> = vec![];
+    let (mut osqp_slow_cold, mut osqp_slow_warm, mut clarabel_slow) = (false, false, false);
+    let mut daqp_version = String::new();
+    for nc in HORIZONS {
+        let p = problem(nc);
+        let (np, n) = (p.prediction_horizon, nc * 4);
+        let (jacobi, design_s) = {
+            let t = Instant::now();
+            let d = Design::new(p.clone(), Preconditioner::Jacobi).expect("designs");
+            (d, t.elapsed().as_secs_f64())
+        };
+        let plain = Design::new(p, Preconditioner::None).expect("designs");
+        let seq = sequence(&plain, &jacobi);
+        let mut cells = vec![(
+            "ours: FGM + Jacobi + finish (f64)".to_string(),
+            ours(&jacobi, &seq, overhead, false),
+            ours(&jacobi, &seq, overhead, true),
+        )];
+        cells.push((
+            "ours: FGM + Jacobi alone (f64; warm only, n ≤ 120)".to_string(),
+            None,
+            ours_fgm_alone(&jacobi, &seq, overhead),
+        ));
+        let cold = rust_solver(&seq, overhead, n, &mut osqp_slow_cold, |eps, t| {
+            osqp_loop(&seq, eps, false, t)
+        });
+        let warm = rust_solver(&seq, overhead, n, &mut osqp_slow_warm, |eps, t| {
+            osqp_loop(&seq, eps, true, t)
+        });
+        cells.push(("OSQP 0.6 (ADMM, polish)".into(), cold, warm));
+        let cd = clarabel_data(&seq.referees[0].qp);
+        let c = rust_solver(&seq, overhead, n, &mut clarabel_slow, |eps, t| {
+            clarabel_loop(&cd, &seq, eps, t)
+        });
+        cells.push(("Clarabel 0.11 (IPM, no warm start)".into(), c.clone(), c));
+        let (dc, dw, v) = daqp(&seq, n);
+        daqp_version = v;
+        cells.push(("DAQP (Python, own clock)".into(), dc, dw));
+        let line = Line {
+            np,
+            n,
+            design_s,
+            kappa: jacobi.condition_number(),
+            ns_iter: ns_per_iteration(&jacobi, &seq, overhead),
+            cells,
+        };
+        println!(
+            "\n== Nc = {nc}, Np = {np}, n = {n}: design {:.3} s ({:?} condensing), κ(D H D) = {:.2e}; ours per FGM iteration {:.0} ns = {:.3} ns·n⁻²·10³ ==",
+            line.design_s,
+            jacobi.condensing(),
+            line.kappa,
+            line.ns_iter,
+            line.ns_iter / (n * n) as f64 * 1e3
+        );
+        println!(
+            "{:<36} {:<22} {:>9} {:>9} {:>9} | {:<22} {:>9} {:>9} {:>9}",
+            "solver",
+            "cold: setting",
+            "median",
+            "worst",
+            "setup",
+            "warm: setting",
+            "median",
+            "worst",
+            "setup"
+        );
+        for (name, c, w) in &line.cells {
+            let setting = |c: &Option<Cell>| {
+                c.as_ref().map_or("-".into(), |c| {
+                    format!("{} ({:.0e})", c.setting, c.verdict.gap.max(0.0))
+                })
+            };
+            println!(
+                "{name:<36} {:<22} {} | {:<22} {}",
+                setting(c),
+                fmt_cell(c),
+                setting(w),
+                fmt_cell(w)
+            );
+        }
+        lines.push(line);
+    }
+
+    // ----- summary: median step, warm and cold, against n
+    println!("\nsummary: median step µs (warm / cold) against n; ratio: the solver's warm median over ours");
+    let names: Vec<String> = lines[0].cells.iter().map(|c| c.0.clone()).collect();
+    print!("{:>5} {:>5} {:>9} {:>8}", "n", "Np", "κ", "ns/it");
+    for name in &names {
+        print!(" | {:>19}", name.split(' ').next().unwrap_or(""));
+    }
+    println!();
+    for l in &lines {
+        print!(
+            "{:>5} {:>5} {:>9.1e} {:>8.0}",
+            l.n, l.np, l.kappa, l.ns_iter
+        );
+        let ours_warm = l.cells[0].2.as_ref().map(|c| c.times.median);
+        for (_, c, w) in &l.cells {
+            let m = |c: &Option<Cell>| {
+                c.as_ref()
+                    .map_or("-".into(), |c| format!("{:.1}", c.times.median))
+            };
+            let ratio = match (w, ours_warm) {
+                (Some(w), Some(o)) => format!("{:.1}×", w.times.median / o),
+                _ => "-".into(),
+            };
+            print!(" | {:>7}/{:>6} {:>5}", m(w), m(c), ratio);
+        }
+        println!();
+    }
+    if osqp_slow_cold || osqp_slow_warm || clarabel_slow {
+        println!(
+            "note: a solver with a pass over {PASS_BUDGET_S} s was not tried further (OSQP cold {osqp_slow_cold}, warm {osqp_slow_warm}; Clarabel {clarabel_slow})"
+        );
+    }
+    println!("DAQP {daqp_version}");
+
+    // ----- figure: log10 of the median step against log10 n
+    let series = |warm: bool| {
+        names
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| warm || (*i != 1 && *i != 3))
+            .map(|(i, name)| Series {
+                name: name.clone(),
+                points: lines
+                    .iter()
+                    .filter_map(|l| {
+                        let c = if warm { &l.cells[i].2 } else { &l.cells[i].1 };
+                        c.as_ref()
+                            .map(|c| ((l.n as f64).log10(), c.times.median.max(1e-3).log10()))
+                    })
+                    .collect(),
+                stroke: Stroke::Solid,
+                color: i,
+            })
+            .collect::<Vec<_>>()
+    };
+    let mut warm_panel = series(true);
+    warm_panel.push(Series {
+        name: "ours: one FGM iteration (ns → µs·10³)".into(),
+        points: lines
+            .iter()
+            .map(|l| ((l.n as f64).log10(), (l.ns_iter).log10()))
+            .collect(),
+        stroke: Stroke::Dashed,
+        color: 5,
+    });
+    let fig = Figure {
+        caption: "box-only quadrotor QP: median closed-loop step to a 1e-6 cost gap against n (log10-log10); cargo bench -p fgmpc --bench horizon_scaling".into(),
+        x_label: "log10 n".into(),
+        panels: vec![
+            Panel {
+                title: "warm-started: log10 µs (dashed: one FGM iteration, log10 ns)".into(),
+                series: warm_panel,
+            },
+            Panel {
+                title: "cold start at every step: log10 µs".into(),
+                series: series(false),
+            },
+        ],
+        columns: 2,
+        panel_size: (720, 520),
+    };
+    if let Some(dir) = figure.parent() {
+        let _ = std::fs::create_dir_all(dir);
+    }
+    match fig.render(&figure) {
+        Ok(text) => println!(
+            "figure: {}{}",
+            figure.display(),
+            if text { "" } else { " (no font: no text)" }
+        ),
+        Err(e) => println!("figure not written: {e}"),
+    }
+    println!("bench wall time {:.0} s", started.elapsed().as_secs_f64());
+}
