@@ -59,6 +59,50 @@ fn rss_mb(pid: &str) -> Option<f64> {
     Some(kb / 1024.0)
 }
 
+/// CPU time (user + system) of a process and its threads so far, s (`/proc/PID/stat`).
+fn cpu_s(pid: &str) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the command name (which may hold spaces) in parentheses.
+    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / clock_ticks())
+}
+
+/// Busy CPU time of the whole machine so far, s (`/proc/stat`: all but idle and iowait).
+fn machine_busy_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let v: Vec<f64> = stat
+        .lines()
+        .next()?
+        .split_whitespace()
+        .skip(1)
+        .filter_map(|x| x.parse().ok())
+        .collect();
+    let total: f64 = v.iter().take(8).sum();
+    Some((total - v.get(3)? - v.get(4)?) / clock_ticks())
+}
+
+/// UDP datagrams dropped in this network namespace so far because a socket's receive buffer was
+/// full (`RcvbufErrors` of `/proc/net/snmp`): a reliable DDS reader then waits for the writer's
+/// next HEARTBEAT to ask for the sample again.
+fn udp_rcvbuf_errors() -> Option<u64> {
+    let snmp = std::fs::read_to_string("/proc/net/snmp").ok()?;
+    let mut udp = snmp.lines().filter(|l| l.starts_with("Udp:"));
+    let (names, values) = (udp.next()?, udp.next()?);
+    let i = names.split_whitespace().position(|n| n == "RcvbufErrors")?;
+    values.split_whitespace().nth(i)?.parse().ok()
+}
+
+fn clock_ticks() -> f64 {
+    // SAFETY: sysconf has no preconditions.
+    let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    if t > 0 {
+        t as f64
+    } else {
+        100.0
+    }
+}
+
 fn mb(v: Option<f64>) -> String {
     v.map_or("-".to_string(), |v| format!("{v:.1}"))
 }
@@ -137,25 +181,51 @@ fn main() -> anyhow::Result<()> {
             .map_or(String::new(), |p| format!(", recording {}", p.display()))
     );
     println!(
-        "{:>8} {:>8} {:>7} {:>8} {:>8} {:>7} {:>7} {:>7} {:>6}  worst steps (step@wall s: µs)",
-        "steps", "wall s", "fgmpc", "mpc_node", "sim_node", "median", "p99", "max", ">1ms"
+        "CPU: cores busy over the interval, the loop's three processes and everything else on \
+         the machine ({} cores); udp: datagrams dropped so far in the namespace, receive buffer \
+         full (RcvbufErrors)",
+        std::thread::available_parallelism().map_or(0, |n| n.get())
+    );
+    println!(
+        "{:>8} {:>8} {:>7} {:>8} {:>8} {:>7} {:>7} {:>7} {:>6} {:>5} {:>5} {:>5}  worst steps (step@wall s: µs)",
+        "steps", "wall s", "fgmpc", "mpc_node", "sim_node", "median", "p99", "max", ">1ms", "loop", "other", "udp"
     );
     let mut first: Option<(u64, f64)> = None;
     let mut last: Option<(u64, f64)> = None;
+    // (wall, machine busy, the loop's CPU) at the previous line.
+    let mut previous: Option<(std::time::Instant, f64, f64)> = None;
     let report = run::run_with_progress(&options, stop, &mut |p: &Progress| {
         let own = rss_mb("self");
         let l = &p.sim.latency;
+        let (mpc, sim) = (p.mpc_pid.to_string(), p.sim_pid.to_string());
+        let now = std::time::Instant::now();
+        let busy = machine_busy_s();
+        let ours = [cpu_s("self"), cpu_s(&mpc), cpu_s(&sim)]
+            .into_iter()
+            .sum::<Option<f64>>();
+        let (mut loop_cores, mut other_cores) = ("-".to_string(), "-".to_string());
+        if let (Some(b), Some(o), Some((t0, b0, o0))) = (busy, ours, previous) {
+            let dt = (now - t0).as_secs_f64().max(1e-9);
+            loop_cores = format!("{:.2}", (o - o0) / dt);
+            other_cores = format!("{:.2}", ((b - b0) - (o - o0)).max(0.0) / dt);
+        }
+        if let (Some(b), Some(o)) = (busy, ours) {
+            previous = Some((now, b, o));
+        }
         println!(
-            "{:>8} {:>8.1} {:>7} {:>8} {:>8} {:>7.0} {:>7.0} {:>7.0} {:>6}  {}",
+            "{:>8} {:>8.1} {:>7} {:>8} {:>8} {:>7.0} {:>7.0} {:>7.0} {:>6} {:>5} {:>5} {:>5}  {}",
             p.sim.steps,
             p.sim.wall_s,
             mb(own),
-            mb(rss_mb(&p.mpc_pid.to_string())),
-            mb(rss_mb(&p.sim_pid.to_string())),
+            mb(rss_mb(&mpc)),
+            mb(rss_mb(&sim)),
             l.median_us,
             l.p99_us,
             l.max_us,
             p.sim.over_1ms,
+            loop_cores,
+            other_cores,
+            udp_rcvbuf_errors().map_or("-".to_string(), |n| n.to_string()),
             p.sim
                 .worst
                 .iter()
