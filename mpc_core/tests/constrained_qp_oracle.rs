@@ -385,3 +385,34 @@ fn check_against_clarabel(q: &RandomQp, mine: &Solved) -> Result<(), TestCaseErr
     }
     Ok(())
 }
+
+/// The dense method on larger QPs (the decoupled generator's, solved as one block): it never
+/// claims convergence at a point that violates a hard row. Case 845 of this deterministic
+/// sequence (n = 15, m = 46: nearly parallel hard rows with incompatible bounds) used to end
+/// `Converged` with a hard row violated by 0.78 and multipliers of 1e16, a dual ray the pivot
+/// test had not recognised; it is `Infeasible` now, as Clarabel says.
+#[test]
+fn the_dense_method_never_claims_a_violated_point_optimal() {
+    use proptest::strategy::ValueTree;
+    use proptest::test_runner::TestRunner;
+    let mut runner = TestRunner::deterministic();
+    let settings = QpSettings {
+        max_iterations: 1000,
+        ..QpSettings::default()
+    };
+    let mut infeasible = 0;
+    for case in 0..1000 {
+        let (q, _) = decoupled_qp().new_tree(&mut runner).unwrap().current();
+        let design = DualQpDesign::new(&q.h, &q.a, q.hard, &q.penalty).unwrap();
+        let dense = solve_buffers(&q, &design.dense_buffers::<f64>(), &settings);
+        if dense.report.status == QpStatus::Converged {
+            assert!(
+                dense.report.hard_violation <= 1e-6 * scale_of(&q),
+                "case {case}: {:?}",
+                dense.report
+            );
+        }
+        infeasible += usize::from(dense.report.status == QpStatus::Infeasible);
+    }
+    assert!(infeasible > 0, "the sequence has infeasible QPs");
+}

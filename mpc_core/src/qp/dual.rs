@@ -958,6 +958,43 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
         upper_times(qp.factor, z, u, n);
     }
 
+    /// Whether W's multipliers have grown beyond any optimum's of this data: max |μ_a|·‖M_a‖
+    /// above (1 + ‖w_fixed‖∞)·ε^(−3/4) (ε^(−3/4) ≈ 5.6e11 in f64, 1.6e5 in f32), the forces
+    /// swamping the linear term by far more than the working precision can resolve.
+    fn ran_away(&self, w_fixed: &[R]) -> bool {
+        let mut scale = R::ZERO;
+        for x in w_fixed {
+            if x.abs() > scale {
+                scale = x.abs();
+            }
+        }
+        // ε^(−3/4) of the precision, as a constant (no roots at run time).
+        let factor = if R::EPSILON.to_f64() < 1e-10 {
+            R::from_f64(5.6e11)
+        } else {
+            R::from_f64(1.6e5)
+        };
+        let limit = (R::ONE + scale) * factor;
+        let limit = limit * limit;
+        (0..self.count).any(|a| {
+            let row = self.qp.row(usize::from(self.active[a].get()));
+            self.mu[a] * self.mu[a] * dot(row, row) > limit
+        })
+    }
+
+    /// Whether every row of W holds its bound at the point with R z = `u` (to the tolerance
+    /// τ(1 + |b̃|) and the round-off of M_r u, as [`exact_candidate`] judges the other rows).
+    fn working_rows_hold(&self, lo: &[R], hi: &[R], u: &[R], tolerance: R) -> bool {
+        (0..self.count).all(|a| {
+            let r = usize::from(self.active[a].get());
+            let s = self.state[r].get();
+            let bound = oriented_bound(s, lo[r], hi[r]);
+            let row = self.qp.row(r);
+            let residual = (bound - sign::<R>(s) * dot(row, u)).abs();
+            residual <= tolerance * (R::ONE + bound.abs()) || residual <= round_off(row, u, bound)
+        })
+    }
+
     /// `w = w_fixed + M̃_Wᵀ μ_W` (= −R z).
     fn point(&self, w_fixed: &[R], w: &mut [R]) {
         w.copy_from_slice(w_fixed);
@@ -1269,7 +1306,17 @@ fn solve_dense<R: Real, I: Slot>(
         ws.primal(lo, hi, w_fixed, w, z, tmp, target, direction);
         let candidate = exact_candidate(qp, &ws, lo, hi, tmp, tolerance);
         let Some((c, c_state)) = candidate else {
-            status = QpStatus::Converged;
+            // No row to add or release: converged — unless the multipliers have run away along
+            // a dual ray that the pivot test did not recognise (nearly parallel hard rows with
+            // incompatible bounds: |μ| ~ 1e15, z lost to cancellation, W's own rows violated).
+            // Such a point is no optimum: the hard rows have no common point to working
+            // precision. (Large but finite multipliers with W's rows holding to the f32 data's
+            // rounding are a converged point.)
+            status = if ws.ran_away(w_fixed) && !ws.working_rows_hold(lo, hi, tmp, tolerance) {
+                QpStatus::Infeasible
+            } else {
+                QpStatus::Converged
+            };
             break;
         };
         // Add row c on its side (μ_c from 0 upwards) or release a saturated one (from ρ down).

@@ -320,8 +320,11 @@ pub struct Board {
 /// quadrotor law (109 224 B − 2 432 B), 104 304 B with a 4-state, 2-input model (box only),
 /// 108 236 B with it and a soft output limit, 107 008 B with the quadrotor at Nc = 10, 111 000 B
 /// with the rate- and tilt-limited quadrotor (code unrolled for the law's dimensions, both laws'
-/// dual active-set paths, the pH law's 7 168 B of constants): 120 KiB allowed, room for some
-/// growth of the code. RAM: the linear law's state and workspace are static (`.bss`, counted
+/// dual active-set paths, the pH law's 7 168 B of constants). The decoupled blocks of the
+/// constrained QP (method §2.4.3) added about 10 KB of code to the constrained images: the
+/// AFTI-16 with its attack limit 115 940 B → 125 920 B of flash (124 452 B without its 1 468 B of
+/// constants; `llvm-size` of the `firmware_own_controller` images): 128 KiB allowed, room for
+/// some growth of the code. RAM: the linear law's state and workspace are static (`.bss`, counted
 /// from the dimensions); the rest is 8 B of statics and the stack of the link application
 /// serving both laws, whose high-water mark QEMU measures at 8 440–8 512 B for all five laws
 /// above: 10 KiB allowed. `tests/tests/firmware_own_controller.rs` checks that the estimate of
@@ -332,7 +335,7 @@ pub const LM4F120: Board = Board {
     name: "LM4F120",
     flash: 256 * 1024,
     ram: 32 * 1024,
-    image_flash: 120 * 1024,
+    image_flash: 128 * 1024,
     image_ram: 10 * 1024,
 };
 
