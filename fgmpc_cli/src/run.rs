@@ -1373,6 +1373,66 @@ mod tests {
         assert_eq!(checked, 5);
     }
 
+    /// The summary's memory does not grow with the run: after 20 000 quadrotor steps (state,
+    /// command, a reference every 1 000 steps alternating between two set-points, as a long
+    /// programme does) no more than the newest [`ANALYSIS_LAG`] states and commands wait, and the
+    /// statistics are those of every step.
+    #[test]
+    fn the_summary_keeps_a_bounded_window_whatever_the_length_of_the_run() {
+        let spec = ControllerSpec::built_in(PlantKind::Quadrotor).unwrap();
+        let limits = Limits::of(&spec).unwrap();
+        let mut a = Analysis::new(PlantKind::Quadrotor, &limits, false);
+        let ts = 50_000_000_i64;
+        let mut most_waiting = 0;
+        for k in 0..20_000_i64 {
+            let stamp = mpc_ros::msg::Time::from_nanos(k * ts);
+            if k % 1_000 == 0 {
+                let z = if k % 2_000 == 0 { 1.0 } else { 2.0 };
+                let r = convert::pose_reference([0.0, 0.0, z], 0.0, stamp);
+                a.observe("/quadrotor/reference", k * ts, &mpc_ros::msg::to_cdr(&r));
+            }
+            // At the set-point for the last 500 steps of each 1 000, 1 m away before.
+            let settled = k % 1_000 >= 500;
+            let z = if k % 2_000 < 1_000 { 1.0 } else { 2.0 } + if settled { 0.0 } else { 1.0 };
+            let mut x = [0.0; quadrotor::NX];
+            x[quadrotor::Z] = z;
+            let state = convert::odometry_from_state(&x, stamp);
+            a.observe("/quadrotor/state", k * ts, &mpc_ros::msg::to_cdr(&state));
+            let u = convert::wrench_from_input(&[0.0; quadrotor::NU], stamp);
+            a.observe("/quadrotor/cmd", k * ts, &mpc_ros::msg::to_cdr(&u));
+            most_waiting = most_waiting
+                .max(a.pending_states.len())
+                .max(a.pending_commands.len());
+        }
+        assert_eq!(most_waiting, ANALYSIS_LAG);
+        assert_eq!(
+            (a.states, a.commands, a.references.len()),
+            (20_000, 20_000, 20)
+        );
+        let text = summarise(
+            PlantKind::Quadrotor,
+            &mut a,
+            &mut RunReport::default(),
+            0.05,
+            &RunOptions {
+                plant: PlantKind::Quadrotor,
+                duration: None,
+                record: None,
+                mode: TimeMode::Lockstep,
+                config: None,
+                backend: None,
+                foxglove: None,
+            },
+        );
+        assert!(a.pending_states.is_empty() && a.pending_commands.is_empty());
+        // The last set-point change at step 19 000, settled 500 steps later: 19 500 × 0.05 s.
+        assert!(text.contains("0.02 rad): 975.00 s\n"), "{text}");
+        assert!(
+            text.contains("20000 states, 20000 commands recorded"),
+            "{text}"
+        );
+    }
+
     /// The linear settling candidates answer "from when on within ±band" for any band at the
     /// end, as the scan over every sample does.
     #[test]
