@@ -1588,6 +1588,30 @@ pub struct Evaluation<R> {
     pub soft_violation: R,
 }
 
+impl<R: Real> Evaluation<R> {
+    /// Nothing evaluated yet (all zero).
+    fn zero() -> Self {
+        Self {
+            objective: R::ZERO,
+            penalty: R::ZERO,
+            hard_violation: R::ZERO,
+            soft_violation: R::ZERO,
+        }
+    }
+}
+
+/// How far `az` lies outside [lo, hi] (0 inside).
+#[inline(always)]
+fn violation<R: Real>(az: R, lo: R, hi: R) -> R {
+    if az > hi {
+        az - hi
+    } else if az < lo {
+        lo - az
+    } else {
+        R::ZERO
+    }
+}
+
 /// Evaluates `z` (n) against the QP: objective ½‖R z‖² + fᵀz and the violations of every row,
 /// with `scratch` (n) for R z. Returns zeros if lengths do not fit. A blocked QP is evaluated
 /// block by block (the objective and penalty added up, the violations' maxima taken).
@@ -1600,12 +1624,7 @@ pub fn evaluate<R: Real>(
     scratch: &mut [R],
 ) -> Evaluation<R> {
     let (n, m) = (qp.n, qp.m);
-    let mut e = Evaluation {
-        objective: R::ZERO,
-        penalty: R::ZERO,
-        hard_violation: R::ZERO,
-        soft_violation: R::ZERO,
-    };
+    let mut e = Evaluation::zero();
     if f.len() != n || z.len() != n || scratch.len() < n || lo.len() != m || hi.len() != m {
         return e;
     }
@@ -1625,14 +1644,7 @@ pub fn evaluate<R: Real>(
         e.objective += R::from_f64(0.5) * dot(u, u) + linear;
         for (r, &g) in rows.iter().enumerate() {
             let g = usize::from(g);
-            let az = dot(sub.row(r), u);
-            let v = if az > hi[g] {
-                az - hi[g]
-            } else if az < lo[g] {
-                lo[g] - az
-            } else {
-                R::ZERO
-            };
+            let v = violation(dot(sub.row(r), u), lo[g], hi[g]);
             if r < sub.hard_rows {
                 if v > e.hard_violation {
                     e.hard_violation = v;
@@ -1670,30 +1682,15 @@ fn evaluate_dense<R: Real>(
     scratch: &mut [R],
 ) -> Evaluation<R> {
     let (n, m) = (qp.n, qp.m);
-    let mut e = Evaluation {
-        objective: R::ZERO,
-        penalty: R::ZERO,
-        hard_violation: R::ZERO,
-        soft_violation: R::ZERO,
-    };
+    let mut e = Evaluation::zero();
     let u = &mut scratch[..n];
     upper_times(qp.factor, z, u, n);
     e.objective = R::from_f64(0.5) * dot(u, u) + dot(f, z);
     // Hard rows, then soft rows with their penalties: zipped slices, no bounds checks.
-    let violation = |row: &[R], lo: R, hi: R| {
-        let az = dot(row, u);
-        if az > hi {
-            az - hi
-        } else if az < lo {
-            lo - az
-        } else {
-            R::ZERO
-        }
-    };
     let h = qp.hard_rows;
     let rows = qp.rows[..h * n].chunks_exact(n);
     for (row, (&lo, &hi)) in rows.zip(lo[..h].iter().zip(&hi[..h])) {
-        let v = violation(row, lo, hi);
+        let v = violation(dot(row, u), lo, hi);
         if v > e.hard_violation {
             e.hard_violation = v;
         }
@@ -1701,7 +1698,7 @@ fn evaluate_dense<R: Real>(
     let rows = qp.rows[h * n..m * n].chunks_exact(n);
     let soft = lo[h..].iter().zip(&hi[h..]).zip(qp.penalty);
     for (row, ((&lo, &hi), &rho)) in rows.zip(soft) {
-        let v = violation(row, lo, hi);
+        let v = violation(dot(row, u), lo, hi);
         if v > e.soft_violation {
             e.soft_violation = v;
         }
