@@ -277,6 +277,8 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .map(PathBuf::from)
         .unwrap_or_else(|| workspace_root().join("target/horizon_scaling.png"));
+    // `-- 50 100`: only those control horizons.
+    let chosen: Vec<usize> = args.iter().filter_map(|a| a.parse().ok()).collect();
     let overhead = timer_overhead_us();
     println!(
         "box-only quadrotor QP (method §3.1) against the control horizon: Np = max(20, Nc), n = 4·Nc; \
@@ -289,7 +291,10 @@ fn main() {
     let mut lines: Vec<Line> = vec![];
     let (mut osqp_slow_cold, mut osqp_slow_warm, mut clarabel_slow) = (false, false, false);
     let mut daqp_version = String::new();
-    for nc in HORIZONS {
+    for nc in HORIZONS
+        .into_iter()
+        .filter(|nc| chosen.is_empty() || chosen.contains(nc))
+    {
         let p = problem(nc);
         let (np, n) = (p.prediction_horizon, nc * 4);
         let (jacobi, design_s) = {
@@ -402,6 +407,12 @@ fn main() {
         );
     }
     println!("DAQP {daqp_version}");
+    let looser = LOOSER_ORACLE.load(std::sync::atomic::Ordering::Relaxed);
+    if looser > 0 {
+        println!(
+            "note: at {looser} QPs the oracle at 1e-12 stopped short (insufficient progress); their optimum is Clarabel's at 1e-11 … 1e-9"
+        );
+    }
 
     // ----- figure: log10 of the median step against log10 n
     let series = |warm: bool| {

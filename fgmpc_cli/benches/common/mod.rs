@@ -76,10 +76,38 @@ pub struct Referee {
     pub j_star: f64,
 }
 
+/// QPs whose optimum came from Clarabel at a looser tolerance (see [`Referee::new`]).
+pub static LOOSER_ORACLE: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
 impl Referee {
+    /// The optimum from the oracle (Clarabel at 1e-12); where it stops short of that (the
+    /// long-horizon QPs, κ ≥ 10¹⁰: "insufficient progress"), from Clarabel at the tightest of
+    /// 1e-11, 1e-10, 1e-9 it meets, clamped into the box (counted in [`LOOSER_ORACLE`]).
     pub fn new(qp: QpInstance) -> Self {
         let z_star = mpc_core::oracle::box_qp(&qp.hessian, &qp.linear, &qp.lower, &qp.upper)
-            .expect("the oracle solves the quadrotor QP");
+            .unwrap_or_else(|e| {
+                let d = clarabel_data(&qp);
+                [1e-11, 1e-10, 1e-9]
+                    .iter()
+                    .find_map(|&eps| {
+                        let mut s = clarabel_setup(&d, qp.linear.as_slice(), eps);
+                        s.solve();
+                        (s.solution.status == SolverStatus::Solved).then(|| {
+                            DVector::from_iterator(
+                                qp.linear.len(),
+                                s.solution
+                                    .x
+                                    .iter()
+                                    .enumerate()
+                                    .map(|(i, x)| x.clamp(qp.lower[i], qp.upper[i])),
+                            )
+                        })
+                    })
+                    .inspect(|_| {
+                        LOOSER_ORACLE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    })
+                    .unwrap_or_else(|| panic!("no oracle solves the QP ({e})"))
+            });
         let gradient = &qp.hessian * &z_star + &qp.linear;
         let j_star = qp.cost(&z_star);
         Self {
