@@ -21,8 +21,12 @@
 //! seeing every stored message for its summary ([`Recorder::poll_with`]); without `--record` it
 //! writes no bag ([`Recorder::open`] with no path).
 //!
+//! Output: a path ending in `/` or naming an existing folder makes a rosbag2 bag folder
+//! (`DIR/DIR_0.mcap`, and `DIR/metadata.yaml` when the bag is finished; see
+//! [`mpc_bag::BagWriter::create`]); any other path, a single `.mcap` file.
+//!
 //! Ending: SIGINT/SIGTERM (or `--duration`) write what is pending and finish the bag (summary,
-//! Statistics, footer). SIGKILL leaves the chunks already closed readable: the writer closes a
+//! Statistics, footer; a folder's metadata.yaml). SIGKILL leaves the chunks already closed readable: the writer closes a
 //! chunk every second of log time (or 256 KiB) and flushes it, so `fgmpc bag info` shows and
 //! `fgmpc bag repair` restores everything up to the last closed chunk.
 
@@ -154,8 +158,23 @@ fn deep(q: &QosProfile) -> QosProfile {
     } else {
         qos::reader_for(q.clone())
     };
-    reader.history(History::KeepLast { depth: 100_000 })
+    reader.history(History::KeepLast {
+        depth: READER_DEPTH,
+    })
 }
+
+/// The history depth of the recorder's readers. rustdds keeps that many samples of a topic in
+/// its cache whether taken or not, so this bounds the recorder's memory (about 10 MB for the
+/// quadrotor's odometry) and is how far a recorder may fall behind before it loses samples: 5 s
+/// of a 2 000 steps/s lockstep loop (`fgmpc run` warns when it recorded fewer states than the
+/// simulator published).
+pub const READER_DEPTH: usize = 10_000;
+
+/// How many `/clock` values the recorder remembers (to log an unstamped message at the clock
+/// published before it) and how far back, in those values, it remembers which (time, topic)
+/// pairs it stored: a repeat older than that would be stored again. Both are bounded so that
+/// the recorder's memory does not grow with the length of a run.
+pub const CLOCK_MEMORY: usize = 4096;
 
 fn tap<M: RosMessage>(
     node: &mut RosNode,
@@ -218,8 +237,11 @@ pub struct Recorder {
     latest_clock: Option<i64>,
     /// The simulated time before the first `/clock` ([`Recorder::start_clock_at`]).
     start: Option<i64>,
-    /// `/clock` values by their DDS source timestamp, in arrival (= publication) order.
-    clocks: Vec<(i64, i64)>,
+    /// `/clock` values by their DDS source timestamp, in arrival (= publication) order: the
+    /// last [`CLOCK_MEMORY`] to 2 × [`CLOCK_MEMORY`] of them.
+    clocks: std::collections::VecDeque<(i64, i64)>,
+    /// The DDS source timestamp of the first `/clock`.
+    first_clock_source: Option<i64>,
     /// Unstamped messages waiting for a `/clock` published after them: (source ts, tap, CDR).
     unstamped: Vec<(i64, usize, Vec<u8>)>,
     newest: i64,
@@ -271,7 +293,8 @@ impl Recorder {
             seen: BTreeSet::new(),
             latest_clock: None,
             start: None,
-            clocks: vec![],
+            clocks: std::collections::VecDeque::new(),
+            first_clock_source: None,
             unstamped: vec![],
             newest: i64::MIN,
             path: path.map(Path::to_path_buf),
@@ -336,7 +359,8 @@ impl Recorder {
                         if self.taps[i].is_clock() {
                             self.latest_clock = Some(self.latest_clock.map_or(t, |c| c.max(t)));
                             if let Some(s) = source {
-                                self.clocks.push((s, t));
+                                self.first_clock_source.get_or_insert(s);
+                                self.clocks.push_back((s, t));
                             }
                         }
                         t
@@ -373,7 +397,24 @@ impl Recorder {
         if let Some(before) = before {
             self.write_before(Some(before))?;
         }
+        self.forget_old();
         Ok(n)
+    }
+
+    /// Keeps the memory bounded: the last [`CLOCK_MEMORY`] clocks, and the stored (time, topic)
+    /// pairs from the oldest of them on (without a `/clock`: from 64 reorder windows before the
+    /// newest message on).
+    fn forget_old(&mut self) {
+        if self.clocks.len() > 2 * CLOCK_MEMORY {
+            self.clocks.drain(..self.clocks.len() - CLOCK_MEMORY);
+        } else if !self.clocks.is_empty() || self.seen.len() < 4 * CLOCK_MEMORY {
+            return;
+        }
+        let oldest = match self.clocks.iter().map(|(_, t)| *t).min() {
+            Some(t) => t,
+            None => self.newest.saturating_sub(64 * REORDER_WINDOW_NS),
+        };
+        self.seen = self.seen.split_off(&(oldest, 0));
     }
 
     /// Keeps a message for writing unless its (time, topic) was stored already.
@@ -397,6 +438,12 @@ impl Recorder {
                 self.unstamped.push((source, i, cdr));
                 continue;
             }
+            // Older than the clocks remembered but after the first one: the oldest remembered.
+            let before_all = if self.first_clock_source.is_some_and(|f| source >= f) {
+                self.clocks.front().map(|(_, t)| *t)
+            } else {
+                self.start
+            };
             let t = self
                 .clocks
                 .iter()
@@ -406,7 +453,7 @@ impl Recorder {
                 .or(if self.clocks.is_empty() {
                     self.latest_clock
                 } else {
-                    self.start
+                    before_all
                 })
                 .unwrap_or_else(wall_ns);
             self.store(i, t, cdr, seen);
@@ -465,7 +512,9 @@ pub struct RecordArgs {
     /// /quadrotor/{state,cmd,reference,mpc/stats}, /ph/{state,cmd,reference,mpc/stats},
     /// /linear/{state,cmd,reference,mpc/stats}, and mpc/constraints of each.
     pub topics: Vec<String>,
-    /// The bag to write (default: `fgmpc_record_<unix seconds>.mcap`).
+    /// The bag to write: an .mcap file, or for a path ending in `/` (or an existing folder) a
+    /// rosbag2 bag folder DIR/DIR_0.mcap with DIR/metadata.yaml written at the end, as
+    /// `ros2 bag record -o DIR` (default: `fgmpc_record_<unix seconds>.mcap`).
     #[arg(short = 'o', long = "output")]
     pub output: Option<PathBuf>,
     /// Stop after this many wall seconds (default: until SIGINT/SIGTERM).
