@@ -2,6 +2,7 @@
 pub mod firmware;
 pub mod fuzz_entry;
 pub use mpc_ros::netns;
+pub mod nodes;
 pub mod python;
 
 use std::path::{Path, PathBuf};

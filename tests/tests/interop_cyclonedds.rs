@@ -10,14 +10,11 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use fgmpc_tests::netns;
+use fgmpc_tests::nodes::CYCLONE_LOOPBACK;
 use mpc_ros::msg::*;
 use mpc_ros::node::{NodeConfig, RosNode};
 use mpc_ros::qos;
 use serde_json::Value;
-
-const CYCLONE_LOOPBACK: &str = "<CycloneDDS><Domain><General><Interfaces>\
-    <NetworkInterface address=\"127.0.0.1\"/></Interfaces>\
-    <AllowMulticast>false</AllowMulticast></General></Domain></CycloneDDS>";
 
 fn peer(args: &[&str]) -> Child {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("interop");

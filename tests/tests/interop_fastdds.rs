@@ -26,6 +26,7 @@ use std::sync::{mpsc, OnceLock};
 use std::time::{Duration, Instant};
 
 use fgmpc_tests::netns;
+use fgmpc_tests::nodes::{node_binaries, target_profile_dir};
 use mpc_core::plant::{quadrotor, QuadrotorParams};
 use mpc_ros::convert;
 use mpc_ros::msg::{Odometry, RosMessage, SolverStats, Time, WrenchStamped};
@@ -212,15 +213,6 @@ fn the_idl_files_are_the_mapping_of_the_msg_files() {
 }
 
 // --- The peer: fastddsgen + g++, once per change of its sources ------------------------------
-
-fn target_profile_dir() -> PathBuf {
-    let exe = std::env::current_exe().expect("path of the test binary");
-    // <target>/<profile>/deps/interop_fastdds-<hash>
-    exe.parent()
-        .and_then(Path::parent)
-        .expect("test binary in <target>/<profile>/deps")
-        .to_path_buf()
-}
 
 const FASTDDS_HEADER: &str = "/usr/include/fastdds/dds/domain/DomainParticipant.hpp";
 const CXXFLAGS: [&str; 3] = ["-std=c++14", "-O1", "-pthread"];
@@ -418,44 +410,6 @@ fn peer_binary() -> &'static Path {
 // --- The node binaries and child processes --------------------------------------------------
 
 /// The sim_node and mpc_node executables of this test's build profile.
-struct Binaries {
-    sim: PathBuf,
-    mpc: PathBuf,
-}
-
-fn binaries() -> &'static Binaries {
-    static BINARIES: OnceLock<Binaries> = OnceLock::new();
-    BINARIES.get_or_init(|| {
-        let profile_dir = target_profile_dir();
-        if std::env::var_os(netns::INSIDE_VAR).is_none() {
-            let profile = match profile_dir.file_name().and_then(|n| n.to_str()) {
-                Some("debug") => "dev",
-                Some(p) => p,
-                None => panic!("no profile directory above {}", profile_dir.display()),
-            };
-            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-            let status = Command::new(cargo)
-                .args(["build", "--profile", profile])
-                .args(["-p", "sim_node", "--bin", "sim_node"])
-                .args(["-p", "mpc_node", "--bin", "mpc_node"])
-                .arg("--target-dir")
-                .arg(profile_dir.parent().expect("target directory"))
-                .current_dir(env!("CARGO_MANIFEST_DIR"))
-                .status()
-                .expect("run cargo build for sim_node and mpc_node");
-            assert!(status.success(), "building sim_node and mpc_node failed");
-        }
-        let b = Binaries {
-            sim: profile_dir.join("sim_node"),
-            mpc: profile_dir.join("mpc_node"),
-        };
-        for p in [&b.sim, &b.mpc] {
-            assert!(p.is_file(), "{} missing", p.display());
-        }
-        b
-    })
-}
-
 /// A child process whose stdout lines are collected on a thread. Dropping it kills the
 /// process if it still runs, so a failed test leaves nothing behind.
 struct Proc {
@@ -672,7 +626,7 @@ struct LoopRun {
 /// reference to publish, the simulator starts once the peer's writer has matched mpc_node's
 /// reader (discovery takes its time; the loop, in lockstep, does not wait for it).
 fn run_loop(duration: f64, peer_extra: &[&str]) -> LoopRun {
-    let bins = binaries();
+    let bins = node_binaries();
     let start = Instant::now();
     let mut peer_args = vec!["120"];
     peer_args.extend_from_slice(peer_extra);
@@ -889,7 +843,7 @@ fn check_decoded(run: &LoopRun, steps: i64) -> BTreeMap<i64, [f64; 12]> {
 /// in a fresh loopback-only network namespace.
 fn in_loopback_ns(test_name: &str, body: impl FnOnce()) {
     peer_binary();
-    binaries();
+    node_binaries();
     netns::run_in_loopback_ns(test_name, body);
 }
 

@@ -18,10 +18,11 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::{mpsc, OnceLock};
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use fgmpc_tests::netns;
+use fgmpc_tests::nodes::{node_binaries, CYCLONE_LOOPBACK};
 use mpc_core::plant::{quadrotor, PhParams, QuadrotorParams};
 use mpc_ros::convert;
 use mpc_ros::msg::{
@@ -29,10 +30,6 @@ use mpc_ros::msg::{
     WrenchStamped,
 };
 use serde_json::Value;
-
-const CYCLONE_LOOPBACK: &str = "<CycloneDDS><Domain><General><Interfaces>\
-    <NetworkInterface address=\"127.0.0.1\"/></Interfaces>\
-    <AllowMulticast>false</AllowMulticast></General></Domain></CycloneDDS>";
 
 const QUAD_TS_NS: i64 = 50_000_000;
 const PH_TS_NS: i64 = 30_000_000_000;
@@ -42,54 +39,6 @@ const PH_TS_NS: i64 = 30_000_000_000;
 const MIN_RECEIVED: f64 = 0.95;
 
 /// The sim_node and mpc_node executables of this test's build profile.
-struct Binaries {
-    sim: PathBuf,
-    mpc: PathBuf,
-}
-
-fn binaries() -> &'static Binaries {
-    static BINARIES: OnceLock<Binaries> = OnceLock::new();
-    BINARIES.get_or_init(|| {
-        let exe = std::env::current_exe().expect("path of the test binary");
-        // <target>/<profile>/deps/interop_nodes-<hash>
-        let profile_dir = exe
-            .parent()
-            .and_then(Path::parent)
-            .expect("test binary in <target>/<profile>/deps")
-            .to_path_buf();
-        if std::env::var_os(netns::INSIDE_VAR).is_none() {
-            let profile = match profile_dir.file_name().and_then(|n| n.to_str()) {
-                Some("debug") => "dev",
-                Some(p) => p,
-                None => panic!("no profile directory above {}", exe.display()),
-            };
-            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-            let status = Command::new(cargo)
-                .args(["build", "--profile", profile])
-                .args(["-p", "sim_node", "--bin", "sim_node"])
-                .args(["-p", "mpc_node", "--bin", "mpc_node"])
-                .arg("--target-dir")
-                .arg(profile_dir.parent().expect("target directory"))
-                .current_dir(env!("CARGO_MANIFEST_DIR"))
-                .status()
-                .expect("run cargo build for sim_node and mpc_node");
-            assert!(status.success(), "building sim_node and mpc_node failed");
-        }
-        let b = Binaries {
-            sim: profile_dir.join("sim_node"),
-            mpc: profile_dir.join("mpc_node"),
-        };
-        for p in [&b.sim, &b.mpc] {
-            assert!(
-                p.is_file(),
-                "{} missing (cargo build -p sim_node -p mpc_node)",
-                p.display()
-            );
-        }
-        b
-    })
-}
-
 /// A child process whose stdout lines are collected on a thread (a full pipe never blocks it).
 /// Dropping it kills the process if it still runs, so a failed test leaves no node behind.
 struct Proc {
@@ -290,7 +239,7 @@ struct LoopRun {
 }
 
 fn run_loop(plant: &str, sim_params: &[&str], peer_extra: &[&str]) -> LoopRun {
-    let bins = binaries();
+    let bins = node_binaries();
     let start = Instant::now();
     let mut peer_args = vec!["watch", plant, "120"];
     peer_args.extend_from_slice(peer_extra);
@@ -720,7 +669,7 @@ fn clock_peer_lines(lines: &[String]) -> (Vec<Received>, BTreeSet<i64>) {
 #[test]
 fn mpc_node_follows_a_clock_that_cyclone_publishes() {
     netns::run_in_loopback_ns("mpc_node_follows_a_clock_that_cyclone_publishes", || {
-        let bins = binaries();
+        let bins = node_binaries();
         let start = Instant::now();
         let mut mpc = Proc::node(
             &bins.mpc,

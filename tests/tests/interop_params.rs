@@ -35,6 +35,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use fgmpc_tests::netns;
+use fgmpc_tests::nodes::{node_binaries, target_profile_dir, CYCLONE_LOOPBACK};
 use mpc_core::plant::{quadrotor, QuadrotorParams};
 use mpc_node::node::NodeOptions;
 use mpc_node::safety::Supervisor;
@@ -42,42 +43,6 @@ use mpc_ros::convert::{self, PlantKind};
 use mpc_ros::msg::{Odometry, RosMessage, WrenchStamped};
 use mpc_ros::ros2_client::parameters::ParameterValue;
 use serde_json::Value;
-
-const CYCLONE_LOOPBACK: &str = "<CycloneDDS><Domain><General><Interfaces>\
-    <NetworkInterface address=\"127.0.0.1\"/></Interfaces>\
-    <AllowMulticast>false</AllowMulticast></General></Domain></CycloneDDS>";
-
-fn binaries() -> (PathBuf, PathBuf) {
-    let exe = std::env::current_exe().expect("path of the test binary");
-    let profile_dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("test binary in <target>/<profile>/deps")
-        .to_path_buf();
-    if std::env::var_os(netns::INSIDE_VAR).is_none() {
-        let profile = match profile_dir.file_name().and_then(|n| n.to_str()) {
-            Some("debug") => "dev",
-            Some(p) => p,
-            None => panic!("no profile directory above {}", exe.display()),
-        };
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let status = Command::new(cargo)
-            .args(["build", "--profile", profile])
-            .args(["-p", "sim_node", "--bin", "sim_node"])
-            .args(["-p", "mpc_node", "--bin", "mpc_node"])
-            .arg("--target-dir")
-            .arg(profile_dir.parent().expect("target directory"))
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .status()
-            .expect("run cargo build for sim_node and mpc_node");
-        assert!(status.success(), "building sim_node and mpc_node failed");
-    }
-    let (sim, mpc) = (profile_dir.join("sim_node"), profile_dir.join("mpc_node"));
-    for p in [&sim, &mpc] {
-        assert!(p.is_file(), "{} missing", p.display());
-    }
-    (sim, mpc)
-}
 
 /// A child process whose stdout lines are collected on a thread; killed when dropped.
 struct Proc {
@@ -265,7 +230,8 @@ fn cyclone_lists_gets_and_sets_the_parameters_of_our_nodes() {
     netns::run_in_loopback_ns(
         "cyclone_lists_gets_and_sets_the_parameters_of_our_nodes",
         || {
-            let (sim_bin, mpc_bin) = binaries();
+            let b = node_binaries();
+            let (sim_bin, mpc_bin) = (b.sim.clone(), b.mpc.clone());
             let start = Instant::now();
             let mut mpc = Proc::node(
                 &mpc_bin,
@@ -573,14 +539,6 @@ fn cyclone_lists_gets_and_sets_the_parameters_of_our_nodes() {
 
 // --- Fast DDS: a C++ client as rmw_fastrtps lays the services out ----------------------------
 
-fn target_profile_dir() -> PathBuf {
-    let exe = std::env::current_exe().expect("path of the test binary");
-    exe.parent()
-        .and_then(Path::parent)
-        .expect("test binary in <target>/<profile>/deps")
-        .to_path_buf()
-}
-
 fn run_tool(cmd: &mut Command, what: &str) {
     let status = cmd
         .status()
@@ -667,7 +625,7 @@ fn fastdds_gets_and_sets_the_parameters_of_mpc_node() {
     // Built outside the namespace (and found again inside it).
     let _ = fastdds_client();
     netns::run_in_loopback_ns("fastdds_gets_and_sets_the_parameters_of_mpc_node", || {
-        let (_, mpc_bin) = binaries();
+        let mpc_bin = node_binaries().mpc.clone();
         let client = fastdds_client();
         let mut mpc = Proc::node(&mpc_bin, "0", &["use_sim_time:=true"]);
         let mut peer = Proc::spawn(

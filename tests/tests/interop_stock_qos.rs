@@ -26,19 +26,16 @@ use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{mpsc, Arc, Mutex, OnceLock};
+use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use fgmpc_tests::netns;
+use fgmpc_tests::nodes::{node_binaries, CYCLONE_LOOPBACK};
 use mpc_core::plant::quadrotor;
 use mpc_ros::convert;
 use mpc_ros::msg::{Odometry, Time};
 use mpc_ros::node::{NodeConfig, RosNode};
 use serde_json::Value;
-
-const CYCLONE_LOOPBACK: &str = "<CycloneDDS><Domain><General><Interfaces>\
-    <NetworkInterface address=\"127.0.0.1\"/></Interfaces>\
-    <AllowMulticast>false</AllowMulticast></General></Domain></CycloneDDS>";
 
 const QUAD_TS_NS: i64 = 50_000_000;
 const PH_TS_NS: i64 = 30_000_000_000;
@@ -46,49 +43,6 @@ const PH_TS_NS: i64 = 30_000_000_000;
 /// Best-effort samples (`/clock`, the `steer` peer's states) that may be lost on a loaded
 /// machine: at least this fraction must arrive. Reliable topics must arrive whole.
 const MIN_RECEIVED: f64 = 0.95;
-
-struct Binaries {
-    sim: PathBuf,
-    mpc: PathBuf,
-}
-
-fn binaries() -> &'static Binaries {
-    static BINARIES: OnceLock<Binaries> = OnceLock::new();
-    BINARIES.get_or_init(|| {
-        let exe = std::env::current_exe().expect("path of the test binary");
-        let profile_dir = exe
-            .parent()
-            .and_then(Path::parent)
-            .expect("test binary in <target>/<profile>/deps")
-            .to_path_buf();
-        if std::env::var_os(netns::INSIDE_VAR).is_none() {
-            let profile = match profile_dir.file_name().and_then(|n| n.to_str()) {
-                Some("debug") => "dev",
-                Some(p) => p,
-                None => panic!("no profile directory above {}", exe.display()),
-            };
-            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-            let status = Command::new(cargo)
-                .args(["build", "--profile", profile])
-                .args(["-p", "sim_node", "--bin", "sim_node"])
-                .args(["-p", "mpc_node", "--bin", "mpc_node"])
-                .arg("--target-dir")
-                .arg(profile_dir.parent().expect("target directory"))
-                .current_dir(env!("CARGO_MANIFEST_DIR"))
-                .status()
-                .expect("run cargo build for sim_node and mpc_node");
-            assert!(status.success(), "building sim_node and mpc_node failed");
-        }
-        let b = Binaries {
-            sim: profile_dir.join("sim_node"),
-            mpc: profile_dir.join("mpc_node"),
-        };
-        for p in [&b.sim, &b.mpc] {
-            assert!(p.is_file(), "{} missing", p.display());
-        }
-        b
-    })
-}
 
 /// A child process whose stdout lines are collected on a thread and whose stderr lines are
 /// kept (and echoed). Dropping it kills the process if it still runs.
@@ -303,7 +257,7 @@ fn contract() -> BTreeMap<String, String> {
 /// recorder's readers of every known topic, and `fgmpc play`'s writers (bags/afti16.mcap, looped).
 /// Waits until every contract topic has a writer and a reader, then 3 s more for stragglers.
 fn our_graph() -> Vec<Endpoint> {
-    let bins = binaries();
+    let bins = node_binaries();
     let root = fgmpc_tests::repo_root();
     let mut peer = Proc::peer(&["graph", "300"]);
     peer.expect_line("\"ready\"", Duration::from_secs(20));
@@ -484,7 +438,7 @@ fn a_reference_from_an_rclcpp_default_publisher_steers_the_loop() {
     netns::run_in_loopback_ns(
         "a_reference_from_an_rclcpp_default_publisher_steers_the_loop",
         || {
-            let bins = binaries();
+            let bins = node_binaries();
             let target = [0.3, -0.2, 1.3];
             let mut peer = Proc::peer(&["steer", "0.3", "-0.2", "1.3", "0.0", "1.0", "120"]);
             peer.expect_line("\"ready\"", Duration::from_secs(20));
@@ -577,7 +531,7 @@ fn a_reference_from_an_rclcpp_default_publisher_steers_the_loop() {
 /// (counted by the simulator before it starts) and returns (sim summary, received messages by
 /// topic).
 fn listened_loop(plant: &str, sim_params: &[&str]) -> (Value, BTreeMap<String, Vec<Value>>) {
-    let bins = binaries();
+    let bins = node_binaries();
     let mut peer = Proc::peer(&["listen", plant, "120"]);
     peer.expect_line("\"ready\"", Duration::from_secs(20));
     let mut mpc = Proc::node(
