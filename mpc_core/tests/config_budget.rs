@@ -3,7 +3,7 @@
 //! the error names the field and the limit instead of panicking, aborting or running for
 //! minutes.
 
-use mpc_core::design::config::budget::{MAX_ITERATIONS, MAX_MODELS};
+use mpc_core::design::config::budget::{MAX_CLUSTERED_MODELS, MAX_ITERATIONS, MAX_MODELS};
 use mpc_core::design::{ControllerConfig, ControllerSpec};
 
 fn quadrotor(np: &str, nc: &str) -> String {
@@ -99,23 +99,35 @@ fn fuzzy_models_and_horizons_are_bounded() {
         e.contains("fuzzy.prediction_horizon: the design would"),
         "{e}"
     );
+    // More models than the clustering of the operating points can place within the work budget
+    // (found by fuzzing: 40 models took minutes in fuzzy c-means).
+    let e = refused(&fuzzy(&format!(
+        "models: {}, prediction_horizon: 10, control_horizon: 10, {base}",
+        MAX_CLUSTERED_MODELS + 1
+    )));
+    assert!(
+        e.contains(&format!(
+            "fuzzy.models: the design clusters at most {MAX_CLUSTERED_MODELS} operating points"
+        )),
+        "{e}"
+    );
     // More moves than the fuzzy runtime blends: refused before any work is estimated.
     let e = refused(&fuzzy(&format!(
-        "models: 64, prediction_horizon: 400, control_horizon: 400, {base}"
+        "models: 31, prediction_horizon: 400, control_horizon: 400, {base}"
     )));
     assert!(
         e.contains("fuzzy.control_horizon: the fuzzy controller blends at most 64 moves"),
         "{e}"
     );
     let e = refused(&fuzzy(&format!(
-        "models: 64, prediction_horizon: 2000, control_horizon: 64, {base}"
+        "models: 31, prediction_horizon: 2000, control_horizon: 64, {base}"
     )));
     assert!(
         e.contains("fuzzy.prediction_horizon: the design would")
             || e.contains("fuzzy.control_horizon: the design would take"),
         "{e}"
     );
-    assert!(e.contains("64 designs share"), "{e}");
+    assert!(e.contains("31 designs share"), "{e}");
     let weights = vec!["1"; 5000].join(",");
     let e = refused(&format!(
         "fuzzy: {{ models: 6, prediction_horizon: 10, control_horizon: 10, \

@@ -4,8 +4,9 @@
 //! controller from the YAML a bag carries. Validation therefore refuses, before anything is
 //! allocated, every configuration whose design would form a matrix of more than
 //! [`MAX_MATRIX_ENTRIES`] entries or would spend more than [`MAX_WORK`] multiply-adds in its
-//! dense products, and every fuzzy configuration with more than [`MAX_MODELS`] local models or
-//! more moves than its runtime holds (`fuzzy.control_horizon` ≤
+//! dense products, and every fuzzy configuration with more local models than its runtime holds
+//! ([`MAX_MODELS`]) or than its clustering can place within that work ([`MAX_CLUSTERED_MODELS`]),
+//! or with more moves than its runtime holds (`fuzzy.control_horizon` ≤
 //! [`crate::fgm::POLISH_MAX_VARIABLES`]). The error names the field to lower and the limit.
 //!
 //! What the design of one linear MPC forms (NX̃ = NX + NY, n = Nc·NU, m = Np·NY; see
@@ -28,6 +29,7 @@
 //! and Nc = 60, and refuses Np = Nc = 400 (about 9·10¹⁰ multiply-adds by this count; 12–16 s)
 //! or Np = 20 000 (a 115 GB Q̄).
 
+use super::super::fuzzy::{PH_CLUSTER_MAX_ITERATIONS, PH_CLUSTER_POINTS};
 use super::super::spec::PhFuzzyConfig;
 use super::{ControllerConfig, SolverConfig, TimeDomain};
 use nalgebra::DMatrix;
@@ -44,6 +46,22 @@ pub const MAX_WORK: u64 = 2_000_000_000;
 /// Most local models a fuzzy configuration may ask for (the runtime's limit,
 /// [`crate::fuzzy::MAX_MODELS`]).
 pub const MAX_MODELS: usize = crate::fuzzy::MAX_MODELS;
+
+/// Most local models a fuzzy pH configuration may ask for: the design finds their operating
+/// points by fuzzy c-means, up to [`PH_CLUSTER_MAX_ITERATIONS`] iterations of
+/// [`PH_CLUSTER_POINTS`]` · models²` distance ratios, and this is the most models whose worst
+/// case stays inside [`MAX_WORK`] (31: 1.93·10⁹; the clustering of 32 models converges in
+/// 5 394 iterations, about 2.4 s in a release build, and 40 models in 7 936).
+pub const MAX_CLUSTERED_MODELS: usize = clustered_models_within(MAX_WORK);
+
+const fn clustered_models_within(work: u64) -> usize {
+    let per_model_pair = (PH_CLUSTER_MAX_ITERATIONS * PH_CLUSTER_POINTS) as u64;
+    let mut c = 1usize;
+    while ((c + 1) * (c + 1)) as u64 * per_model_pair <= work {
+        c += 1;
+    }
+    c
+}
 
 /// Most FGM iterations per step a configuration may ask for (`solver.iterations`): each
 /// replayed or simulated step runs them all when the tolerance is 0.
@@ -82,7 +100,8 @@ pub fn check_solver(solver: &SolverConfig) -> Result<(), (String, String)> {
     Ok(())
 }
 
-/// Checks a fuzzy pH configuration: 1 ≤ `fuzzy.models` ≤ [`MAX_MODELS`], every local design
+/// Checks a fuzzy pH configuration: 1 ≤ `fuzzy.models` ≤ [`MAX_MODELS`] and ≤
+/// [`MAX_CLUSTERED_MODELS`], every local design
 /// (NX = 3, NU = 1, NY = the output weights given, continuous) inside [`MAX_MATRIX_ENTRIES`],
 /// all of them together inside [`MAX_WORK`], and the solver inside [`check_solver`].
 ///
@@ -97,6 +116,18 @@ pub fn check_fuzzy(config: &PhFuzzyConfig) -> Result<(), (String, String)> {
             format!(
                 "must lie in 1..={MAX_MODELS} (mpc_core::design::config::budget::MAX_MODELS), \
                  got {}",
+                f.models
+            ),
+        ));
+    }
+    if f.models > MAX_CLUSTERED_MODELS {
+        return Err((
+            "fuzzy.models".into(),
+            format!(
+                "the design clusters at most {MAX_CLUSTERED_MODELS} operating points \
+                 (mpc_core::design::config::budget::MAX_CLUSTERED_MODELS: fuzzy c-means over \
+                 {PH_CLUSTER_POINTS} points, up to {PH_CLUSTER_MAX_ITERATIONS} iterations, \
+                 costs points · models² per iteration), got {}",
                 f.models
             ),
         ));
@@ -592,6 +623,15 @@ impl core::fmt::Display for BoardFootprint {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_clustering_bound_is_the_most_models_inside_the_work_budget() {
+        let worst = |c: usize| (PH_CLUSTER_MAX_ITERATIONS * PH_CLUSTER_POINTS * c * c) as u64;
+        assert_eq!(MAX_CLUSTERED_MODELS, 31);
+        assert!(worst(MAX_CLUSTERED_MODELS) <= MAX_WORK);
+        assert!(worst(MAX_CLUSTERED_MODELS + 1) > MAX_WORK);
+        assert!(MAX_CLUSTERED_MODELS < MAX_MODELS);
+    }
 
     fn quadrotor(np: usize, nc: usize) -> DesignSize {
         DesignSize {

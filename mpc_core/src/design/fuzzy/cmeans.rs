@@ -48,10 +48,16 @@ pub fn fuzzy_c_means(
         .collect();
     let exponent = 2.0 / (fuzzifier - 1.0);
     let mut u = vec![vec![0.0; n]; clusters];
+    let mut d = vec![0.0; clusters];
     let dist2 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
+    // uᵢₖ = 1 / Σₗ (dᵢₖ/dₗₖ)^(2/(q−1)), with squared distances: the exponent halves. At the
+    // usual fuzzifier q = 2 it is 1, and x^1 = x exactly: the power is skipped, same bits.
+    let power = exponent / 2.0;
     for iteration in 1..=max_iterations {
         for k in 0..n {
-            let d: Vec<f64> = centres.iter().map(|c| dist2(&data[k], c)).collect();
+            for (di, c) in d.iter_mut().zip(&centres) {
+                *di = dist2(&data[k], c);
+            }
             if let Some(hit) = d.iter().position(|&v| v == 0.0) {
                 for (i, row) in u.iter_mut().enumerate() {
                     row[k] = if i == hit { 1.0 } else { 0.0 };
@@ -59,8 +65,11 @@ pub fn fuzzy_c_means(
                 continue;
             }
             for i in 0..clusters {
-                // uᵢₖ = 1 / Σₗ (dᵢₖ/dₗₖ)^(2/(q−1)), with squared distances: exponent halves.
-                let s: f64 = d.iter().map(|&dl| (d[i] / dl).powf(exponent / 2.0)).sum();
+                let s: f64 = if power == 1.0 {
+                    d.iter().map(|&dl| d[i] / dl).sum()
+                } else {
+                    d.iter().map(|&dl| (d[i] / dl).powf(power)).sum()
+                };
                 u[i][k] = 1.0 / s;
             }
         }

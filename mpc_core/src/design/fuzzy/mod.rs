@@ -51,5 +51,5 @@ pub use error::FuzzyDesignError;
 pub use membership::Memberships;
 pub use ph::{
     ph_centres, ph_fuzzy_design, ph_linear_design, ph_local_model, ph_operating_data,
-    ph_reference_envelope,
+    ph_reference_envelope, PH_CLUSTER_MAX_ITERATIONS, PH_CLUSTER_POINTS,
 };

@@ -63,14 +63,23 @@ pub fn ph_operating_data(
     Ok(out)
 }
 
+/// Points of [`ph_operating_data`] that [`ph_centres`] clusters.
+pub const PH_CLUSTER_POINTS: usize = 201;
+
+/// Most iterations of fuzzy c-means in [`ph_centres`]. Each costs about
+/// `PH_CLUSTER_POINTS · models²` distance ratios, so the configuration budget bounds the models
+/// by it ([`crate::design::config::budget::MAX_CLUSTERED_MODELS`]).
+pub const PH_CLUSTER_MAX_ITERATIONS: usize = 10_000;
+
 /// Operating points of the pH plant (qB, L/min, increasing): fuzzy c-means of
-/// [`ph_operating_data`] (201 points, fuzzifier 2), the centres' qB coordinates.
+/// [`ph_operating_data`] ([`PH_CLUSTER_POINTS`] points, fuzzifier 2), the centres' qB
+/// coordinates.
 ///
 /// # Errors
 /// As [`ph_operating_data`] and [`fuzzy_c_means`].
 pub fn ph_centres(params: &PhParams, models: usize) -> Result<Vec<f64>, FuzzyDesignError> {
-    let data = ph_operating_data(params, 201)?;
-    let result = fuzzy_c_means(&data, models, 2.0, 10_000, 1e-12)?;
+    let data = ph_operating_data(params, PH_CLUSTER_POINTS)?;
+    let result = fuzzy_c_means(&data, models, 2.0, PH_CLUSTER_MAX_ITERATIONS, 1e-12)?;
     let (lo, hi) = (params.base_flow_min, params.base_flow_max);
     let mut centres: Vec<f64> = result
         .centres
