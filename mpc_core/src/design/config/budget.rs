@@ -53,6 +53,7 @@ pub const MAX_MODELS: usize = crate::fuzzy::MAX_MODELS;
 /// case stays inside [`MAX_WORK`] (31: 1.93·10⁹; the clustering of 32 models converges in
 /// 5 394 iterations, about 2.4 s in a release build, and 40 models in 7 936).
 pub const MAX_CLUSTERED_MODELS: usize = clustered_models_within(MAX_WORK);
+const _: () = assert!(MAX_CLUSTERED_MODELS <= MAX_MODELS);
 
 const fn clustered_models_within(work: u64) -> usize {
     let per_model_pair = (PH_CLUSTER_MAX_ITERATIONS * PH_CLUSTER_POINTS) as u64;
@@ -630,7 +631,6 @@ mod tests {
         assert_eq!(MAX_CLUSTERED_MODELS, 31);
         assert!(worst(MAX_CLUSTERED_MODELS) <= MAX_WORK);
         assert!(worst(MAX_CLUSTERED_MODELS + 1) > MAX_WORK);
-        assert!(MAX_CLUSTERED_MODELS < MAX_MODELS);
     }
 
     fn quadrotor(np: usize, nc: usize) -> DesignSize {
