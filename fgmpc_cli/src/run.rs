@@ -24,7 +24,7 @@
 //! or output limits also has `mpc/constraints` (`mpc_msgs/ConstraintStats`) recorded.
 
 use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -645,6 +645,7 @@ fn spawn(
     binary: &Path,
     args: &[String],
     log: &Path,
+    stdin: Stdio,
 ) -> Result<(Child, mpsc::Receiver<String>)> {
     let log_file =
         std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
@@ -660,6 +661,7 @@ fn spawn(
         .args(args)
         .env("ROS_LOCALHOST_ONLY", "1")
         .envs(crate::security::child_env(binary))
+        .stdin(stdin)
         .stdout(Stdio::piped())
         .stderr(log_file)
         .spawn()
@@ -851,7 +853,13 @@ pub fn run_placed(
     for p in mpc_params {
         mpc_args.extend(["-p".into(), p.clone()]);
     }
-    let (mut mpc, mpc_out) = spawn(&[], &mpc_bin, &mpc_args, &dir.join("mpc_node.log"))?;
+    let (mut mpc, mpc_out) = spawn(
+        &[],
+        &mpc_bin,
+        &mpc_args,
+        &dir.join("mpc_node.log"),
+        Stdio::inherit(),
+    )?;
     // The recorder must hear the controller's first command: wait for its writers.
     let start = Instant::now();
     while (
@@ -907,9 +915,31 @@ pub fn run_placed(
             format!("real_time_factor:={f:?}"),
         ]),
     }
-    let (mut sim, sim_out) = spawn(sim_prefix, &sim_bin, &sim_args, &dir.join("sim_node.log"))?;
+    // Secured, two endpoints match before their keys are exchanged, and a best-effort reader
+    // (the recorder's state and /clock) loses what is sent before: the simulator holds step 0
+    // until the recorder has heard it and the controller's answer (sim_node's start_gate).
+    let gated = crate::security::secured();
+    if gated {
+        sim_args.extend(["-p".into(), "start_gate:=stdin".into()]);
+    }
+    let (mut sim, sim_out) = spawn(
+        sim_prefix,
+        &sim_bin,
+        &sim_args,
+        &dir.join("sim_node.log"),
+        if gated {
+            Stdio::piped()
+        } else {
+            Stdio::inherit()
+        },
+    )?;
+    let mut start_gate = sim.stdin.take();
+    let clock_heard = std::cell::Cell::new(false);
     let ts = controller.sample_time();
     let mut observe = |topic: &str, t: i64, cdr: &[u8]| {
+        if topic == "/clock" {
+            clock_heard.set(true);
+        }
         if let Some(view) = live.as_mut() {
             view.log(topic, t, cdr);
         }
@@ -934,6 +964,16 @@ pub fn run_placed(
     let mut sim_summary_line = None;
     let sim_status = loop {
         let n = recorder.poll_with(&mut observe)?;
+        let heard_step_0 = || {
+            let a = analysis.borrow();
+            clock_heard.get() && a.states > 0 && a.newest_command.is_some()
+        };
+        if start_gate.is_some() && heard_step_0() {
+            if let Some(mut stdin) = start_gate.take() {
+                // A simulator that already exited shows below; its stdin is then closed.
+                let _ = writeln!(stdin, "start").and_then(|()| stdin.flush());
+            }
+        }
         while let Ok(line) = sim_out.try_recv() {
             match line.strip_prefix("SIM_SUMMARY") {
                 Some(s) => sim_summary_line = Some(s.trim().to_string()),
@@ -1009,6 +1049,13 @@ pub fn run_placed(
             "mpc_node failed ({mpc_status}); its log:\n{}",
             std::fs::read_to_string(dir.join("mpc_node.log")).unwrap_or_default()
         );
+    }
+    if gated {
+        let log = std::fs::read_to_string(dir.join("sim_node.log")).unwrap_or_default();
+        if let Some(line) = log.lines().find(|l| l.contains("start gate:")) {
+            let said = line.split_once("start gate:").map_or(line, |(_, r)| r);
+            eprintln!("fgmpc run: secured, sim_node's start gate:{said}");
+        }
     }
     let log_panics = ["sim_node.log", "mpc_node.log"]
         .iter()

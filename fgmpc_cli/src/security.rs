@@ -912,11 +912,15 @@ pub fn secure_run(keystore: &Path) -> Result<()> {
     Ok(())
 }
 
+/// Whether this process runs secured (`ROS_SECURITY_ENABLE=true`, as [`secure_run`] sets).
+pub fn secured() -> bool {
+    std::env::var("ROS_SECURITY_ENABLE").is_ok_and(|v| v.trim() == "true")
+}
+
 /// The enclave override of a node that `fgmpc run` starts, when this process runs secured.
 pub fn child_env(binary: &Path) -> Vec<(&'static str, String)> {
-    let secured = std::env::var("ROS_SECURITY_ENABLE").is_ok_and(|v| v.trim() == "true");
     match binary.file_name().and_then(|n| n.to_str()) {
-        Some(name) if secured => vec![("ROS_SECURITY_ENCLAVE_OVERRIDE", run_enclave(name))],
+        Some(name) if secured() => vec![("ROS_SECURITY_ENCLAVE_OVERRIDE", run_enclave(name))],
         _ => vec![],
     }
 }

@@ -11,6 +11,7 @@
 //! | `lockstep_timeout` | 1.0 | wall seconds to wait for a command before holding the last one |
 //! | `startup_timeout` | 30.0 | wall seconds to wait for subscribers and the first command |
 //! | `wait_for_subscribers` | 1 | state subscribers (controller, recorder) to wait for |
+//! | `start_gate` | `matched` | `matched`: start once they match; `stdin`: then also hold step 0 until a line `start` on standard input (below) |
 //! | `initial_state` | method §3.1 scenario / steady state / zero | 12, 3 or NX numbers |
 //! | `initial_input` | hover / the flow of `initial_ph` / zero | 4, 1 or NU numbers (ZOH before the first command) |
 //! | `initial_ph` | 7.0 | pH: start at the steady state of this pH |
@@ -25,6 +26,17 @@
 //! `real_time_factor` without `mode:=paced`, `lockstep_timeout` with it, `initial_ph` for the
 //! quadrotor (or with both `initial_state` and `initial_input`), `noise_seed` without noise,
 //! `config` for the built-in plants.
+//!
+//! `start_gate:=stdin` is for an orchestrator that must know its recorder hears the loop before
+//! the loop starts (`fgmpc run --keystore`). Under DDS Security, two endpoints match before their
+//! keys are exchanged; until then a writer cannot encrypt for the reader, and a best-effort
+//! reader (the plant state's, `/clock`'s) loses those samples for good. So the held simulator
+//! publishes step 0 (its references first, then `/clock` and the state) every 250 ms and takes
+//! no command until `start` arrives; the orchestrator sends it once its recorder has received
+//! the state and `/clock` of step 0 and the controller's answer to it. The step then runs as
+//! usual (the controller answers the repeated stamp with the same command), and in paced mode
+//! the wall clock of the run starts there. End of input before `start` stops the simulator, as
+//! does `startup_timeout`.
 //!
 //! The linear plant ([`mpc_core::sim::LinearPlant`]) is the configuration's model as its
 //! design discretises it (zero-order hold at the configuration's `sample_time` for a
@@ -79,6 +91,8 @@ pub struct SimConfig {
     pub startup_timeout: f64,
     /// State subscribers to wait for before the first step.
     pub wait_for_subscribers: usize,
+    /// `start_gate:=stdin`: hold step 0 until a line `start` on standard input.
+    pub start_on_stdin: bool,
     /// Initial plant state.
     pub initial_state: Vec<f64>,
     /// Input held until the first command arrives.
@@ -274,6 +288,13 @@ impl SimConfig {
         if wait < 0 {
             bail!("parameter wait_for_subscribers: must be ≥ 0, got {wait}");
         }
+        let start_on_stdin = match p.string("start_gate")?.as_deref() {
+            None | Some("matched") => false,
+            Some("stdin") => true,
+            Some(other) => {
+                bail!("parameter start_gate: must be matched or stdin, got {other:?}")
+            }
+        };
         Ok(Self {
             plant,
             model,
@@ -283,6 +304,7 @@ impl SimConfig {
             lockstep_timeout: positive(p, "lockstep_timeout", 1.0)?,
             startup_timeout: positive(p, "startup_timeout", 30.0)?,
             wait_for_subscribers: wait as usize,
+            start_on_stdin,
             initial_state,
             initial_input,
             references,
@@ -381,6 +403,17 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("4 numbers per entry"), "{e}");
+        let e = SimConfig::from_parameters(&params(&["-p", "start_gate:=later"]))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("parameter start_gate: must be matched or stdin"),
+            "{e}"
+        );
+        let gate = |args: &[&str]| SimConfig::from_parameters(&params(args)).unwrap();
+        assert!(!gate(&[]).start_on_stdin);
+        assert!(!gate(&["-p", "start_gate:=matched"]).start_on_stdin);
+        assert!(gate(&["-p", "start_gate:=stdin"]).start_on_stdin);
     }
 
     #[test]

@@ -100,6 +100,21 @@ pub fn declarations(given: &Parameters, config: &SimConfig) -> ParameterTable {
             Some(ParameterValue::Integer(config.wait_for_subscribers as i64)),
         ),
         (
+            "start_gate",
+            Kind::String,
+            "matched (start once the subscribers match) or stdin (then hold step 0 until a line \
+             start on standard input)",
+            Range::None,
+            Some(ParameterValue::String(
+                if config.start_on_stdin {
+                    "stdin"
+                } else {
+                    "matched"
+                }
+                .into(),
+            )),
+        ),
+        (
             "initial_state",
             Kind::DoubleArray,
             "the plant's initial state",

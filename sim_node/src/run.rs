@@ -389,7 +389,7 @@ pub fn run(node: &mut RosNode, config: &SimConfig, stop: &AtomicBool) -> Result<
     let mut latencies = LatencyHistogram::new();
     let every = progress_every();
     let mut interval: Vec<(u64, f64, f64)> = vec![];
-    let loop_start = Instant::now();
+    let mut loop_start = Instant::now();
     let mut k: u64 = 0;
     loop {
         let stamp = Time::from_nanos(k as i64 * ts_ns);
@@ -410,6 +410,29 @@ pub fn run(node: &mut RosNode, config: &SimConfig, stop: &AtomicBool) -> Result<
             }
             Ok(Instant::now())
         };
+        if k == 0 && config.start_on_stdin {
+            let mut held = 0u32;
+            let started = hold_until_start(
+                || {
+                    held += 1;
+                    publish(plant.as_mut()).map(|_| ())
+                },
+                config.startup_timeout,
+                &stopped,
+            )?;
+            if !started {
+                return Ok(summary);
+            }
+            node.log(
+                LogLevel::Info,
+                stamp,
+                &format!(
+                    "start gate: step 0 held for {:.2} s ({held} publications) until `start`",
+                    loop_start.elapsed().as_secs_f64()
+                ),
+            );
+            loop_start = Instant::now();
+        }
         let mut sent = publish(plant.as_mut())?;
         summary.steps += 1;
         summary.final_time_s = t;
@@ -508,6 +531,53 @@ pub fn run(node: &mut RosNode, config: &SimConfig, stop: &AtomicBool) -> Result<
         ),
     );
     Ok(summary)
+}
+
+/// `start_gate:=stdin` ([`crate::config`]): publishes step 0 every 250 ms until a line `start`
+/// arrives on standard input. `Ok(false)` when stopped first.
+///
+/// # Errors
+/// Standard input ended or failed before `start`, or `startup_timeout` passed.
+fn hold_until_start(
+    mut publish: impl FnMut() -> Result<()>,
+    startup_timeout: f64,
+    stopped: &impl Fn() -> bool,
+) -> Result<bool> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut line = String::new();
+        loop {
+            line.clear();
+            match std::io::stdin().read_line(&mut line) {
+                Ok(0) | Err(_) => {
+                    let _ = tx.send(false);
+                    return;
+                }
+                Ok(_) if line.trim() == "start" => {
+                    let _ = tx.send(true);
+                    return;
+                }
+                Ok(_) => {}
+            }
+        }
+    });
+    let begin = Instant::now();
+    loop {
+        if stopped() {
+            return Ok(false);
+        }
+        if begin.elapsed().as_secs_f64() > startup_timeout {
+            bail!("start_gate:=stdin: no `start` on standard input within {startup_timeout} s");
+        }
+        publish()?;
+        match rx.recv_timeout(Duration::from_millis(250)) {
+            Ok(true) => return Ok(true),
+            Ok(false) | Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                bail!("start_gate:=stdin: standard input ended before a line `start`")
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+        }
+    }
 }
 
 #[cfg(test)]

@@ -447,10 +447,18 @@ fn a_capture_of_the_secured_run_holds_no_plain_payload() {
             open.len()
         );
             let (secured, capture) = captured_run(&dir, Some(&dir.join("keystore")));
-            // Looked for: what the secured run recorded, and the open run's payloads too. The
-            // lockstep loop is deterministic, so the secured run sent the same states and
-            // commands; its own bag is not needed to know them (in one CI run under load the
-            // secured recorder kept 7 of the 61 states, which the count below would not see).
+            // The lockstep loop is deterministic: the secured run must record exactly what the
+            // open one did. (Before sim_node's start gate, the secured recorder lost the states
+            // sent before its keys were exchanged: 7 of 61 kept in one CI run under load.)
+            let missing = open.iter().filter(|p| !secured.contains(p)).count();
+            assert!(
+                missing == 0 && secured.len() == open.len(),
+                "the secured run recorded {} payloads, the open run {}; {missing} of the open \
+                 run's are missing from the secured bag",
+                secured.len(),
+                open.len()
+            );
+            // Looked for: what the secured run recorded, and the open run's payloads too.
             let mut candidates = secured.clone();
             candidates.extend(open.iter().filter(|p| !secured.contains(p)).cloned());
             let shared = open.iter().filter(|p| secured.contains(p)).count();
