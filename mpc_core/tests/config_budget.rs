@@ -113,21 +113,21 @@ fn fuzzy_models_and_horizons_are_bounded() {
     );
     // More moves than the fuzzy runtime blends: refused before any work is estimated.
     let e = refused(&fuzzy(&format!(
-        "models: 31, prediction_horizon: 400, control_horizon: 400, {base}"
+        "models: 15, prediction_horizon: 400, control_horizon: 400, {base}"
     )));
     assert!(
         e.contains("fuzzy.control_horizon: the fuzzy controller blends at most 64 moves"),
         "{e}"
     );
     let e = refused(&fuzzy(&format!(
-        "models: 31, prediction_horizon: 2000, control_horizon: 64, {base}"
+        "models: 15, prediction_horizon: 2000, control_horizon: 64, {base}"
     )));
     assert!(
         e.contains("fuzzy.prediction_horizon: the design would")
             || e.contains("fuzzy.control_horizon: the design would take"),
         "{e}"
     );
-    assert!(e.contains("31 designs share"), "{e}");
+    assert!(e.contains("15 designs share"), "{e}");
     let weights = vec!["1"; 5000].join(",");
     let e = refused(&format!(
         "fuzzy: {{ models: 6, prediction_horizon: 10, control_horizon: 10, \

@@ -5,7 +5,8 @@
 //! allocated, every configuration whose design would form a matrix of more than
 //! [`MAX_MATRIX_ENTRIES`] entries or would spend more than [`MAX_WORK`] multiply-adds in its
 //! dense products, and every fuzzy configuration with more local models than its runtime holds
-//! ([`MAX_MODELS`]) or than its clustering can place within that work ([`MAX_CLUSTERED_MODELS`]),
+//! ([`MAX_MODELS`]) or than its clustering can place within [`MAX_CLUSTER_WORK`]
+//! ([`MAX_CLUSTERED_MODELS`]),
 //! or with more moves than its runtime holds (`fuzzy.control_horizon` ≤
 //! [`crate::fgm::POLISH_MAX_VARIABLES`]). The error names the field to lower and the limit.
 //!
@@ -47,12 +48,18 @@ pub const MAX_WORK: u64 = 2_000_000_000;
 /// [`crate::fuzzy::MAX_MODELS`]).
 pub const MAX_MODELS: usize = crate::fuzzy::MAX_MODELS;
 
+/// Most distance ratios the fuzzy c-means of a fuzzy pH design may take in its worst case
+/// ([`PH_CLUSTER_MAX_ITERATIONS`] iterations of [`PH_CLUSTER_POINTS`]` · models²`): 5·10⁸,
+/// about 1 s in a release build here (the clustering of 32 models, 5 394 iterations and
+/// 1.1·10⁹ ratios, took 2.4 s), and about ten times that unoptimised (the corpus replay of
+/// `fuzz_corpora`). A ratio is a division, unlike [`MAX_WORK`]'s vectorised multiply-adds.
+pub const MAX_CLUSTER_WORK: u64 = 500_000_000;
+
 /// Most local models a fuzzy pH configuration may ask for: the design finds their operating
-/// points by fuzzy c-means, up to [`PH_CLUSTER_MAX_ITERATIONS`] iterations of
-/// [`PH_CLUSTER_POINTS`]` · models²` distance ratios, and this is the most models whose worst
-/// case stays inside [`MAX_WORK`] (31: 1.93·10⁹; the clustering of 32 models converges in
-/// 5 394 iterations, about 2.4 s in a release build, and 40 models in 7 936).
-pub const MAX_CLUSTERED_MODELS: usize = clustered_models_within(MAX_WORK);
+/// points by fuzzy c-means, and this is the most models whose worst case stays inside
+/// [`MAX_CLUSTER_WORK`] (15: 4.5·10⁸ ratios; the clustering of 15 models converges in far fewer
+/// than [`PH_CLUSTER_MAX_ITERATIONS`] iterations, 1 605 at 16 models).
+pub const MAX_CLUSTERED_MODELS: usize = clustered_models_within(MAX_CLUSTER_WORK);
 const _: () = assert!(MAX_CLUSTERED_MODELS <= MAX_MODELS);
 
 const fn clustered_models_within(work: u64) -> usize {
@@ -628,9 +635,9 @@ mod tests {
     #[test]
     fn the_clustering_bound_is_the_most_models_inside_the_work_budget() {
         let worst = |c: usize| (PH_CLUSTER_MAX_ITERATIONS * PH_CLUSTER_POINTS * c * c) as u64;
-        assert_eq!(MAX_CLUSTERED_MODELS, 31);
-        assert!(worst(MAX_CLUSTERED_MODELS) <= MAX_WORK);
-        assert!(worst(MAX_CLUSTERED_MODELS + 1) > MAX_WORK);
+        assert_eq!(MAX_CLUSTERED_MODELS, 15);
+        assert!(worst(MAX_CLUSTERED_MODELS) <= MAX_CLUSTER_WORK);
+        assert!(worst(MAX_CLUSTERED_MODELS + 1) > MAX_CLUSTER_WORK);
     }
 
     fn quadrotor(np: usize, nc: usize) -> DesignSize {
