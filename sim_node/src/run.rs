@@ -419,6 +419,7 @@ pub fn run(node: &mut RosNode, config: &SimConfig, stop: &AtomicBool) -> Result<
                 },
                 config.startup_timeout,
                 &stopped,
+                std::io::stdin(),
             )?;
             if !started {
                 return Ok(summary);
@@ -534,21 +535,23 @@ pub fn run(node: &mut RosNode, config: &SimConfig, stop: &AtomicBool) -> Result<
 }
 
 /// `start_gate:=stdin` ([`crate::config`]): publishes step 0 every 250 ms until a line `start`
-/// arrives on standard input. `Ok(false)` when stopped first.
+/// arrives on `input` (standard input). `Ok(false)` when stopped first.
 ///
 /// # Errors
-/// Standard input ended or failed before `start`, or `startup_timeout` passed.
+/// The input ended or failed before `start`, or `startup_timeout` passed.
 fn hold_until_start(
     mut publish: impl FnMut() -> Result<()>,
     startup_timeout: f64,
     stopped: &impl Fn() -> bool,
+    input: impl std::io::Read + Send + 'static,
 ) -> Result<bool> {
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
+        let mut input = std::io::BufReader::new(input);
         let mut line = String::new();
         loop {
             line.clear();
-            match std::io::stdin().read_line(&mut line) {
+            match std::io::BufRead::read_line(&mut input, &mut line) {
                 Ok(0) | Err(_) => {
                     let _ = tx.send(false);
                     return;
@@ -583,6 +586,39 @@ fn hold_until_start(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_start_gate_holds_step_0_until_start() {
+        let never = || false;
+        let hold = |input: &'static [u8], stopped: &dyn Fn() -> bool| {
+            let mut published = 0;
+            let r = hold_until_start(
+                || {
+                    published += 1;
+                    Ok(())
+                },
+                5.0,
+                &stopped,
+                input,
+            );
+            (r.map_err(|e| e.to_string()), published)
+        };
+        // Step 0 is published before the input is waited for (again every 250 ms while the
+        // reader has not answered); other lines are ignored.
+        for input in [&b"start\n"[..], b"go\n  start  \n"] {
+            let (r, published) = hold(input, &never);
+            assert_eq!(r, Ok(true));
+            assert!(published >= 1);
+        }
+        let (r, published) = hold(b"", &never);
+        assert!(
+            r.as_ref()
+                .is_err_and(|e| e.contains("standard input ended before a line `start`")),
+            "{r:?}"
+        );
+        assert!(published >= 1);
+        assert_eq!(hold(b"", &|| true), (Ok(false), 0));
+    }
 
     #[test]
     fn percentiles_use_nearest_rank() {
