@@ -428,8 +428,13 @@ pub fn run(node: &mut RosNode, config: &SimConfig, stop: &AtomicBool) -> Result<
                 LogLevel::Info,
                 stamp,
                 &format!(
-                    "start gate: step 0 held for {:.2} s ({held} publications) until `start`",
-                    loop_start.elapsed().as_secs_f64()
+                    "start gate: step 0 held for {:.2} s (published {}) until `start`",
+                    loop_start.elapsed().as_secs_f64(),
+                    if held == 1 {
+                        "once".to_string()
+                    } else {
+                        format!("{held} times")
+                    }
                 ),
             );
             loop_start = Instant::now();
