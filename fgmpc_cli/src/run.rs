@@ -968,11 +968,9 @@ pub fn run_placed(
             let a = analysis.borrow();
             clock_heard.get() && a.states > 0 && a.newest_command.is_some()
         };
-        if start_gate.is_some() && heard_step_0() {
-            if let Some(mut stdin) = start_gate.take() {
-                // A simulator that already exited shows below; its stdin is then closed.
-                let _ = writeln!(stdin, "start").and_then(|()| stdin.flush());
-            }
+        if let Some(mut stdin) = start_gate.take_if(|_| heard_step_0()) {
+            // A simulator that already exited shows below; its stdin is then closed.
+            let _ = writeln!(stdin, "start").and_then(|()| stdin.flush());
         }
         while let Ok(line) = sim_out.try_recv() {
             match line.strip_prefix("SIM_SUMMARY") {
@@ -1050,16 +1048,15 @@ pub fn run_placed(
             std::fs::read_to_string(dir.join("mpc_node.log")).unwrap_or_default()
         );
     }
+    let logs = ["sim_node.log", "mpc_node.log"]
+        .map(|f| std::fs::read_to_string(dir.join(f)).unwrap_or_default());
     if gated {
-        let log = std::fs::read_to_string(dir.join("sim_node.log")).unwrap_or_default();
-        if let Some(line) = log.lines().find(|l| l.contains("start gate:")) {
-            let said = line.split_once("start gate:").map_or(line, |(_, r)| r);
+        if let Some((_, said)) = logs[0].lines().find_map(|l| l.split_once("start gate:")) {
             eprintln!("fgmpc run: secured, sim_node's start gate:{said}");
         }
     }
-    let log_panics = ["sim_node.log", "mpc_node.log"]
+    let log_panics = logs
         .iter()
-        .map(|f| std::fs::read_to_string(dir.join(f)).unwrap_or_default())
         .map(|t| t.lines().filter(|l| l.contains("panicked")).count() as u64)
         .sum();
     let _ = std::fs::remove_dir_all(&dir);

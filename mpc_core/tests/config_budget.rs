@@ -83,28 +83,27 @@ fn solver_budgets_are_bounded() {
 
 #[test]
 fn fuzzy_models_and_horizons_are_bounded() {
-    let fuzzy = |body: &str| format!("fuzzy: {{ {body} }}\nsolver: {{ iterations: 50 }}\n");
-    let base = "rate_weight_scale: 1, schedule_reference_weight: 0.5, output_weights: [10]";
-    let e = refused(&fuzzy(&format!(
-        "models: 100000, prediction_horizon: 10, control_horizon: 10, {base}"
-    )));
+    // The error for a fuzzy pH configuration of these models and horizons.
+    let fuzzy = |models: &str, np: &str, nc: &str| {
+        refused(&format!(
+            "fuzzy: {{ models: {models}, prediction_horizon: {np}, control_horizon: {nc}, \
+             rate_weight_scale: 1, schedule_reference_weight: 0.5, output_weights: [10] }}\n\
+             solver: {{ iterations: 50 }}\n"
+        ))
+    };
+    let e = fuzzy("100000", "10", "10");
     assert!(
         e.contains(&format!("fuzzy.models: must lie in 1..={MAX_MODELS}")),
         "{e}"
     );
-    let e = refused(&fuzzy(&format!(
-        "models: 6, prediction_horizon: 18446744073709551615, control_horizon: 10, {base}"
-    )));
+    let e = fuzzy("6", "18446744073709551615", "10");
     assert!(
         e.contains("fuzzy.prediction_horizon: the design would"),
         "{e}"
     );
     // More models than the clustering of the operating points can place within the work budget
     // (found by fuzzing: 40 models took minutes in fuzzy c-means).
-    let e = refused(&fuzzy(&format!(
-        "models: {}, prediction_horizon: 10, control_horizon: 10, {base}",
-        MAX_CLUSTERED_MODELS + 1
-    )));
+    let e = fuzzy(&(MAX_CLUSTERED_MODELS + 1).to_string(), "10", "10");
     assert!(
         e.contains(&format!(
             "fuzzy.models: the design clusters at most {MAX_CLUSTERED_MODELS} operating points"
@@ -112,16 +111,12 @@ fn fuzzy_models_and_horizons_are_bounded() {
         "{e}"
     );
     // More moves than the fuzzy runtime blends: refused before any work is estimated.
-    let e = refused(&fuzzy(&format!(
-        "models: 15, prediction_horizon: 400, control_horizon: 400, {base}"
-    )));
+    let e = fuzzy("15", "400", "400");
     assert!(
         e.contains("fuzzy.control_horizon: the fuzzy controller blends at most 64 moves"),
         "{e}"
     );
-    let e = refused(&fuzzy(&format!(
-        "models: 15, prediction_horizon: 2000, control_horizon: 64, {base}"
-    )));
+    let e = fuzzy("15", "2000", "64");
     assert!(
         e.contains("fuzzy.prediction_horizon: the design would")
             || e.contains("fuzzy.control_horizon: the design would take"),
