@@ -16,11 +16,13 @@
 //! Run: `cargo bench -p fgmpc --bench horizon_scaling` (a few minutes; needs DAQP in `.venv`,
 //! see `qp_solvers`). Writes `target/horizon_scaling.png` (`-- --figure PATH` elsewhere).
 
+use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::Instant;
 
 use fgmpc::plot::{Figure, Panel, Series, Stroke};
 use fgmpc::report::{self, VARIANTS};
+use mpc_core::controller::Settings;
 use mpc_core::design::quadrotor::{paper_problem, paper_scenario, PREDICTION_HORIZON};
 use mpc_core::design::{Design, HostController, Preconditioner, Problem};
 use mpc_core::plant::quadrotor::{QuadrotorParams, SAMPLE_TIME_S};
@@ -85,14 +87,19 @@ fn fmt_cell(c: &Option<Cell>) -> String {
 }
 
 /// Ours: the fastest passing FGM count before the finish, warm or cold.
-fn ours(design: &Design, seq: &Sequence, overhead: f64, warm: bool) -> Option<Cell> {
+fn ours(
+    design: &Design,
+    seq: &Sequence,
+    overhead: f64,
+    warm: bool,
+) -> Option<(Cell, Settings<f64>)> {
     // The finish's round cap raised with n (the shipped 12 stop it short from n = 80 on: the
     // active set changes in more places per step at long horizons).
     let finish = report::Variant {
         polish_rounds: VARIANTS[2].polish_rounds.max(design.n() as u32),
         ..VARIANTS[2]
     };
-    let mut best: Option<Cell> = None;
+    let mut best: Option<(Cell, Settings<f64>)> = None;
     for i in FGM_COUNTS {
         let settings = loop_settings::<f64>(finish, i, warm);
         let (plans, rounds) = fgm_loop(design, seq, settings, None);
@@ -105,16 +112,108 @@ fn ours(design: &Design, seq: &Sequence, overhead: f64, warm: bool) -> Option<Ce
             overhead,
         );
         let max_rounds = rounds.iter().copied().max().unwrap_or(0);
-        if best.as_ref().is_none_or(|b| times.median < b.times.median) {
-            best = Some(Cell {
-                setting: format!("{i} it + ≤{max_rounds} rounds"),
-                verdict,
-                setup: None,
-                times,
-            });
+        if best
+            .as_ref()
+            .is_none_or(|(b, _)| times.median < b.times.median)
+        {
+            best = Some((
+                Cell {
+                    setting: format!("{i} it + ≤{max_rounds} rounds"),
+                    verdict,
+                    setup: None,
+                    times,
+                },
+                settings,
+            ));
         }
     }
     best
+}
+
+/// Our solver alone on the QPs the controller solved (the others are handed f ready): one
+/// untimed pass of the controller along the sequence records each step's f and starting point
+/// (the shifted previous solution, or U = 1⊗u(k−1) cold), then `passes` timed passes run
+/// `box_blocks::solve` alone on them. Every solution is checked bit for bit against the
+/// controller's own (a mismatch panics: the replay would not be the controller's solve). `None`
+/// for a design without decoupled blocks (the dense path is not replayed here).
+fn time_blocks_alone(
+    design: &Design,
+    seq: &Sequence,
+    settings: Settings<f64>,
+    passes: usize,
+) -> Option<Vec<Vec<f64>>> {
+    let buffers = design.buffers::<f64>();
+    let data = buffers.data().expect("consistent buffers");
+    let blocks = *data.blocks()?;
+    let n = design.n();
+    let mut c =
+        HostController::new(&buffers, settings, &seq.u_prev[0]).expect("consistent buffers");
+    let (mut fs, mut starts, mut solutions) = (vec![], vec![], vec![]);
+    for k in 0..seq.x.len() {
+        c.state.set_input(&data, &seq.u_prev[k]);
+        let mut start = c.state.solution().to_vec();
+        if settings.warm_start && k > 0 {
+            data.shift_warm_start(&mut start);
+        } else {
+            data.cold_start(c.state.input(), &mut start);
+        }
+        c.step(&seq.x[k], &seq.y[k], &seq.reference[k]);
+        fs.push(c.work.linear_term(n).to_vec());
+        starts.push(start);
+        solutions.push(c.state.solution().to_vec());
+    }
+    let (mut w, mut gradient) = (vec![0.0; n], vec![0.0; n]);
+    let mut scratch = vec![0.0; blocks.scratch_len()];
+    let mut z = vec![0.0; n];
+    let runs = (0..passes)
+        .map(|_| {
+            (0..fs.len())
+                .map(|k| {
+                    z.copy_from_slice(&starts[k]);
+                    let t = Instant::now();
+                    mpc_core::box_blocks::solve(
+                        &blocks,
+                        black_box(&fs[k]),
+                        &mut z,
+                        &mut w,
+                        &mut gradient,
+                        &mut scratch,
+                        &settings.fgm,
+                        settings.polish_rounds,
+                    );
+                    let elapsed = t.elapsed().as_secs_f64() * 1e6;
+                    let same = z
+                        .iter()
+                        .zip(&solutions[k])
+                        .all(|(a, b)| a.to_bits() == b.to_bits());
+                    assert!(
+                        same,
+                        "step {k}: the replayed solve differs from the controller's"
+                    );
+                    elapsed
+                })
+                .collect()
+        })
+        .collect();
+    Some(runs)
+}
+
+/// The solve of [`ours`]'s chosen setting alone, on the f the controller formed
+/// ([`time_blocks_alone`]): the part of our step that the peers' figures cover.
+fn ours_alone(
+    design: &Design,
+    seq: &Sequence,
+    overhead: f64,
+    chosen: &Option<(Cell, Settings<f64>)>,
+) -> Option<Cell> {
+    let (cell, settings) = chosen.as_ref()?;
+    let runs = time_blocks_alone(design, seq, *settings, passes(design.n()))?;
+    Some(Cell {
+        setting: cell.setting.clone(),
+        verdict: cell.verdict,
+        setup: None,
+        times: step_times(&runs, overhead),
+    })
 }
 
 /// Ours without the finish (FGM + Jacobi alone, warm-started): the smallest iteration count that
@@ -187,6 +286,62 @@ fn rust_solver(
         }
     }
     None
+}
+
+/// Our dual active-set method (`qp::dual`, method §2.4.3) on the same box QP, the box as n hard
+/// rows: set up once (H = RᵀR and M = R⁻¹, in H's decoupled blocks when it has them; the setup
+/// is that design, timed), then one solve per step, warm-started from the previous working set or
+/// cold (the working set forgotten before each step): z per step, and (setup µs, step µs) if timed.
+fn dual_loop(
+    seq: &Sequence,
+    eps: f64,
+    warm: bool,
+    times: Option<(&mut Vec<f64>, &mut Vec<f64>)>,
+) -> Vec<nalgebra::DVector<f64>> {
+    use mpc_core::design::constraints::DualQpDesign;
+    use mpc_core::qp::{dual, QpSettings, QpWork};
+    let qp0 = &seq.referees[0].qp;
+    let n = qp0.linear.len();
+    let (buffers, setup) = timed(|| {
+        let identity = nalgebra::DMatrix::<f64>::identity(n, n);
+        DualQpDesign::new(&qp0.hessian, &identity, n, &nalgebra::DVector::zeros(0))
+            .expect("H is positive definite")
+            .buffers::<f64>()
+    });
+    let data = buffers.data().expect("consistent buffers");
+    let mut floats = vec![0.0; QpWork::<f64>::floats_len(n)];
+    let mut indices = vec![0u16; QpWork::<f64>::indices_len(n, n)];
+    let mut work = QpWork::new(&mut floats, &mut indices);
+    let settings = QpSettings {
+        max_iterations: 10 * n as u32 + 200,
+        tolerance: eps,
+        warm_start: warm,
+    };
+    let mut zs = vec![];
+    let mut step = vec![];
+    let mut z = vec![0.0; n];
+    for r in &seq.referees {
+        if !warm {
+            work.reset();
+        }
+        let (f, lo, hi) = (
+            r.qp.linear.as_slice(),
+            r.qp.lower.as_slice(),
+            r.qp.upper.as_slice(),
+        );
+        let (report, t) = timed(|| dual::solve(&data, f, lo, hi, &mut z, &mut work, &settings));
+        zs.push(if report.status.converged() {
+            nalgebra::DVector::from_row_slice(&z)
+        } else {
+            nalgebra::DVector::from_element(n, f64::NAN)
+        });
+        step.push(t);
+    }
+    if let Some((s, t)) = times {
+        s.push(setup);
+        t.extend(step);
+    }
+    zs
 }
 
 /// DAQP (Python, own clock) cold and warm along the sequence.
@@ -304,11 +459,34 @@ fn main() {
         };
         let plain = Design::new(p, Preconditioner::None).expect("designs");
         let seq = sequence(&plain, &jacobi);
-        let mut cells = vec![(
-            "ours: FGM + Jacobi + finish (f64)".to_string(),
+        let (cold, warm) = (
             ours(&jacobi, &seq, overhead, false),
             ours(&jacobi, &seq, overhead, true),
-        )];
+        );
+        let alone = (
+            ours_alone(&jacobi, &seq, overhead, &cold),
+            ours_alone(&jacobi, &seq, overhead, &warm),
+        );
+        let mut cells = vec![
+            (
+                "ours: FGM + Jacobi + finish (f64)".to_string(),
+                cold.map(|c| c.0),
+                warm.map(|c| c.0),
+            ),
+            (
+                "ours: the same, solve alone (f given)".to_string(),
+                alone.0,
+                alone.1,
+            ),
+        ];
+        let mut dual_slow = false;
+        let cold = rust_solver(&seq, overhead, n, &mut dual_slow, |eps, t| {
+            dual_loop(&seq, eps, false, t)
+        });
+        let warm = rust_solver(&seq, overhead, n, &mut dual_slow, |eps, t| {
+            dual_loop(&seq, eps, true, t)
+        });
+        cells.push(("ours: dual active set (f64)".into(), cold, warm));
         cells.push((
             "ours: FGM + Jacobi alone (f64; warm only, n ≤ 120)".to_string(),
             None,

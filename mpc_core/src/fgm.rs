@@ -237,6 +237,15 @@ pub fn solve<R: Real>(
     }
     project(z, lb, ub);
     work.w.copy_from_slice(z);
+    if settings.max_iterations == 0 {
+        // What the iteration below returns for a budget of 0 (the finish alone from the
+        // projected start, e.g. warm-started at long horizons), without its set-up.
+        return FgmStats {
+            iterations: 0,
+            gradient_map_norm: R::ZERO,
+            converged: false,
+        };
+    }
     // Sizes met in practice get a constant-size kernel: the compiler unrolls and vectorises the
     // axpy loop (method §7: 1.9× in f64, 2.6× in f32 over a runtime-size row-dot loop).
     macro_rules! dispatch {
@@ -535,7 +544,41 @@ pub fn polish<R: Real>(
     work: &mut PolishWork<'_, R>,
     max_rounds: u32,
 ) -> PolishStats {
-    let n = qp.n;
+    // Sizes met in practice (those of `solve`: the decoupled blocks of Nc moves and small dense
+    // QPs) get a copy with every loop bound a constant: unrolled and without bounds checks, the
+    // same operations in the same order, so bit-identical to the general one (method §2.7.2:
+    // 1.7× fewer host instructions per warm solve of the quadrotor's blocks of 3, 1.1× at blocks
+    // of 20). Not on the board: a copy costs flash (6.7 KB for n = 3 alone), and the board's
+    // instruction counts stay those of the general copy.
+    #[cfg(target_arch = "arm")]
+    {
+        polish_sized::<R, 0>(qp, f, lb, ub, z, work, max_rounds)
+    }
+    #[cfg(not(target_arch = "arm"))]
+    {
+        macro_rules! dispatch {
+            ($($size:literal),*) => {
+                match qp.n {
+                    $($size => polish_sized::<R, $size>(qp, f, lb, ub, z, work, max_rounds),)*
+                    _ => polish_sized::<R, 0>(qp, f, lb, ub, z, work, max_rounds),
+                }
+            };
+        }
+        dispatch!(3, 4, 5, 6, 8, 10, 12, 16, 20)
+    }
+}
+
+/// [`polish`] for n = `N`, or for any n with `N` = 0.
+fn polish_sized<R: Real, const N: usize>(
+    qp: &BoxQp<'_, R>,
+    f: &[R],
+    lb: &[R],
+    ub: &[R],
+    z: &mut [R],
+    work: &mut PolishWork<'_, R>,
+    max_rounds: u32,
+) -> PolishStats {
+    let n = if N == 0 { qp.n } else { N };
     let skipped = |rounds| PolishStats {
         outcome: PolishOutcome::Skipped,
         rounds,
@@ -749,6 +792,7 @@ pub fn polish<R: Real>(
 /// k × k block, k = |A|). Writes ν (in the order of A) to `multipliers`. Returns `false` when the
 /// block is not numerically positive definite.
 #[allow(clippy::too_many_arguments)] // the reduced system's operands
+#[cfg_attr(not(target_arch = "arm"), inline(always))] // into polish's sized copies (host)
 fn solve_face<R: Real>(
     inv: &[R],
     zu: &[R],
