@@ -86,20 +86,30 @@ fn fmt_cell(c: &Option<Cell>) -> String {
     }
 }
 
-/// Ours: the fastest passing FGM count before the finish, warm or cold.
+/// Ours: the fastest passing FGM count before the finish, warm or cold, chosen twice: by the
+/// whole control step, and by the solve alone on the controller's f ([`time_blocks_alone`], the
+/// part of our step that the peers' figures cover).
 fn ours(
     design: &Design,
     seq: &Sequence,
     overhead: f64,
     warm: bool,
-) -> Option<(Cell, Settings<f64>)> {
+) -> (Option<Cell>, Option<Cell>) {
     // The finish's round cap raised with n (the shipped 12 stop it short from n = 80 on: the
     // active set changes in more places per step at long horizons).
     let finish = report::Variant {
         polish_rounds: VARIANTS[2].polish_rounds.max(design.n() as u32),
         ..VARIANTS[2]
     };
-    let mut best: Option<(Cell, Settings<f64>)> = None;
+    let (mut step, mut alone): (Option<Cell>, Option<Cell>) = (None, None);
+    let keep_faster = |best: &mut Option<Cell>, cell: Cell| {
+        if best
+            .as_ref()
+            .is_none_or(|b| cell.times.median < b.times.median)
+        {
+            *best = Some(cell);
+        }
+    };
     for i in FGM_COUNTS {
         let settings = loop_settings::<f64>(finish, i, warm);
         let (plans, rounds) = fgm_loop(design, seq, settings, None);
@@ -107,27 +117,23 @@ fn ours(
         if !verdict.pass() {
             continue;
         }
+        let max_rounds = rounds.iter().copied().max().unwrap_or(0);
+        let cell = |times| Cell {
+            setting: format!("{i} it + ≤{max_rounds} rounds"),
+            verdict,
+            setup: None,
+            times,
+        };
         let times = step_times(
             &time_fgm_loop(design, seq, settings, passes(design.n())),
             overhead,
         );
-        let max_rounds = rounds.iter().copied().max().unwrap_or(0);
-        if best
-            .as_ref()
-            .is_none_or(|(b, _)| times.median < b.times.median)
-        {
-            best = Some((
-                Cell {
-                    setting: format!("{i} it + ≤{max_rounds} rounds"),
-                    verdict,
-                    setup: None,
-                    times,
-                },
-                settings,
-            ));
+        keep_faster(&mut step, cell(times));
+        if let Some(runs) = time_blocks_alone(design, seq, settings, passes(design.n())) {
+            keep_faster(&mut alone, cell(step_times(&runs, overhead)));
         }
     }
-    best
+    (step, alone)
 }
 
 /// Our solver alone on the QPs the controller solved (the others are handed f ready): one
@@ -198,24 +204,6 @@ fn time_blocks_alone(
     Some(runs)
 }
 
-/// The solve of [`ours`]'s chosen setting alone, on the f the controller formed
-/// ([`time_blocks_alone`]): the part of our step that the peers' figures cover.
-fn ours_alone(
-    design: &Design,
-    seq: &Sequence,
-    overhead: f64,
-    chosen: &Option<(Cell, Settings<f64>)>,
-) -> Option<Cell> {
-    let (cell, settings) = chosen.as_ref()?;
-    let runs = time_blocks_alone(design, seq, *settings, passes(design.n()))?;
-    Some(Cell {
-        setting: cell.setting.clone(),
-        verdict: cell.verdict,
-        setup: None,
-        times: step_times(&runs, overhead),
-    })
-}
-
 /// Ours without the finish (FGM + Jacobi alone, warm-started): the smallest iteration count that
 /// passes at every step, searched up to 65 536 where n ≤ [`FGM_ALONE_MAX_N`].
 fn ours_fgm_alone(design: &Design, seq: &Sequence, overhead: f64) -> Option<Cell> {
@@ -239,7 +227,7 @@ fn ours_fgm_alone(design: &Design, seq: &Sequence, overhead: f64) -> Option<Cell
 
 /// Our cost of one FGM iteration (no finish, cold, 200 iterations per step), ns.
 fn ns_per_iteration(design: &Design, seq: &Sequence, overhead: f64) -> f64 {
-    let plain_fgm = mpc_core::controller::Settings::<f64> {
+    let plain_fgm = Settings::<f64> {
         polish_rounds: 0,
         ..loop_settings(VARIANTS[1], 200, false)
     };
@@ -414,6 +402,17 @@ fn sequence(plain: &Design, jacobi: &Design) -> Sequence {
     sequence_of(plain, &scenario, &trajectory)
 }
 
+/// A row's name in the summary's header.
+fn short(name: &str) -> &str {
+    match name.split(" (").next().unwrap_or(name) {
+        "ours: FGM + Jacobi + finish" => "ours",
+        "ours: the same, solve alone" => "ours, solve alone",
+        "ours: dual active set" => "ours, dual AS",
+        "ours: FGM + Jacobi alone" => "ours, FGM alone",
+        other => other.split(' ').next().unwrap_or(other),
+    }
+}
+
 struct Line {
     np: usize,
     n: usize,
@@ -459,24 +458,14 @@ fn main() {
         };
         let plain = Design::new(p, Preconditioner::None).expect("designs");
         let seq = sequence(&plain, &jacobi);
-        let (cold, warm) = (
-            ours(&jacobi, &seq, overhead, false),
-            ours(&jacobi, &seq, overhead, true),
-        );
-        let alone = (
-            ours_alone(&jacobi, &seq, overhead, &cold),
-            ours_alone(&jacobi, &seq, overhead, &warm),
-        );
+        let (cold, cold_alone) = ours(&jacobi, &seq, overhead, false);
+        let (warm, warm_alone) = ours(&jacobi, &seq, overhead, true);
         let mut cells = vec![
-            (
-                "ours: FGM + Jacobi + finish (f64)".to_string(),
-                cold.map(|c| c.0),
-                warm.map(|c| c.0),
-            ),
+            ("ours: FGM + Jacobi + finish (f64)".to_string(), cold, warm),
             (
                 "ours: the same, solve alone (f given)".to_string(),
-                alone.0,
-                alone.1,
+                cold_alone,
+                warm_alone,
             ),
         ];
         let mut dual_slow = false;
@@ -553,11 +542,11 @@ fn main() {
     }
 
     // ----- summary: median step, warm and cold, against n
-    println!("\nsummary: median step µs (warm / cold) against n; ratio: the solver's warm median over ours");
+    println!("\nsummary: median step µs (warm / cold) against n; ratio: the solver's warm median over ours (the whole step)");
     let names: Vec<String> = lines[0].cells.iter().map(|c| c.0.clone()).collect();
     print!("{:>5} {:>5} {:>9} {:>8}", "n", "Np", "κ", "ns/it");
     for name in &names {
-        print!(" | {:>19}", name.split(' ').next().unwrap_or(""));
+        print!(" | {:>19}", short(name));
     }
     println!();
     for l in &lines {
@@ -597,7 +586,11 @@ fn main() {
         names
             .iter()
             .enumerate()
-            .filter(|(i, _)| warm || (*i != 1 && *i != 3))
+            // Cold: not the rows without a cold figure (our FGM alone) or with the same one
+            // (Clarabel, no warm start).
+            .filter(|(_, name)| {
+                warm || !(name.contains("warm only") || name.contains("no warm start"))
+            })
             .map(|(i, name)| Series {
                 name: name.clone(),
                 points: lines
@@ -621,7 +614,7 @@ fn main() {
             .map(|l| ((l.n as f64).log10(), (l.ns_iter).log10()))
             .collect(),
         stroke: Stroke::Dashed,
-        color: 5,
+        color: names.len(),
     });
     let fig = Figure {
         caption: "box-only quadrotor QP: median closed-loop step to a 1e-6 cost gap against n (log10-log10); cargo bench -p fgmpc --bench horizon_scaling".into(),

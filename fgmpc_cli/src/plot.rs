@@ -73,13 +73,15 @@ pub struct Figure {
 }
 
 fn palette(i: usize) -> RGBColor {
-    const COLORS: [RGBColor; 6] = [
+    const COLORS: [RGBColor; 8] = [
         RGBColor(0, 90, 180),
         RGBColor(210, 60, 20),
         RGBColor(20, 140, 60),
         RGBColor(140, 60, 170),
         RGBColor(200, 150, 0),
         RGBColor(90, 90, 90),
+        RGBColor(0, 160, 170),
+        RGBColor(220, 90, 150),
     ];
     COLORS[i % COLORS.len()]
 }

@@ -360,13 +360,33 @@ pub(crate) fn assemble_linear_term<R: Real>(
     u_prev: &[R],
     f: &mut [R],
 ) {
-    let (nx, ny, nu) = (dx.len(), error.len(), u_prev.len());
-    // The quadrotor's sizes get a constant-size kernel (unrolled on the Cortex-M4); the
-    // additions and their order are the same, so the result is bit-identical.
-    if (nx, ny, nu, n) == (12, 6, 4, 12) {
-        return linear_term_fixed::<R, 12, 6, 4, 12>(gains, dx, error, u_prev, f);
+    // On hosts, rows four at a time (every size): four independent chains of additions that the
+    // CPU overlaps, where one row's chain waits for each addition in turn; each row's own
+    // additions and their order are unchanged, so the result is bit-identical.
+    #[cfg(not(target_arch = "arm"))]
+    linear_term_interleaved(gains, n, dx, error, u_prev, f);
+    // On the board, the quadrotor's sizes get a constant-size kernel (unrolled); the additions
+    // and their order are the same, so the result is bit-identical.
+    #[cfg(target_arch = "arm")]
+    {
+        if (dx.len(), error.len(), u_prev.len(), n) == (12, 6, 4, 12) {
+            return linear_term_fixed::<R, 12, 6, 4, 12>(gains, dx, error, u_prev, f);
+        }
+        linear_term_rows(gains, 0..n, dx, error, u_prev, f);
     }
-    for i in 0..n {
+}
+
+/// Rows `rows` of [`assemble_linear_term`], one at a time.
+fn linear_term_rows<R: Real>(
+    gains: &LinearGains<'_, R>,
+    rows: core::ops::Range<usize>,
+    dx: &[R],
+    error: &[R],
+    u_prev: &[R],
+    f: &mut [R],
+) {
+    let (nx, ny, nu) = (dx.len(), error.len(), u_prev.len());
+    for i in rows {
         let mut acc = R::ZERO;
         let row = &gains.state[i * nx..(i + 1) * nx];
         for (a, b) in row.iter().zip(dx) {
@@ -384,6 +404,40 @@ pub(crate) fn assemble_linear_term<R: Real>(
     }
 }
 
+/// [`assemble_linear_term`] four rows at a time (the rest one at a time): per row the same
+/// additions in the same order as [`linear_term_rows`].
+#[cfg(not(target_arch = "arm"))]
+fn linear_term_interleaved<R: Real>(
+    gains: &LinearGains<'_, R>,
+    n: usize,
+    dx: &[R],
+    error: &[R],
+    u_prev: &[R],
+    f: &mut [R],
+) {
+    let (nx, ny, nu) = (dx.len(), error.len(), u_prev.len());
+    let quads = n / 4;
+    for q in 0..quads {
+        let i = 4 * q;
+        let mut acc = [R::ZERO; 4];
+        let mut add = |gain: &[R], width: usize, v: &[R]| {
+            let rows: [&[R]; 4] =
+                core::array::from_fn(|r| &gain[(i + r) * width..(i + r + 1) * width]);
+            for (k, &x) in v.iter().enumerate() {
+                for r in 0..4 {
+                    acc[r] += rows[r][k] * x;
+                }
+            }
+        };
+        add(gains.state, nx, dx);
+        add(gains.error, ny, error);
+        add(gains.input, nu, u_prev);
+        f[i..i + 4].copy_from_slice(&acc);
+    }
+    linear_term_rows(gains, 4 * quads..n, dx, error, u_prev, f);
+}
+
+#[cfg(target_arch = "arm")]
 fn linear_term_fixed<R: Real, const NX: usize, const NY: usize, const NU: usize, const N: usize>(
     gains: &LinearGains<'_, R>,
     dx: &[R],
@@ -1012,5 +1066,73 @@ impl<R: Real> ControlLaw for LinearMpc<R> {
 
     fn model_weights<'s, S: Buffer<R>>(&self, _state: &'s ControllerState<R, S>) -> &'s [R] {
         &[]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Deterministic values in (−1, 1) with varied magnitudes and signs (zeros included).
+    fn values<R: Real>(seed: &mut u64, len: usize) -> Vec<R> {
+        (0..len)
+            .map(|_| {
+                *seed = seed
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(1_442_695_040_888_963_407);
+                let u = (*seed >> 11) as f64 / (1u64 << 53) as f64;
+                let x = if seed.is_multiple_of(17) {
+                    0.0
+                } else {
+                    2.0 * u - 1.0
+                };
+                R::from_f64(x * 10f64.powi((*seed % 7) as i32 - 3))
+            })
+            .collect()
+    }
+
+    /// The linear term as the build computes it equals the one-row-at-a-time reference bit for
+    /// bit, for sizes with and without a remainder of rows (and the quadrotor's).
+    fn linear_term_matches_rows<R: Real>() {
+        let mut seed = 7;
+        for (nx, ny, nu, n) in [
+            (12, 6, 4, 12),
+            (12, 6, 4, 20),
+            (3, 2, 1, 7),
+            (5, 1, 2, 1),
+            (4, 2, 2, 0),
+        ] {
+            let (state, error_gain, input) = (
+                values::<R>(&mut seed, n * nx),
+                values::<R>(&mut seed, n * ny),
+                values::<R>(&mut seed, n * nu),
+            );
+            let gains = LinearGains {
+                state: &state,
+                error: &error_gain,
+                input: &input,
+            };
+            let (dx, error, u_prev) = (
+                values::<R>(&mut seed, nx),
+                values::<R>(&mut seed, ny),
+                values::<R>(&mut seed, nu),
+            );
+            let (mut f, mut reference) = (vec![R::ONE; n], vec![R::ONE; n]);
+            assemble_linear_term(&gains, n, &dx, &error, &u_prev, &mut f);
+            linear_term_rows(&gains, 0..n, &dx, &error, &u_prev, &mut reference);
+            for i in 0..n {
+                assert_eq!(
+                    f[i].to_f64().to_bits(),
+                    reference[i].to_f64().to_bits(),
+                    "row {i} of n = {n}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn linear_term_is_bit_identical_to_the_row_by_row_sum() {
+        linear_term_matches_rows::<f64>();
+        linear_term_matches_rows::<f32>();
     }
 }
