@@ -11,9 +11,13 @@
 //! U = 1⊗u(k−1); OSQP: warm_start off; DAQP: set up anew); warm: ours from the shifted previous
 //! plan, OSQP from its previous x, y, DAQP from its previous working set. Clarabel has no warm
 //! start (one row). Setup times (the others' factorisations; ours has none at run time) are
-//! reported separately. Also: our cost per FGM iteration (200 iterations, no finish) against n².
+//! reported separately. Ours twice: the whole control step (forming f inside it) and the solve
+//! alone on the controller's f (`box_blocks::solve`, checked bit for bit against the controller:
+//! what the peers' figures cover), each at its own fastest passing FGM count; and our dual
+//! active-set solver (`qp::dual`) on the same QP with the box as n hard rows (setup: its offline
+//! design). Also: our cost per FGM iteration (200 iterations, no finish) against n².
 //!
-//! Run: `cargo bench -p fgmpc --bench horizon_scaling` (a few minutes; needs DAQP in `.venv`,
+//! Run: `cargo bench -p fgmpc --bench horizon_scaling` (about 4 minutes; needs DAQP in `.venv`,
 //! see `qp_solvers`). Writes `target/horizon_scaling.png` (`-- --figure PATH` elsewhere).
 
 use std::hint::black_box;
