@@ -10,9 +10,13 @@
 //! cargo build --release -p mpc_core --example box_warm_profile
 //! valgrind --tool=callgrind --toggle-collect='*replay*' \
 //!     target/release/examples/box_warm_profile 3 20
+//! valgrind --tool=callgrind --toggle-collect='*whole_steps*' \
+//!     target/release/examples/box_warm_profile 3 20 step
 //! ```
 //!
-//! Arguments: Nc (default 3), passes (default 20). Prints the finish rounds per sample, the
+//! Arguments: Nc (default 3), passes (default 20), and `step` to time the whole control step
+//! instead ([`whole_steps`]: forming f, the warm start, the solve and the step's bookkeeping, on
+//! the recorded inputs). Prints the finish rounds per sample, the
 //! instructions' denominator (samples replayed) and the median of single timed calls in µs.
 
 use std::hint::black_box;
@@ -36,7 +40,10 @@ struct Recorded {
     rounds: Vec<u32>,
 }
 
-fn record(design: &Design, settings: Settings<f64>) -> Recorded {
+/// What the controller was given at each sample.
+type Inputs = mpc_core::sim::closed_loop::ControllerInputs;
+
+fn record(design: &Design, settings: Settings<f64>) -> (Recorded, Inputs) {
     let buffers = design.buffers::<f64>();
     let data = buffers.data().expect("consistent buffers");
     let n = design.n();
@@ -66,7 +73,25 @@ fn record(design: &Design, settings: Settings<f64>) -> Recorded {
         rec.solution.push(c.state.solution().to_vec());
         rec.rounds.push(report.polish_rounds);
     }
-    rec
+    (rec, inputs)
+}
+
+/// The whole control step along the recorded inputs, each result checked against the record.
+#[inline(never)]
+fn whole_steps(
+    c: &mut HostController<'_, f64>,
+    inputs: &Inputs,
+    rec: &Recorded,
+    times: &mut [Vec<f64>],
+) {
+    c.restart();
+    for (k, times) in times.iter_mut().enumerate() {
+        c.set_input(&inputs.u_prev[k]);
+        let t = Instant::now();
+        black_box(c.step(black_box(&inputs.x[k]), &inputs.y[k], &inputs.r[k]));
+        times.push(t.elapsed().as_secs_f64() * 1e6);
+        assert_eq!(c.state.solution(), &rec.solution[k][..], "sample {k}");
+    }
 }
 
 #[inline(never)]
@@ -101,8 +126,11 @@ fn replay(
 }
 
 fn main() {
-    let args: Vec<usize> = std::env::args()
-        .skip(1)
+    let all: Vec<String> = std::env::args().skip(1).collect();
+    let step_mode = all.iter().any(|a| a == "step");
+    let args: Vec<usize> = all
+        .iter()
+        .filter(|a| *a != "step")
         .map(|a| a.parse().expect("Nc and passes are integers"))
         .collect();
     let nc = args.first().copied().unwrap_or(3);
@@ -121,15 +149,23 @@ fn main() {
         warm_start: true,
         polish_rounds: 12,
     };
-    let rec = record(&design, settings);
+    let (rec, inputs) = record(&design, settings);
     let buffers = design.buffers::<f64>();
     let data = buffers.data().expect("consistent buffers");
     let blocks = *data.blocks().expect("the quadrotor's decoupled blocks");
     let n = design.n();
     let (mut z, mut w, mut g) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let mut polish = vec![0.0; blocks.scratch_len()];
-    let mut times = vec![vec![]; STEPS];
-    for _ in 0..passes {
+    // Room for every pass up front: no allocation inside the profiled functions.
+    let mut times: Vec<Vec<f64>> = (0..STEPS).map(|_| Vec::with_capacity(passes)).collect();
+    if step_mode {
+        let u0 = mpc_core::design::quadrotor::paper_scenario(&QuadrotorParams::default()).u_prev;
+        let mut c = HostController::new(&buffers, settings, &u0).expect("buffers");
+        for _ in 0..passes {
+            whole_steps(&mut c, &inputs, &rec, &mut times);
+        }
+    }
+    for _ in 0..if step_mode { 0 } else { passes } {
         replay(
             &blocks,
             &rec,

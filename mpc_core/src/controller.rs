@@ -415,24 +415,28 @@ fn linear_term_interleaved<R: Real>(
     u_prev: &[R],
     f: &mut [R],
 ) {
-    let (nx, ny, nu) = (dx.len(), error.len(), u_prev.len());
     let quads = n / 4;
-    for q in 0..quads {
-        let i = 4 * q;
+    for (q, out) in f[..4 * quads].chunks_exact_mut(4).enumerate() {
         let mut acc = [R::ZERO; 4];
-        let mut add = |gain: &[R], width: usize, v: &[R]| {
-            let rows: [&[R]; 4] =
-                core::array::from_fn(|r| &gain[(i + r) * width..(i + r + 1) * width]);
-            for (k, &x) in v.iter().enumerate() {
-                for r in 0..4 {
-                    acc[r] += rows[r][k] * x;
-                }
+        for (gain, v) in [
+            (gains.state, dx),
+            (gains.error, error),
+            (gains.input, u_prev),
+        ] {
+            // The four rows 4q … 4q + 3 of a row-major gain (its width is v's length).
+            let width = v.len();
+            let rows = &gain[4 * q * width..4 * (q + 1) * width];
+            let (r0, rest) = rows.split_at(width);
+            let (r1, rest) = rest.split_at(width);
+            let (r2, r3) = rest.split_at(width);
+            for ((((a0, a1), a2), a3), x) in r0.iter().zip(r1).zip(r2).zip(r3).zip(v) {
+                acc[0] += *a0 * *x;
+                acc[1] += *a1 * *x;
+                acc[2] += *a2 * *x;
+                acc[3] += *a3 * *x;
             }
-        };
-        add(gains.state, nx, dx);
-        add(gains.error, ny, error);
-        add(gains.input, nu, u_prev);
-        f[i..i + 4].copy_from_slice(&acc);
+        }
+        out.copy_from_slice(&acc);
     }
     linear_term_rows(gains, 4 * quads..n, dx, error, u_prev, f);
 }

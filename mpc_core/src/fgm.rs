@@ -547,7 +547,7 @@ pub fn polish<R: Real>(
     // Sizes met in practice (those of `solve`: the decoupled blocks of Nc moves and small dense
     // QPs) get a copy with every loop bound a constant: unrolled and without bounds checks, the
     // same operations in the same order, so bit-identical to the general one (method §2.7.2:
-    // 1.7× fewer host instructions per warm solve of the quadrotor's blocks of 3, 1.1× at blocks
+    // 1.8× fewer host instructions per warm solve of the quadrotor's blocks of 3, 1.1× at blocks
     // of 20). Not on the board: a copy costs flash (6.7 KB for n = 3 alone), and the board's
     // instruction counts stay those of the general copy.
     #[cfg(target_arch = "arm")]
