@@ -650,26 +650,51 @@ pub fn run_loop_with(setup: &LoopSetup, duration: f64, peer_extra: &[&str]) -> L
             stall.what, stall.events
         ),
     };
-    let mut sim = Proc::node_with(
-        &bins.sim,
-        &[
-            "plant:=quadrotor".into(),
-            format!("duration:={duration}"),
-            format!("wait_for_subscribers:={}", setup.state_subscribers),
-            // A state the controller did not get is sent again after this long (it answers a
-            // repeated stamp). At 10 s, a CI run of the secured read-only-peer test, whose
-            // best-effort state readers lost samples under load, outran the 90 s below.
-            "lockstep_timeout:=2.0".into(),
-        ],
-        &setup.sim_env,
-    );
-    let Some(sim_status) = sim.wait(Duration::from_secs(90)) else {
+    let sim_args = [
+        "plant:=quadrotor".into(),
+        format!("duration:={duration}"),
+        format!("wait_for_subscribers:={}", setup.state_subscribers),
+        // A state the controller did not get is sent again after this long (it answers a
+        // repeated stamp). At 10 s, a CI run of the secured read-only-peer test, whose
+        // best-effort state readers lost samples under load, outran the 90 s below.
+        "lockstep_timeout:=2.0".into(),
+    ];
+    let mut restarted = false;
+    let (sim_status, sim) = loop {
+        let mut sim = Proc::node_with(&bins.sim, &sim_args, &setup.sim_env);
+        if let Some(status) = sim.wait(Duration::from_secs(90)) {
+            break (status, sim);
+        }
         peer.drain();
+        let seen = events(&peer.seen);
+        // The second known stall of secured RustDDS (docs/security.md, "Known issue"): the
+        // peer authorized our participants and matched mpc_node, then dropped sim_node's
+        // participant, which stopped (its security plugins' mutex polled for the rest of the
+        // run). Fresh processes, once; any other failure, or a second stall, fails the test.
+        let secured_drop = seen.iter().any(|e| e.contains("\"status\":\"authorized\""))
+            && seen.iter().any(|e| e.contains("\"status\":\"dropped\""));
+        if secured_drop && !restarted {
+            println!(
+                "sim_node did not finish within 90 s and the peer dropped a secured participant; \
+                 the peer's events: {seen:#?}; starting the peer, mpc_node and sim_node again, once"
+            );
+            restarted = true;
+            drop(sim);
+            drop(mpc);
+            drop(peer);
+            (peer, mpc) = discover(setup, peer_extra).unwrap_or_else(|again| {
+                panic!(
+                    "{} (after the restart; authorized: {}); the peer's events: {:#?}",
+                    again.what, again.authorized, again.events
+                )
+            });
+            continue;
+        }
         panic!(
             "sim_node did not finish within 90 s (it waits for two state subscribers: mpc_node \
-             and the Fast DDS peer's reliable reader); the peer's events (participants, \
-             matches, QoS conflicts): {:#?}",
-            events(&peer.seen)
+             and the Fast DDS peer's reliable reader){}; the peer's events (participants, \
+             matches, QoS conflicts): {seen:#?}",
+            if restarted { ", after the restart" } else { "" }
         );
     };
     assert!(sim_status.success(), "sim_node failed: {sim_status}");
