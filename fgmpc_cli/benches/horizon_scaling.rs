@@ -406,15 +406,17 @@ fn sequence(plain: &Design, jacobi: &Design) -> Sequence {
     sequence_of(plain, &scenario, &trajectory)
 }
 
-/// A row's name in the summary's header.
-fn short(name: &str) -> &str {
-    match name.split(" (").next().unwrap_or(name) {
-        "ours: FGM + Jacobi + finish" => "ours",
-        "ours: the same, solve alone" => "ours, solve alone",
-        "ours: dual active set" => "ours, dual AS",
-        "ours: FGM + Jacobi alone" => "ours, FGM alone",
-        other => other.split(' ').next().unwrap_or(other),
-    }
+/// One solver's cells at one horizon.
+struct Row {
+    /// The name in the tables and the figure's legend.
+    name: &'static str,
+    /// The name in the summary's header.
+    short: &'static str,
+    /// Whether the figure's cold panel shows it (not for a row without cold figures, or with
+    /// the same ones warm and cold).
+    cold_panel: bool,
+    cold: Option<Cell>,
+    warm: Option<Cell>,
 }
 
 struct Line {
@@ -423,7 +425,7 @@ struct Line {
     design_s: f64,
     kappa: f64,
     ns_iter: f64,
-    cells: Vec<(String, Option<Cell>, Option<Cell>)>,
+    cells: Vec<Row>,
 }
 
 fn main() {
@@ -464,10 +466,18 @@ fn main() {
         let seq = sequence(&plain, &jacobi);
         let (cold, cold_alone) = ours(&jacobi, &seq, overhead, false);
         let (warm, warm_alone) = ours(&jacobi, &seq, overhead, true);
+        let row = |name, short, cold, warm| Row {
+            name,
+            short,
+            cold_panel: true,
+            cold,
+            warm,
+        };
         let mut cells = vec![
-            ("ours: FGM + Jacobi + finish (f64)".to_string(), cold, warm),
-            (
-                "ours: the same, solve alone (f given)".to_string(),
+            row("ours: FGM + Jacobi + finish (f64)", "ours", cold, warm),
+            row(
+                "ours: the same, solve alone (f given)",
+                "ours, solve alone",
                 cold_alone,
                 warm_alone,
             ),
@@ -479,27 +489,44 @@ fn main() {
         let warm = rust_solver(&seq, overhead, n, &mut dual_slow, |eps, t| {
             dual_loop(&seq, eps, true, t)
         });
-        cells.push(("ours: dual active set (f64)".into(), cold, warm));
-        cells.push((
-            "ours: FGM + Jacobi alone (f64; warm only, n ≤ 120)".to_string(),
-            None,
-            ours_fgm_alone(&jacobi, &seq, overhead),
+        cells.push(row(
+            "ours: dual active set (f64)",
+            "ours, dual AS",
+            cold,
+            warm,
         ));
+        cells.push(Row {
+            cold_panel: false,
+            ..row(
+                "ours: FGM + Jacobi alone (f64; warm only, n ≤ 120)",
+                "ours, FGM alone",
+                None,
+                ours_fgm_alone(&jacobi, &seq, overhead),
+            )
+        });
         let cold = rust_solver(&seq, overhead, n, &mut osqp_slow_cold, |eps, t| {
             osqp_loop(&seq, eps, false, t)
         });
         let warm = rust_solver(&seq, overhead, n, &mut osqp_slow_warm, |eps, t| {
             osqp_loop(&seq, eps, true, t)
         });
-        cells.push(("OSQP 0.6 (ADMM, polish)".into(), cold, warm));
+        cells.push(row("OSQP 0.6 (ADMM, polish)", "OSQP", cold, warm));
         let cd = clarabel_data(&seq.referees[0].qp);
         let c = rust_solver(&seq, overhead, n, &mut clarabel_slow, |eps, t| {
             clarabel_loop(&cd, &seq, eps, t)
         });
-        cells.push(("Clarabel 0.11 (IPM, no warm start)".into(), c.clone(), c));
+        cells.push(Row {
+            cold_panel: false,
+            ..row(
+                "Clarabel 0.11 (IPM, no warm start)",
+                "Clarabel",
+                c.clone(),
+                c,
+            )
+        });
         let (dc, dw, v) = daqp(&seq, n);
         daqp_version = v;
-        cells.push(("DAQP (Python, own clock)".into(), dc, dw));
+        cells.push(row("DAQP (Python, own clock)", "DAQP", dc, dw));
         let line = Line {
             np,
             n,
@@ -528,7 +555,13 @@ fn main() {
             "worst",
             "setup"
         );
-        for (name, c, w) in &line.cells {
+        for Row {
+            name,
+            cold: c,
+            warm: w,
+            ..
+        } in &line.cells
+        {
             let setting = |c: &Option<Cell>| {
                 c.as_ref().map_or("-".into(), |c| {
                     format!("{} ({:.0e})", c.setting, c.verdict.gap.max(0.0))
@@ -547,10 +580,10 @@ fn main() {
 
     // ----- summary: median step, warm and cold, against n
     println!("\nsummary: median step µs (warm / cold) against n; ratio: the solver's warm median over ours (the whole step)");
-    let names: Vec<String> = lines[0].cells.iter().map(|c| c.0.clone()).collect();
+    let rows = &lines[0].cells;
     print!("{:>5} {:>5} {:>9} {:>8}", "n", "Np", "κ", "ns/it");
-    for name in &names {
-        print!(" | {:>19}", short(name));
+    for r in rows {
+        print!(" | {:>19}", r.short);
     }
     println!();
     for l in &lines {
@@ -558,8 +591,11 @@ fn main() {
             "{:>5} {:>5} {:>9.1e} {:>8.0}",
             l.n, l.np, l.kappa, l.ns_iter
         );
-        let ours_warm = l.cells[0].2.as_ref().map(|c| c.times.median);
-        for (_, c, w) in &l.cells {
+        let ours_warm = l.cells[0].warm.as_ref().map(|c| c.times.median);
+        for Row {
+            cold: c, warm: w, ..
+        } in &l.cells
+        {
             let m = |c: &Option<Cell>| {
                 c.as_ref()
                     .map_or("-".into(), |c| format!("{:.1}", c.times.median))
@@ -587,20 +623,16 @@ fn main() {
 
     // ----- figure: log10 of the median step against log10 n
     let series = |warm: bool| {
-        names
-            .iter()
+        rows.iter()
             .enumerate()
-            // Cold: not the rows without a cold figure (our FGM alone) or with the same one
-            // (Clarabel, no warm start).
-            .filter(|(_, name)| {
-                warm || !(name.contains("warm only") || name.contains("no warm start"))
-            })
-            .map(|(i, name)| Series {
-                name: name.clone(),
+            .filter(|(_, r)| warm || r.cold_panel)
+            .map(|(i, r)| Series {
+                name: r.name.into(),
                 points: lines
                     .iter()
                     .filter_map(|l| {
-                        let c = if warm { &l.cells[i].2 } else { &l.cells[i].1 };
+                        let r = &l.cells[i];
+                        let c = if warm { &r.warm } else { &r.cold };
                         c.as_ref()
                             .map(|c| ((l.n as f64).log10(), c.times.median.max(1e-3).log10()))
                     })
@@ -618,7 +650,7 @@ fn main() {
             .map(|l| ((l.n as f64).log10(), (l.ns_iter).log10()))
             .collect(),
         stroke: Stroke::Dashed,
-        color: names.len(),
+        color: rows.len(),
     });
     let fig = Figure {
         caption: "box-only quadrotor QP: median closed-loop step to a 1e-6 cost gap against n (log10-log10); cargo bench -p fgmpc --bench horizon_scaling".into(),
