@@ -185,6 +185,7 @@ fn with_constraints(
         output_index: &g::OUTPUT_INDEX,
         output_state_gain: &g::OUTPUT_STATE_GAIN,
         output_input_gain: &g::OUTPUT_INPUT_GAIN,
+        output_pattern: &g::OUTPUT_PATTERN,
     })?)
 }
 

@@ -742,6 +742,7 @@ impl<R: Real> FuzzyMpc<R> {
                     output_index: &[],
                     output_state_gain: &[],
                     output_input_gain: &[],
+                    output_pattern: &[],
                 })
                 .ok()
             } else {

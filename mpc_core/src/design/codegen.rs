@@ -703,6 +703,19 @@ fn render_linear(config: &ControllerConfig) -> Result<String> {
     push_arrays(&mut s, &constraint_arrays);
     push_arrays(&mut s, &block_arrays);
     push_index_arrays(&mut s, &index_arrays);
+    // Derived from E and V (where they are exactly 0), so not hashed: the hash stays the one
+    // boards and bags of the same controller announce.
+    if let Some(c) = &constraints {
+        push_index_arrays(
+            &mut s,
+            &[(
+                "OUTPUT_PATTERN",
+                "The columns of [E V] that are not exactly 0, per soft row \
+                 (qp::MpcConstraintParts::output_pattern: [running ends, columns]); empty: dense.",
+                &c.buffers.output_pattern,
+            )],
+        );
+    }
     let scenario: [Array<'_>; 2] = [
         (
             "SCENARIO_STATE",
@@ -1043,6 +1056,7 @@ mod tests {
                     "OUTPUT_INDEX",
                     "OUTPUT_STATE_GAIN",
                     "OUTPUT_INPUT_GAIN",
+                    "OUTPUT_PATTERN",
                 ] {
                     assert!(text.contains(&format!("pub static {name}: [")), "{name}");
                 }

@@ -634,8 +634,36 @@ impl ConstraintDesign {
             output_index: self.output_row_of.iter().map(|&(_, c)| c as u16).collect(),
             output_state_gain: row_major(&self.output_state_gain),
             output_input_gain: row_major(&self.output_input_gain),
+            output_pattern: output_pattern(&self.output_state_gain, &self.output_input_gain),
         }
     }
+}
+
+/// The [`MpcConstraintParts::output_pattern`] of E and V (soft rows × NX and × NU): for each
+/// soft row the columns of [E_r V_r] that are not exactly 0 (zero in f64 is zero in every
+/// precision), or empty (dense) when none is 0.
+pub fn output_pattern(state_gain: &DMatrix<f64>, input_gain: &DMatrix<f64>) -> Vec<u16> {
+    let (rows, nx, nu) = (state_gain.nrows(), state_gain.ncols(), input_gain.ncols());
+    let mut ends = Vec::with_capacity(rows);
+    let mut cols = Vec::new();
+    for r in 0..rows {
+        for c in 0..nx + nu {
+            let v = if c < nx {
+                state_gain[(r, c)]
+            } else {
+                input_gain[(r, c - nx)]
+            };
+            if v != 0.0 {
+                cols.push(c as u16);
+            }
+        }
+        ends.push(cols.len() as u16);
+    }
+    if cols.len() == rows * (nx + nu) || cols.len() > usize::from(u16::MAX) {
+        return Vec::new();
+    }
+    ends.extend(cols);
+    ends
 }
 
 /// Owned runtime data of [`MpcConstraints`] (the "flash image" on the host); fields as in
@@ -658,6 +686,7 @@ pub struct ConstraintBuffers<R> {
     pub output_index: Vec<u16>,
     pub output_state_gain: Vec<R>,
     pub output_input_gain: Vec<R>,
+    pub output_pattern: Vec<u16>,
 }
 
 impl<R: Real> ConstraintBuffers<R> {
@@ -682,6 +711,7 @@ impl<R: Real> ConstraintBuffers<R> {
             output_index: &self.output_index,
             output_state_gain: &self.output_state_gain,
             output_input_gain: &self.output_input_gain,
+            output_pattern: &self.output_pattern,
         })
     }
 
@@ -709,6 +739,7 @@ mod tests {
     use crate::design::quadrotor::paper_problem;
     use crate::design::Preconditioner;
     use crate::plant::quadrotor::QuadrotorParams;
+    use crate::qp::MpcMeasurement;
 
     fn limits(window: (usize, usize)) -> ConstraintSpec {
         ConstraintSpec {
@@ -801,5 +832,84 @@ mod tests {
             ConstraintDesign::new(&design, &spec).unwrap().hard_rows(),
             12
         );
+    }
+
+    /// The soft rows' free responses through the pattern of E and V's exact zeros are the dense
+    /// sums bit for bit (f32 and f64), and a pattern that leaves out a non-zero entry, lists a
+    /// column twice or out of order, or runs past the lists is refused by `new`.
+    #[test]
+    fn output_pattern_skips_exact_zeros_only() {
+        let design = Design::new(
+            paper_problem(&QuadrotorParams::default()),
+            Preconditioner::Jacobi,
+        )
+        .unwrap();
+        let cons = ConstraintDesign::new(&design, &limits((1, 20))).unwrap();
+        fn compare<R: Real>(cons: &ConstraintDesign) {
+            let b = cons.buffers::<R>();
+            let soft = b.output_index.len();
+            let listed = b.output_pattern.len() - soft;
+            // Quadrotor: each soft row's output is one angle or position, so few columns.
+            assert!(listed > 0 && listed < soft * (b.nx + b.nu) / 2, "{listed}");
+            let mut dense = b.clone();
+            dense.output_pattern.clear();
+            let (sparse, dense) = (b.data().unwrap(), dense.data().unwrap());
+            let (nx, m) = (b.nx, sparse.m());
+            for k in 0..20 {
+                let v = |i: usize, s: f64| R::from_f64(s * ((i * 7 + k * 3) % 11) as f64 - 0.3);
+                let dx: Vec<R> = (0..nx).map(|i| v(i, 0.013)).collect();
+                let x: Vec<R> = (0..nx).map(|i| v(i, 0.07)).collect();
+                let y: Vec<R> = (0..b.ny).map(|i| v(i, 0.05)).collect();
+                let u_prev: Vec<R> = (0..b.nu).map(|i| v(i, 0.4)).collect();
+                let meas = MpcMeasurement {
+                    dx: &dx,
+                    x: &x,
+                    y: &y,
+                    u_prev: &u_prev,
+                };
+                let mut out = [
+                    vec![R::ZERO; m],
+                    vec![R::ZERO; m],
+                    vec![R::ZERO; m],
+                    vec![R::ZERO; m],
+                ];
+                let mut yc = vec![R::ZERO; sparse.nyc()];
+                let [lo_s, hi_s, lo_d, hi_d] = &mut out;
+                sparse.bounds(&meas, lo_s, hi_s, &mut yc).unwrap();
+                dense.bounds(&meas, lo_d, hi_d, &mut yc).unwrap();
+                let bits = |a: &[R]| a.iter().map(|x| x.to_f64().to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(lo_s), bits(lo_d));
+                assert_eq!(bits(hi_s), bits(hi_d));
+            }
+        }
+        compare::<f32>(&cons);
+        compare::<f64>(&cons);
+        let b = cons.buffers::<f64>();
+        let soft = b.output_index.len();
+        let refused = |edit: &dyn Fn(&mut Vec<u16>)| {
+            let mut bad = b.clone();
+            edit(&mut bad.output_pattern);
+            bad.data().is_err()
+        };
+        // A non-zero column left out (row 0's last listed column, the lists shortened).
+        assert!(refused(&|p| {
+            let end0 = usize::from(p[0]);
+            p.remove(soft + end0 - 1);
+            for e in p[..soft].iter_mut() {
+                *e -= 1;
+            }
+        }));
+        // Row 0's first column listed twice.
+        assert!(refused(&|p| {
+            let c = p[soft];
+            p.insert(soft, c);
+            for e in p[..soft].iter_mut() {
+                *e += 1;
+            }
+        }));
+        // A column beyond NX + NU, and an end past the lists.
+        assert!(refused(&|p| p[soft] = (b.nx + b.nu) as u16));
+        assert!(refused(&|p| p[soft - 1] += 1));
+        assert!(refused(&|p| p.truncate(soft - 1)));
     }
 }

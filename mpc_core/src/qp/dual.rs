@@ -737,11 +737,12 @@ fn oriented_bound<R: Real>(state: u16, lo: R, hi: R) -> R {
     }
 }
 
+/// Every row's lo ≤ hi, lo < +∞, hi > −∞ and neither NaN: exactly hi − lo ≥ 0 (NaN for a NaN
+/// bound and for lo = hi = ±∞, negative for lo > hi, +∞ or a finite h − l ≥ 0 otherwise; an
+/// overflow of two finite bounds gives +∞, still ≥ 0): one subtraction and one comparison per
+/// row instead of three comparisons.
 fn bounds_valid<R: Real>(lo: &[R], hi: &[R]) -> bool {
-    let inf = R::from_f64(f64::INFINITY);
-    lo.iter()
-        .zip(hi)
-        .all(|(&l, &h)| l <= h && l < inf && h > -inf)
+    lo.iter().zip(hi).all(|(&l, &h)| h - l >= R::ZERO)
 }
 
 /// The factorisation state of the working set: `factor` holds the lower Cholesky factor of
@@ -1677,8 +1678,11 @@ fn sanitise_warm_start<R: Real, I: Slot>(
     let mut active_rows = 0;
     for r in 0..m {
         let s = state[r].get();
+        if s == FREE {
+            // Most rows: nothing to check or keep.
+            continue;
+        }
         let ok = match s {
-            FREE => true,
             ACTIVE_UPPER => hi[r] < inf,
             ACTIVE_LOWER => lo[r] > -inf,
             SATURATED_UPPER => hi[r] < inf && r >= qp.hard_rows,
@@ -1856,6 +1860,44 @@ mod tests {
     use super::*;
 
     const INF: f64 = f64::INFINITY;
+
+    /// `bounds_valid`'s hi − lo ≥ 0 is the three comparisons it replaced, for every pair of
+    /// special and ordinary values, in f32 and f64.
+    #[test]
+    fn bounds_valid_is_the_three_comparisons() {
+        fn check<R: Real>() {
+            let max = R::from_f64(if R::EPSILON.to_f64() < 1e-10 {
+                f64::MAX
+            } else {
+                f32::MAX as f64
+            });
+            let values = [
+                -INF,
+                -1.0,
+                -1e-300,
+                -0.0,
+                0.0,
+                1e-300,
+                0.5,
+                1.0,
+                INF,
+                f64::NAN,
+            ]
+            .map(R::from_f64)
+            .into_iter()
+            .chain([max, -max, R::EPSILON * R::EPSILON * R::EPSILON]);
+            let values: Vec<R> = values.collect();
+            let inf = R::from_f64(INF);
+            for &l in &values {
+                for &h in &values {
+                    let three = l <= h && l < inf && h > -inf;
+                    assert_eq!(bounds_valid(&[l], &[h]), three, "[{l:?}, {h:?}]");
+                }
+            }
+        }
+        check::<f32>();
+        check::<f64>();
+    }
 
     /// min ½‖z‖² − z₁ − z₂ (H = I, so R = I and M = A), with the given rows.
     fn solve_small(

@@ -71,6 +71,13 @@ pub struct MpcConstraintParts<'a, R> {
     pub output_state_gain: &'a [R],
     /// V: free response of each soft row to u(k−1) (soft rows × NU).
     pub output_input_gain: &'a [R],
+    /// Where E and V are not exactly zero, or empty for every entry (dense): for each soft row
+    /// the running end of its list, then the lists, `[end_0, …, end_{s−1}, cols…]`, row r's
+    /// columns `cols[end_{r−1}..end_r]` increasing over the joined row [E_r V_r] (a column
+    /// c < NX is E's, c ≥ NX is V's column c − NX). Every entry not listed must be exactly 0, so
+    /// the free responses are the dense sums with their zero terms left out (method §2.4.3;
+    /// the design makes it).
+    pub output_pattern: &'a [u16],
 }
 
 /// Constant data of the constrained MPC QP (flash).
@@ -97,6 +104,58 @@ pub struct MpcConstraints<'a, R> {
     output_index: &'a [u16],
     output_state_gain: &'a [R],
     output_input_gain: &'a [R],
+    output_pattern: &'a [u16],
+}
+
+/// Whether `pattern` is a valid [`MpcConstraintParts::output_pattern`] of E and V (`soft` rows):
+/// empty, or running ends that do not decrease and end at the lists' length, columns increasing
+/// within a row and below NX + NU, and every entry left out exactly 0.
+fn pattern_valid<R: Real>(
+    pattern: &[u16],
+    e: &[R],
+    v: &[R],
+    soft: usize,
+    nx: usize,
+    nu: usize,
+) -> bool {
+    if pattern.is_empty() {
+        return true;
+    }
+    if pattern.len() < soft {
+        return false;
+    }
+    let (ends, cols) = pattern.split_at(soft);
+    // Whether row r's columns from..to of [E_r V_r] (all left out) hold exact zeros.
+    let zeros = |r: usize, from: usize, to: usize| {
+        (from..to).all(|s| {
+            let x = if s < nx {
+                e[r * nx + s]
+            } else {
+                v[r * nu + s - nx]
+            };
+            x == R::ZERO
+        })
+    };
+    let mut start = 0;
+    for (r, &end) in ends.iter().enumerate() {
+        let end = usize::from(end);
+        if end < start || end > cols.len() {
+            return false;
+        }
+        let mut next = 0;
+        for &c in &cols[start..end] {
+            let c = usize::from(c);
+            if c < next || c >= nx + nu || !zeros(r, next, c) {
+                return false;
+            }
+            next = c + 1;
+        }
+        if !zeros(r, next, nx + nu) {
+            return false;
+        }
+        start = end;
+    }
+    start == cols.len()
 }
 
 fn check(ok: bool, what: &'static str) -> Result<(), SetupError> {
@@ -164,6 +223,17 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
             p.output_input_gain.len() == soft * p.nu,
             "output_input_gain must be soft rows × NU",
         )?;
+        check(
+            pattern_valid(
+                p.output_pattern,
+                p.output_state_gain,
+                p.output_input_gain,
+                soft,
+                p.nx,
+                p.nu,
+            ),
+            "output_pattern must list, row by row and increasing, every column where E or V is not 0",
+        )?;
         let value = |ok: bool, what| {
             if ok {
                 Ok(())
@@ -218,6 +288,7 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
             output_index: p.output_index,
             output_state_gain: p.output_state_gain,
             output_input_gain: p.output_input_gain,
+            output_pattern: p.output_pattern,
         })
     }
 
@@ -375,23 +446,46 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
         }
         self.constrained_outputs(meas.x, meas.y, yc);
         let first_soft = n + self.rate_rows;
-        // Zipped slices (no bounds checks); the sums in the order of the indexed form.
         let soft = self.qp.m() - first_soft;
         let gains = self.output_state_gain[..soft * nx]
             .chunks_exact(nx)
             .zip(self.output_input_gain[..soft * nu].chunks_exact(nu));
         let rhs = lo[first_soft..].iter_mut().zip(&mut hi[first_soft..]);
-        for (((e, v), &c), (lo, hi)) in gains.zip(self.output_index).zip(rhs) {
-            let c = usize::from(c);
-            let mut free = yc[c];
-            for (a, b) in e.iter().zip(meas.dx) {
-                free += *a * *b;
+        let rows = gains.zip(self.output_index).zip(rhs);
+        if self.output_pattern.is_empty() {
+            // Zipped slices (no bounds checks); the sums in the order of the indexed form.
+            for (((e, v), &c), (lo, hi)) in rows {
+                let c = usize::from(c);
+                let mut free = yc[c];
+                for (a, b) in e.iter().zip(meas.dx) {
+                    free += *a * *b;
+                }
+                for (a, b) in v.iter().zip(meas.u_prev) {
+                    free += *a * *b;
+                }
+                *lo = self.output_min[c] - free;
+                *hi = self.output_max[c] - free;
             }
-            for (a, b) in v.iter().zip(meas.u_prev) {
-                free += *a * *b;
+        } else {
+            // The same sums without their exactly zero terms (the pattern lists the others in
+            // the dense order: E's columns, then V's). `new` checked the lists.
+            let (ends, cols) = self.output_pattern.split_at(soft);
+            let mut start = 0;
+            for ((((e, v), &c), (lo, hi)), &end) in rows.zip(ends) {
+                let (c, end) = (usize::from(c), usize::from(end));
+                let mut free = yc[c];
+                for &k in cols.get(start..end).unwrap_or(&[]) {
+                    let k = usize::from(k);
+                    free += if k < nx {
+                        e[k] * meas.dx[k]
+                    } else {
+                        v[k - nx] * meas.u_prev[k - nx]
+                    };
+                }
+                start = end;
+                *lo = self.output_min[c] - free;
+                *hi = self.output_max[c] - free;
             }
-            *lo = self.output_min[c] - free;
-            *hi = self.output_max[c] - free;
         }
         Some(relaxed_moves)
     }

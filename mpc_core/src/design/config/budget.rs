@@ -428,6 +428,8 @@ pub struct ConstrainedFootprint {
     /// Decoupled blocks of the QP (`None`: one dense block): the factors' floats Σ n_b², the
     /// rows' Σ m_b·n_b, and the block lists' `u16` entries (1 + 3B + n + m).
     pub blocks: Option<(usize, usize, usize)>,
+    /// `u16` entries of the soft rows' pattern of non-zero free-response gains (0: dense).
+    pub pattern: usize,
 }
 
 impl LinearFootprint {
@@ -452,6 +454,7 @@ impl LinearFootprint {
                     c.qp.rows.len(),
                     c.qp.blocks.len(),
                 )),
+                pattern: c.output_pattern.len(),
             }),
             box_blocks: b
                 .blocks
@@ -495,7 +498,9 @@ impl LinearFootprint {
                 .saturating_add(if c.output_map { mul(&[c.nyc, nx]) } else { 0 })
                 .saturating_add(mul(&[2, c.nyc]))
                 .saturating_add(mul(&[soft, nx + nu]));
-            indices = (soft as u64).saturating_add(lists);
+            indices = (soft as u64)
+                .saturating_add(lists)
+                .saturating_add(c.pattern as u64);
         }
         if let Some((f, l)) = self.box_blocks {
             floats = floats.saturating_add(f as u64);
