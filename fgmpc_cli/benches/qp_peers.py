@@ -20,7 +20,9 @@ job = {"solver": "daqp"|"piqp"|"proxqp", "eps": tolerance, "sequence": name,
   With "kind": "general" (the bench's constrained section) the spec carries the slack
   formulation instead, {"P", "C", "native": {"H", "A", "hard", "penalty"}, "sequences": {name:
   [{"q", "xl", "xu", "l", "u", "f", "lo", "hi"}, …]}} (see run_general_job), and the solvers are
-  "daqp" (slack form, eps_prox), "daqp_soft" (DAQP's own soft rows), "piqp", "proxqp".
+  "daqp" (slack form, eps_prox), "daqp_soft" (DAQP's own soft rows), "daqp_soft_c" (the same
+  through DAQP's C library in-process, benches/daqp_harness.c: each warm sample timed around
+  the update and the solve together, DAQP's own clock as own_solve_us), "piqp", "proxqp".
 OUT.json: {"versions": {…}, "results": [{…job, "z": [z per QP, last pass], "solve_us": [[per QP]
 per pass], "setup_us": [per setup], "iterations": [per QP, last pass], "ok": [status per QP]}]}.
 The referee (cost gap, box feasibility) is the Rust bench's, on the returned z; the times are
@@ -302,6 +304,112 @@ class ProxQpSlack:
         return np.array(self.qp.results.x), i.solve_time, int(i.iter), ok
 
 
+def daqp_harness():
+    """The C harness (benches/daqp_harness.c) built against the C sources of the installed DAQP
+    version: its sdist from PyPI (checked against the index's SHA-256), cached in
+    target/peers/, compiled with `cc` and the flags of the sdist's own setup.py, so the library
+    is the one the Python wheel wraps, built the same way."""
+    import hashlib
+    import io
+    import re
+    import subprocess
+    import tarfile
+    import urllib.parse
+    import urllib.request
+    from pathlib import Path
+
+    ver = version("daqp")
+    here = Path(__file__).resolve().parent
+    cache = here.parent.parent / "target" / "peers" / f"daqp-{ver}"
+    exe = cache / "daqp_harness"
+    source = here / "daqp_harness.c"
+    if exe.exists() and exe.stat().st_mtime >= source.stat().st_mtime:
+        return exe
+    src = cache / f"daqp-{ver}"
+    if not (src / "setup.py").exists():
+        meta = json.load(urllib.request.urlopen("https://pypi.org/pypi/daqp/json", timeout=60))
+        sdist = [u for u in meta["releases"].get(ver, []) if u["packagetype"] == "sdist"]
+        if not sdist:
+            raise RuntimeError(f"PyPI has no sdist of daqp {ver}")
+        # The index may hand out the file's address relative to the page (a mirror does).
+        url = urllib.parse.urljoin("https://pypi.org/pypi/daqp/json", sdist[0]["url"])
+        data = urllib.request.urlopen(url, timeout=120).read()
+        if hashlib.sha256(data).hexdigest() != sdist[0]["digests"]["sha256"]:
+            raise RuntimeError("the daqp sdist does not match PyPI's SHA-256")
+        cache.mkdir(parents=True, exist_ok=True)
+        with tarfile.open(fileobj=io.BytesIO(data)) as tar:
+            for member in tar.getmembers():
+                name = Path(member.name)
+                if name.is_absolute() or ".." in name.parts or not (member.isfile() or member.isdir()):
+                    raise RuntimeError(f"unexpected member {member.name} in the daqp sdist")
+            tar.extractall(cache)
+    flags = re.search(r"extra_compile_args\s*=\s*\[([^\]]*)\]", (src / "setup.py").read_text())
+    if not flags:
+        raise RuntimeError("no extra_compile_args in the daqp sdist's setup.py")
+    flags = re.findall(r"[\"']([^\"']+)[\"']", flags.group(1))
+    sources = sorted(str(c) for c in (src / "csrc" / "src").glob("*.c"))
+    subprocess.run(
+        ["cc", *flags, "-I", str(src / "csrc" / "include"), str(source), *sources, "-lm", "-o", str(exe)],
+        check=True,
+    )
+    return exe
+
+
+def run_c_job(job, spec):
+    """DaqpSoft's job through the C harness: the same setup, soft weights and updates, each
+    warm sample timed around daqp_update_ldp + daqp_solve (solve_us, less the harness clock's
+    own cost, clock_us); DAQP's own solve_time too (own_solve_us)."""
+    import subprocess
+    import tempfile
+
+    soft = DaqpSoft(spec, float(job["eps"]))
+    qps = spec["sequences"][job["sequence"]]
+    n, hard = soft.n, soft.hard
+    m = soft.A.shape[0]
+    sense = [0] * hard + [8] * (m - hard)
+    rho = [0.0] * hard + [DaqpSoft.RHO_Q] * (m - hard)
+    w = [0.0] * hard + [float(x) for x in soft.penalty]
+    passes = int(job["passes"])
+    nums = lambda v: " ".join(repr(float(x)) for x in v)
+    with tempfile.TemporaryDirectory() as tmp:
+        path_in, path_out = f"{tmp}/in.txt", f"{tmp}/out.txt"
+        with open(path_in, "w") as f:
+            mode = 0 if job["mode"] == "cold" else 1
+            f.write(f"{n} {m} {n} {mode} {passes} {len(qps)} {float(job['eps'])!r}\n")
+            f.write(nums(soft.H.ravel()) + "\n" + nums(soft.A[n:].ravel()) + "\n")
+            f.write(" ".join(map(str, sense)) + "\n")
+            for v in (rho, rho, w, w):
+                f.write(nums(v) + "\n")
+            for qp in qps:
+                hi, lo = soft._bounds(qp)
+                f.write(nums(qp["f"]) + "\n" + nums(hi) + "\n" + nums(lo) + "\n")
+        subprocess.run([str(daqp_harness()), path_in, path_out], check=True)
+        lines = open(path_out).read().split("\n")
+    solve_us, own_us, setup_us, z, iters, ok = [], [], [], [], [], []
+    clock_us = None
+    for line in lines:
+        words = line.split()
+        if not words:
+            continue
+        if words[0] == "clock_us":
+            clock_us = float(words[1])
+        elif words[0] == "pass":
+            solve_us.append([])
+            own_us.append([])
+            iters, ok = [], []
+        elif words[0] == "setup_us":
+            setup_us.append(float(words[1]))
+        elif words[0] == "x":
+            z.append([float(v) for v in words[1:]])
+        else:
+            solve_us[-1].append(float(words[0]))
+            own_us[-1].append(float(words[1]))
+            iters.append(int(words[2]))
+            ok.append(int(words[3]) > 0)
+    return dict(job, z=z, solve_us=solve_us, own_solve_us=own_us, setup_us=setup_us,
+                iterations=iters, ok=ok, clock_us=clock_us)
+
+
 GENERAL_SOLVERS = {
     "daqp": DaqpSlack,
     "daqp_soft": DaqpSoft,
@@ -312,6 +420,8 @@ GENERAL_SOLVERS = {
 
 def run_general_job(job, spec):
     """As run_job, on a sequence of general-row QPs (one dict per QP)."""
+    if job["solver"] == "daqp_soft_c":
+        return run_c_job(job, spec)
     qps = spec["sequences"][job["sequence"]]
     solver = GENERAL_SOLVERS[job["solver"]](spec, float(job["eps"]))
     passes = int(job["passes"])

@@ -29,7 +29,12 @@
 //!
 //! A third section (`qp_solvers/constrained.rs`) does the same for the constrained quadrotor QP
 //! (`examples/quadrotor_limited.yaml`: soft tilt limits, hard rate bounds, the input box) with our
-//! dual active-set method, at k = 0 and along the 160 samples of its closed loop.
+//! dual active-set method, at k = 0 and along the 160 samples of its closed loop. DAQP with its
+//! own soft rows runs there twice: through Python (its own clock, which starts after
+//! `Model.update` has formed v = R⁻ᵀf and d = b + M v) and through its C library in-process
+//! (`daqp_harness.c`, built by `qp_peers.py` with `cc` from DAQP's PyPI sdist into
+//! `target/peers/`), timed around the update and the solve together: the work our solve's time
+//! covers.
 //!
 //! Run: `cargo bench -p fgmpc --bench qp_solvers` (all three; `-- constrained` runs the
 //! constrained section alone, `-- box` the two box-only ones). Needs the Python peers in `.venv`

@@ -31,7 +31,7 @@ const STEPS: usize = 40;
 /// The documented instruction counts (per step; method §2.4.3, firmware/README): cold k = 0,
 /// warm median, warm maximum. The counts are deterministic (two runs must print the same), and
 /// each must stay within 2 % of its figure (code layout elsewhere moves them by a few tens).
-const EXPECTED: [f64; 3] = [126_752.0, 28_760.0, 77_240.0];
+const EXPECTED: [f64; 3] = [126_708.0, 28_670.0, 77_190.0];
 
 /// The goal of issue 10 for the warm-started step: 60 000 instructions (median along the loop).
 const WARM_MEDIAN_GOAL: f64 = 60_000.0;

@@ -713,14 +713,16 @@ fn matrix_json(m: &DMatrix<f64>) -> Value {
     )
 }
 
-/// The Python peers of this section. ProxQP (dense, `qp_peers.py` has it as "proxqp") is left
-/// out: on this slack formulation it took up to 10 000 iterations (≈ 1.5 s) at some samples of
-/// the loop without reaching its tolerance, which made the tolerance ladder take many minutes.
-const PEERS: [(&str, &str, &str, &str); 3] = [
+/// The Python peers of this section: (job solver, package, label, clock, note). ProxQP (dense,
+/// `qp_peers.py` has it as "proxqp") is left out: on this slack formulation it took up to
+/// 10 000 iterations (≈ 1.5 s) at some samples of the loop without reaching its tolerance, which
+/// made the tolerance ladder take many minutes.
+const PEERS: [(&str, &str, &str, &str, &str); 4] = [
     (
         "daqp",
         "daqp",
         "DAQP",
+        "Python, own clock",
         "slack form, eps_prox automatic (proximal point); warm: Model.update keeps the working set; \
          its clock leaves out Model.update, which forms v = R⁻ᵀf and d = b + M v (m·n products; \
          our solve does the same work inside its time)",
@@ -729,13 +731,24 @@ const PEERS: [(&str, &str, &str, &str); 3] = [
         "daqp_soft",
         "daqp",
         "DAQP own soft rows",
+        "Python, own clock",
         "QP in U, sense 8, w = ρ, ρ_q = 1e8 (not the identical formulation); warm: working set kept; \
          its clock leaves out Model.update (v = R⁻ᵀf, d = b + M v), which our solve times",
+    ),
+    (
+        "daqp_soft_c",
+        "daqp",
+        "DAQP own soft rows",
+        "C in-process, update + solve",
+        "the same through DAQP's C library (its PyPI sdist, built with its setup.py's flags: \
+         benches/daqp_harness.c); warm samples timed around daqp_update_ldp + daqp_solve, \
+         the work our solve's time covers",
     ),
     (
         "piqp",
         "piqp",
         "PIQP dense",
+        "Python, own clock",
         "slack form; no warm start in its API (setup reused, own initial point)",
     ),
 ];
@@ -1208,9 +1221,9 @@ pub fn run_section(overhead: f64) {
         }
     }
     let (_, timing) = run_peers(&base(timing_jobs), "constrained-timing");
-    for (solver, pkg, label, how) in PEERS {
+    for (solver, pkg, label, clock, how) in PEERS {
         let name = format!(
-            "{label} {} (Python, own clock)",
+            "{label} {} ({clock})",
             versions[pkg].as_str().unwrap_or("?")
         );
         for sequence in ["k0", "loop"] {
@@ -1248,6 +1261,16 @@ pub fn run_section(overhead: f64) {
                 });
             } else {
                 let st = step_times(&peer_solve_us(r), 0.0);
+                // The C harness also reports DAQP's own clock for the same solves.
+                let own = r.get("own_solve_us").map(|own| {
+                    let o = step_times(&peer_solve_us(&json!({ "solve_us": own })), 0.0);
+                    format!(
+                        "; the harness's clock pair ({:.3} µs) subtracted; DAQP's own clock (solve alone) in the same solves: median {:.2}, worst {:.2} µs",
+                        r["clock_us"].as_f64().unwrap_or(f64::NAN),
+                        o.median,
+                        o.worst
+                    )
+                });
                 loop_rows.push(Row {
                     name: name.clone(),
                     setting,
@@ -1256,9 +1279,10 @@ pub fn run_section(overhead: f64) {
                     time: st.median,
                     worst: Some((st.worst, st.worst_step)),
                     note: format!(
-                        "{how}; iterations per sample median {}, max {}",
+                        "{how}; iterations per sample median {}, max {}{}",
                         median(&it),
-                        it.iter().copied().fold(0.0, f64::max)
+                        it.iter().copied().fold(0.0, f64::max),
+                        own.unwrap_or_default()
                     ),
                 });
             }

@@ -141,6 +141,9 @@ pub enum BlockLists<'a> {
 #[derive(Clone, Copy, Debug)]
 pub struct Blocks<'a, R> {
     qp: DualQp<'a, R>,
+    /// The variable and row lists of all blocks (empty for a dense QP).
+    var_lists: &'a [u16],
+    row_lists: &'a [u16],
     next: usize,
     factor: usize,
     rows: usize,
@@ -162,8 +165,7 @@ impl<'a, R: Real> Iterator for Blocks<'a, R> {
             return Some((*qp, BlockLists::Identity));
         }
         let (nb, mb, hb) = qp.block_size(self.next - 1);
-        let lists = &qp.blocks[1 + 3 * qp.block_count()..];
-        let (vars, rows) = lists.split_at(qp.n);
+        let (vars, rows) = (self.var_lists, self.row_lists);
         let sub = DualQp {
             n: nb,
             m: mb,
@@ -371,8 +373,15 @@ impl<'a, R: Real> DualQp<'a, R> {
     /// The blocks in order, each as a dense QP of its own with its global variables and rows
     /// (a dense QP: itself, once).
     pub fn blocks(&self) -> Blocks<'a, R> {
+        let (var_lists, row_lists) = if self.blocks.is_empty() {
+            (&[][..], &[][..])
+        } else {
+            self.blocks[1 + 3 * self.block_count()..].split_at(self.n)
+        };
         Blocks {
             qp: *self,
+            var_lists,
+            row_lists,
             next: 0,
             factor: 0,
             rows: 0,
