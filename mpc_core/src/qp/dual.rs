@@ -16,6 +16,14 @@
 // Index loops mirror the matrix algebra (rows of row-major slices).
 #![allow(clippy::needless_range_loop)]
 
+// On hosts the small kernels of a block's solve (the triangular solves and products, the Gram
+// entries and refactorisation, the refined primal point, the warm start's checks, the pass over
+// the rows, the blocks' iterator) are inlined into it: `#[cfg_attr(not(target_arch = "arm"),
+// inline(always))]`, the same operations in the same order. A settled warm solve of the limited
+// quadrotor took 13 980 host instructions before, 13 380 after (callgrind on
+// `mpc_core/examples/constrained_warm_profile.rs solve 10`, samples 40–159). The board keeps the
+// calls: inlined copies would cost flash, and its counts are asserted as they are.
+
 use crate::fgm::SetupError;
 use crate::real::{all_finite, Real};
 
@@ -155,6 +163,7 @@ pub struct Blocks<'a, R> {
 impl<'a, R: Real> Iterator for Blocks<'a, R> {
     type Item = (DualQp<'a, R>, BlockLists<'a>);
 
+    #[cfg_attr(not(target_arch = "arm"), inline(always))]
     fn next(&mut self) -> Option<Self::Item> {
         let qp = &self.qp;
         if self.next >= qp.block_count() {
@@ -704,6 +713,7 @@ fn dot<R: Real>(a: &[R], b: &[R]) -> R {
 }
 
 /// `out = R z` for the upper triangle of `r`.
+#[cfg_attr(not(target_arch = "arm"), inline(always))]
 fn upper_times<R: Real>(r: &[R], z: &[R], out: &mut [R], n: usize) {
     for i in 0..n {
         out[i] = dot(&r[i * n + i..(i + 1) * n], &z[i..n]);
@@ -711,6 +721,7 @@ fn upper_times<R: Real>(r: &[R], z: &[R], out: &mut [R], n: usize) {
 }
 
 /// Solves `Rᵀ v = f` (forward substitution with the transpose of the upper factor).
+#[cfg_attr(not(target_arch = "arm"), inline(always))]
 fn solve_transposed<R: Real>(r: &[R], f: &[R], v: &mut [R], n: usize) {
     for i in 0..n {
         let mut acc = f[i];
@@ -722,6 +733,7 @@ fn solve_transposed<R: Real>(r: &[R], f: &[R], v: &mut [R], n: usize) {
 }
 
 /// Solves `R z = b` (back substitution).
+#[cfg_attr(not(target_arch = "arm"), inline(always))]
 fn solve_upper<R: Real>(r: &[R], b: &[R], z: &mut [R], n: usize) {
     for i in (0..n).rev() {
         let acc = b[i] - dot(&r[i * n + i + 1..(i + 1) * n], &z[i + 1..n]);
@@ -769,6 +781,7 @@ struct Working<'w, 'q, R, I> {
 
 impl<R: Real, I: Slot> Working<'_, '_, R, I> {
     /// G_ab = s_a s_b M_ra · M_rb.
+    #[cfg_attr(not(target_arch = "arm"), inline(always))]
     fn gram(&self, a: usize, b: usize) -> R {
         let (ra, rb) = (
             usize::from(self.active[a].get()),
@@ -786,6 +799,7 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
     /// removal after them). A row whose pivot is not clearly positive (round-off made the set
     /// dependent) is dropped from the working set with multiplier 0, and the factorisation
     /// continues.
+    #[cfg_attr(not(target_arch = "arm"), inline(always))]
     fn refactor_from(&mut self, from: usize) {
         let n = self.qp.n;
         let mut a = from;
@@ -934,6 +948,7 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
     /// removes the cancellation error of large multipliers from the constrained directions.
     /// Leaves R z in `u`; `w`, `r`, `t` are scratch (n each).
     #[allow(clippy::too_many_arguments)] // the refinement's operands
+    #[cfg_attr(not(target_arch = "arm"), inline(always))]
     fn primal(
         &self,
         lo: &[R],
@@ -1594,6 +1609,7 @@ fn judge_row<R: Real>(
 /// (every row visited in order, hard then soft, as [`evaluate`] does): when no row is returned
 /// the point is the solution, and this is its evaluation (when one is, the evaluation is
 /// incomplete: it stops at the first candidate).
+#[cfg_attr(not(target_arch = "arm"), inline(always))]
 fn exact_candidate<R: Real, I: Slot>(
     qp: &DualQp<'_, R>,
     ws: &Working<'_, '_, R, I>,
@@ -1670,6 +1686,7 @@ fn fixed_force<R: Real, I: Slot>(qp: &DualQp<'_, R>, state: &[I], v: &[R], w_fix
 /// writes the fixed forces of the saturated rows kept, `w_fixed = v + Σ ±ρ_r M_rᵀ` (as
 /// [`fixed_force`], in the same order: one pass over the rows for both).
 #[allow(clippy::too_many_arguments)] // the warm start's operands and the fixed force's
+#[cfg_attr(not(target_arch = "arm"), inline(always))]
 fn sanitise_warm_start<R: Real, I: Slot>(
     qp: &DualQp<'_, R>,
     lo: &[R],
