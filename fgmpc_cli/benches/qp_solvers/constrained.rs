@@ -739,10 +739,10 @@ const PEERS: [(&str, &str, &str, &str, &str); 4] = [
         "daqp_soft_c",
         "daqp",
         "DAQP own soft rows",
-        "C in-process, update + solve",
+        "C in-process, our clock",
         "the same through DAQP's C library (its PyPI sdist, built with its setup.py's flags: \
          benches/daqp_harness.c); warm samples timed around daqp_update_ldp + daqp_solve, \
-         the work our solve's time covers",
+         the work our solve's time covers (cold: daqp_solve timed, the update is in the setup)",
     ),
     (
         "piqp",
