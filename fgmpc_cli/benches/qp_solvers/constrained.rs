@@ -74,6 +74,8 @@ const SOFT_TOL: f64 = 1e-6;
 const STEPS: usize = 160;
 const LOOP_PASSES: usize = 200;
 const PEER_LOOP_PASSES: usize = 100;
+/// Rounds of the interleaved comparison of our solve alone with DAQP's C library.
+const PAIRED_ROUNDS: usize = 10;
 const PEER_K0_SOLVES: usize = 2001;
 /// OSQP's infinity.
 const OSQP_INFTY: f64 = 1e30;
@@ -1301,6 +1303,51 @@ pub fn run_section(overhead: f64) {
         "\nconstrained closed loop, {STEPS} samples, warm-started where the API allows (per sample: median over passes; median and worst over the samples; ×: over ours):"
     );
     print_rows(&loop_rows, true);
+    // ----- ours and DAQP's C library on equal terms, interleaved: the machine's speed drifts
+    // between runs (levels about 1.6× apart here), and the rows above time one solver after the
+    // other, so a run's ratio depends on when each was timed. Here each round times our solve
+    // alone and then the C harness for a share of the passes, and the ratio is taken per round.
+    let c_eps = timing
+        .iter()
+        .find(|r| r["solver"] == "daqp_soft_c" && r["sequence"] == "loop")
+        .and_then(|r| r["eps"].as_f64());
+    if let Some(c_eps) = c_eps {
+        let mut ratios = vec![];
+        let (mut ours_m, mut daqp_m) = (vec![], vec![]);
+        for _ in 0..PAIRED_ROUNDS {
+            let mut passes = vec![];
+            for _ in 0..LOOP_PASSES / PAIRED_ROUNDS {
+                let mut t = vec![];
+                dual_pass(&data0, &samples, &rec, solver_eps, true, Some(&mut t));
+                passes.push(t);
+            }
+            let ours_round = step_times(&passes, overhead).median;
+            let job = json!({"solver": "daqp_soft_c", "eps": c_eps, "sequence": "loop", "mode": "warm",
+                "passes": PEER_LOOP_PASSES / PAIRED_ROUNDS});
+            let (_, r) = run_peers(&base(vec![job]), "constrained-paired");
+            let daqp_round = step_times(&peer_solve_us(&r[0]), 0.0).median;
+            ratios.push(daqp_round / ours_round);
+            ours_m.push(ours_round);
+            daqp_m.push(daqp_round);
+        }
+        let range = |v: &[f64]| {
+            let (lo, hi) = v
+                .iter()
+                .fold((f64::INFINITY, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+            format!("{lo:.2}–{hi:.2}")
+        };
+        println!(
+            "\nours (qp::dual::solve alone) and DAQP own soft rows (C in-process, update + solve), interleaved in {PAIRED_ROUNDS} rounds \
+             ({} and {} passes each per round): per round, the loop's median µs: ours {}, DAQP {}; \
+             DAQP's time over ours per round: median {:.2} (range {}; > 1: ours faster)",
+            LOOP_PASSES / PAIRED_ROUNDS,
+            PEER_LOOP_PASSES / PAIRED_ROUNDS,
+            range(&ours_m),
+            range(&daqp_m),
+            median(&ratios),
+            range(&ratios)
+        );
+    }
     println!(
         "tolerances: ours k0/loop as in the rows; OSQP k0 {osqp_k0:?} loop {osqp_loop:?}; Clarabel k0 {clarabel_k0:?} loop {clarabel_loop:?}; section wall time {:.0} s",
         started.elapsed().as_secs_f64()
