@@ -24,7 +24,8 @@ job = {"solver": "daqp"|"piqp"|"proxqp", "eps": tolerance, "sequence": name,
   through DAQP's C library in-process, benches/daqp_harness.c: each warm sample timed around
   the update and the solve together, DAQP's own clock as own_solve_us), "piqp", "proxqp".
 OUT.json: {"versions": {…}, "results": [{…job, "z": [z per QP, last pass], "solve_us": [[per QP]
-per pass], "setup_us": [per setup], "iterations": [per QP, last pass], "ok": [status per QP]}]}.
+per pass], "setup_us": [per setup], "iterations": [per QP, last pass], "ok": [status per QP]}]}
+(daqp_soft_c also "own_solve_us", like solve_us, and "clock_us", the clock pair subtracted).
 The referee (cost gap, box feasibility) is the Rust bench's, on the returned z; the times are
 the solvers' own: DAQP info["solve_time"] (s), PIQP info.solve_time (s), ProxQP
 info.solve_time (µs); setup times likewise (DAQP Model.setup's, PIQP's and ProxQP's setup_time).

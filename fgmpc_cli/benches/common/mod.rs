@@ -680,7 +680,8 @@ pub fn run_peers(spec: &Value, tag: &str) -> (Value, Vec<Value>) {
         panic!(
             "the Python peers did not run ({} {}: {status:?}). They need DAQP, PIQP and \
              ProxSuite in the project venv: `./run-tests --setup-only`, or \
-             `python3 -m venv .venv && .venv/bin/pip install -r tests/interop/requirements.txt`",
+             `python3 -m venv .venv && .venv/bin/pip install -r tests/interop/requirements.txt`; \
+             the constrained section's C DAQP row also `cc` and PyPI (DAQP's sdist, once)",
             py.display(),
             script.display()
         );
