@@ -721,9 +721,15 @@ pub fn f64s(v: &Value) -> Vec<f64> {
 }
 
 pub fn peer_solve_us(result: &Value) -> Vec<Vec<f64>> {
-    result["solve_us"]
+    peer_times(result, "solve_us")
+}
+
+/// A per-pass, per-QP series of a peer's result (`solve_us`, or `own_solve_us` of the C DAQP
+/// harness), µs.
+pub fn peer_times(result: &Value, key: &str) -> Vec<Vec<f64>> {
+    result[key]
         .as_array()
-        .expect("solve_us")
+        .unwrap_or_else(|| panic!("{key}"))
         .iter()
         .map(f64s)
         .collect()

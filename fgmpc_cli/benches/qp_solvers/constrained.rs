@@ -56,8 +56,8 @@ use nalgebra::{DMatrix, DVector};
 use serde_json::{json, Value};
 
 use super::{
-    clarabel_settings, csc, f64s, median, peer_solve_us, peer_z, run_peers, step_times, timed,
-    StepTimes, LADDER,
+    clarabel_settings, csc, f64s, median, peer_solve_us, peer_times, peer_z, run_peers, step_times,
+    timed, StepTimes, LADDER,
 };
 
 #[path = "../../../mpc_core/tests/common/mod.rs"]
@@ -969,14 +969,18 @@ pub fn run_section(overhead: f64) {
             judge_all(&referees, &us).pass()
         })
         .expect("the dual solve alone passes along the loop");
-    let mut passes = vec![];
-    let mut solver_verdict = Verdict::none();
-    for _ in 0..LOOP_PASSES {
-        let mut t = vec![];
-        let us = dual_pass(&data0, &samples, &rec, solver_eps, true, Some(&mut t));
-        solver_verdict = solver_verdict.worst(judge_all(&referees, &us));
-        passes.push(t);
-    }
+    // `count` timed passes of the solve alone along the loop, and the referee's worst verdict.
+    let solve_alone_passes = |count: usize| {
+        let (mut passes, mut verdict) = (vec![], Verdict::none());
+        for _ in 0..count {
+            let mut t = vec![];
+            let us = dual_pass(&data0, &samples, &rec, solver_eps, true, Some(&mut t));
+            verdict = verdict.worst(judge_all(&referees, &us));
+            passes.push(t);
+        }
+        (passes, verdict)
+    };
+    let (passes, solver_verdict) = solve_alone_passes(LOOP_PASSES);
     let st = step_times(&passes, overhead);
     loop_rows.push(Row {
         name: "ours: qp::dual::solve alone (f64)".into(),
@@ -1264,8 +1268,8 @@ pub fn run_section(overhead: f64) {
             } else {
                 let st = step_times(&peer_solve_us(r), 0.0);
                 // The C harness also reports DAQP's own clock for the same solves.
-                let own = r.get("own_solve_us").map(|own| {
-                    let o = step_times(&peer_solve_us(&json!({ "solve_us": own })), 0.0);
+                let own = r.get("own_solve_us").map(|_| {
+                    let o = step_times(&peer_times(r, "own_solve_us"), 0.0);
                     format!(
                         "; the harness's clock pair ({:.3} µs) subtracted; DAQP's own clock (solve alone) in the same solves: median {:.2}, worst {:.2} µs",
                         r["clock_us"].as_f64().unwrap_or(f64::NAN),
@@ -1303,33 +1307,28 @@ pub fn run_section(overhead: f64) {
         "\nconstrained closed loop, {STEPS} samples, warm-started where the API allows (per sample: median over passes; median and worst over the samples; ×: over ours):"
     );
     print_rows(&loop_rows, true);
-    // ----- ours and DAQP's C library on equal terms, interleaved: the machine's speed drifts
-    // between runs (levels about 1.6× apart here), and the rows above time one solver after the
-    // other, so a run's ratio depends on when each was timed. Here each round times our solve
-    // alone and then the C harness for a share of the passes, and the ratio is taken per round.
+    // ----- ours and DAQP's C library on equal terms, interleaved: a process here runs at one of
+    // two speed levels about 1.6× apart (ours and the harness alike), and the rows above time one
+    // solver after the other, so a run's ratio depends on where each landed. Here each round
+    // times our solve alone and then the C harness for a share of the passes, and the ratio is
+    // taken per round.
     let c_eps = timing
         .iter()
         .find(|r| r["solver"] == "daqp_soft_c" && r["sequence"] == "loop")
         .and_then(|r| r["eps"].as_f64());
     if let Some(c_eps) = c_eps {
-        let mut ratios = vec![];
         let (mut ours_m, mut daqp_m) = (vec![], vec![]);
         for _ in 0..PAIRED_ROUNDS {
-            let mut passes = vec![];
-            for _ in 0..LOOP_PASSES / PAIRED_ROUNDS {
-                let mut t = vec![];
-                dual_pass(&data0, &samples, &rec, solver_eps, true, Some(&mut t));
-                passes.push(t);
-            }
-            let ours_round = step_times(&passes, overhead).median;
+            let ours_round =
+                step_times(&solve_alone_passes(LOOP_PASSES / PAIRED_ROUNDS).0, overhead).median;
             let job = json!({"solver": "daqp_soft_c", "eps": c_eps, "sequence": "loop", "mode": "warm",
                 "passes": PEER_LOOP_PASSES / PAIRED_ROUNDS});
             let (_, r) = run_peers(&base(vec![job]), "constrained-paired");
             let daqp_round = step_times(&peer_solve_us(&r[0]), 0.0).median;
-            ratios.push(daqp_round / ours_round);
             ours_m.push(ours_round);
             daqp_m.push(daqp_round);
         }
+        let ratios: Vec<f64> = daqp_m.iter().zip(&ours_m).map(|(d, o)| d / o).collect();
         let range = |v: &[f64]| {
             let (lo, hi) = v
                 .iter()

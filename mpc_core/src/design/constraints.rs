@@ -741,6 +741,15 @@ mod tests {
     use crate::plant::quadrotor::QuadrotorParams;
     use crate::qp::MpcMeasurement;
 
+    /// The paper's quadrotor design (method §3.1), Jacobi-scaled.
+    fn quadrotor() -> Design {
+        Design::new(
+            paper_problem(&QuadrotorParams::default()),
+            Preconditioner::Jacobi,
+        )
+        .unwrap()
+    }
+
     fn limits(window: (usize, usize)) -> ConstraintSpec {
         ConstraintSpec {
             input_rate_max: Some(DVector::from_vec(vec![0.1, 0.03, 0.03, 0.01])),
@@ -758,11 +767,7 @@ mod tests {
     /// Y = K x̃ + L ΔU (method §2.2) with ΔU = T⁻¹ (U − 1⊗u(k−1)).
     #[test]
     fn output_rows_reproduce_the_predictor() {
-        let design = Design::new(
-            paper_problem(&QuadrotorParams::default()),
-            Preconditioner::Jacobi,
-        )
-        .unwrap();
+        let design = quadrotor();
         let cons = ConstraintDesign::new(&design, &limits((3, 17))).unwrap();
         let (nx, nu, ny, nc) = (12, 4, 6, 3);
         let dx = DVector::from_fn(nx, |i, _| 0.01 * (i as f64 - 4.0));
@@ -806,11 +811,7 @@ mod tests {
 
     #[test]
     fn rows_are_box_rate_output_in_that_order() {
-        let design = Design::new(
-            paper_problem(&QuadrotorParams::default()),
-            Preconditioner::Jacobi,
-        )
-        .unwrap();
+        let design = quadrotor();
         let cons = ConstraintDesign::new(&design, &limits((1, 20))).unwrap();
         let d = &design.scaling;
         assert_eq!((cons.n(), cons.hard_rows(), cons.m()), (12, 20, 20 + 100));
@@ -839,11 +840,7 @@ mod tests {
     /// column twice or out of order, or runs past the lists is refused by `new`.
     #[test]
     fn output_pattern_skips_exact_zeros_only() {
-        let design = Design::new(
-            paper_problem(&QuadrotorParams::default()),
-            Preconditioner::Jacobi,
-        )
-        .unwrap();
+        let design = quadrotor();
         let cons = ConstraintDesign::new(&design, &limits((1, 20))).unwrap();
         fn compare<R: Real>(cons: &ConstraintDesign) {
             let b = cons.buffers::<R>();
