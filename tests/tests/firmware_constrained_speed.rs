@@ -31,10 +31,11 @@ const STEPS: usize = 40;
 /// The documented instruction counts (per step; method §2.4.3, firmware/README): cold k = 0,
 /// warm median, warm maximum. The counts are deterministic (two runs must print the same), and
 /// each must stay within 2 % of its figure (code layout elsewhere moves them by a few tens).
-const EXPECTED: [f64; 3] = [126_708.0, 28_670.0, 77_190.0];
+const EXPECTED: [f64; 3] = [80_940.0, 22_290.0, 51_050.0];
 
-/// The goal of issue 10 for the warm-started step: 60 000 instructions (median along the loop).
-const WARM_MEDIAN_GOAL: f64 = 60_000.0;
+/// The goal of issue 10 for the constrained step: 60 000 instructions. The warm-started steps
+/// along the loop meet it (median and maximum); the cold k = 0 step does not.
+const STEP_GOAL: f64 = 60_000.0;
 
 /// `cargo build --release --features bench-loop` in firmware/ with `FGMPC_CONTROLLER=file`.
 fn build_with_loop(target_dir: &std::path::Path, file: &std::path::Path) {
@@ -167,5 +168,8 @@ fn constrained_quadrotor_step_cold_and_along_the_loop() {
              firmware/README (cold, warm median, warm max: {cold}, {median}, {max})"
         );
     }
-    assert!(median <= WARM_MEDIAN_GOAL, "warm median {median}");
+    assert!(
+        median <= STEP_GOAL && max <= STEP_GOAL,
+        "warm median {median}, max {max}"
+    );
 }

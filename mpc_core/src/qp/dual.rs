@@ -806,12 +806,13 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
         while a < self.count {
             let mut ok = true;
             for b in 0..=a {
-                let mut s = self.gram(a, b);
+                let g = self.gram(a, b);
+                let mut s = g;
                 for c in 0..b {
                     s -= self.factor[a * n + c] * self.factor[b * n + c];
                 }
                 if a == b {
-                    let norm = self.gram(a, a);
+                    let norm = g;
                     if !(s.is_finite() && s > self.pivot * norm) {
                         ok = false;
                         break;
@@ -942,50 +943,67 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
         self.backward(x);
     }
 
-    /// The primal point of the current working set: z = −R⁻¹ (w_fixed + M̃_Wᵀ μ), then one
-    /// refinement z += R⁻¹ M̃_Wᵀ G⁻¹ r with r = b̃_W − Ã_W z, the residual of the active rows
-    /// computed from z itself (Ã z = M̃ R z): the H-metric projection onto the active rows, which
-    /// removes the cancellation error of large multipliers from the constrained directions.
-    /// Leaves R z in `u`; `w`, `r`, `t` are scratch (n each).
-    #[allow(clippy::too_many_arguments)] // the refinement's operands
+    /// The primal point of the current working set in the factor's coordinates, u = R z:
+    /// u = −(w_fixed + M̃_Wᵀ μ), then one refinement u += M̃_Wᵀ G⁻¹ r with r = b̃_W − M̃_W u, the
+    /// residual of the active rows computed from u itself: the projection onto the active rows,
+    /// which removes the cancellation error of large multipliers from the constrained
+    /// directions. The rows are judged at u (row r's activity is M̃_r u); z = R⁻¹ u is formed
+    /// once, when the solve ends. Leaves u in `u`; `r` is scratch (n).
     #[cfg_attr(not(target_arch = "arm"), inline(always))]
-    fn primal(
+    fn primal(&self, lo: &[R], hi: &[R], w_fixed: &[R], u: &mut [R], r: &mut [R]) {
+        // The width known to the compiler for the common small blocks, as in exact_candidate.
+        match self.qp.n {
+            1 => self.primal_of_width(lo, hi, w_fixed, u, r, 1),
+            2 => self.primal_of_width(lo, hi, w_fixed, u, r, 2),
+            3 => self.primal_of_width(lo, hi, w_fixed, u, r, 3),
+            4 => self.primal_of_width(lo, hi, w_fixed, u, r, 4),
+            n => self.primal_of_width(lo, hi, w_fixed, u, r, n),
+        }
+    }
+
+    /// [`Working::primal`] for rows of width `n` (= `qp.n`).
+    #[inline(always)]
+    fn primal_of_width(
         &self,
         lo: &[R],
         hi: &[R],
         w_fixed: &[R],
-        w: &mut [R],
-        z: &mut [R],
         u: &mut [R],
         r: &mut [R],
-        t: &mut [R],
+        n: usize,
     ) {
-        let (qp, n, k) = (self.qp, self.qp.n, self.count);
-        self.point(w_fixed, w);
-        for x in w.iter_mut() {
-            *x = -*x;
+        let k = self.count;
+        let u = &mut u[..n];
+        // Slot a's row index, its side and its row of M̃.
+        let slot = |a: usize| {
+            let row = usize::from(self.active[a].get());
+            (
+                row,
+                self.state[row].get(),
+                &self.qp.rows[row * n..(row + 1) * n],
+            )
+        };
+        // u = −w_fixed − Σ_W s_a μ_a M̃_aᵀ: the negated sums of w_fixed + M̃_Wᵀ μ, term by term
+        // (negation is exact and the rounding symmetric, so these are the same bits negated).
+        for (x, &w) in u.iter_mut().zip(&w_fixed[..n]) {
+            *x = -w;
         }
-        solve_upper(qp.factor, w, z, n);
-        upper_times(qp.factor, z, u, n);
+        for a in 0..k {
+            let (_, s, m) = slot(a);
+            axpy(m, -(sign::<R>(s) * self.mu[a]), u);
+        }
         if k == 0 {
             return;
         }
         for a in 0..k {
-            let row = usize::from(self.active[a].get());
-            let s = self.state[row].get();
-            r[a] = oriented_bound(s, lo[row], hi[row]) - sign::<R>(s) * dot(qp.row(row), u);
+            let (row, s, m) = slot(a);
+            r[a] = oriented_bound(s, lo[row], hi[row]) - sign::<R>(s) * dot(m, u);
         }
         self.solve_gram(&mut r[..k]);
-        t.fill(R::ZERO);
         for a in 0..k {
-            let row = usize::from(self.active[a].get());
-            axpy_row(qp, row, sign::<R>(self.state[row].get()) * r[a], t);
+            let (_, s, m) = slot(a);
+            axpy(m, sign::<R>(s) * r[a], u);
         }
-        solve_upper(qp.factor, t, w, n);
-        for (zi, d) in z.iter_mut().zip(w.iter()) {
-            *zi += *d;
-        }
-        upper_times(qp.factor, z, u, n);
     }
 
     /// Whether W's multipliers have grown beyond any optimum's of this data: max |μ_a|·‖M_a‖
@@ -1024,20 +1042,17 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
             residual <= tolerance * (R::ONE + bound.abs()) || residual <= round_off(row, u, bound)
         })
     }
-
-    /// `w = w_fixed + M̃_Wᵀ μ_W` (= −R z).
-    fn point(&self, w_fixed: &[R], w: &mut [R]) {
-        w.copy_from_slice(w_fixed);
-        for a in 0..self.count {
-            let r = usize::from(self.active[a].get());
-            axpy_row(self.qp, r, sign::<R>(self.state[r].get()) * self.mu[a], w);
-        }
-    }
 }
 
 /// Adds `scale·M_r` to `w`.
 fn axpy_row<R: Real>(qp: &DualQp<'_, R>, r: usize, scale: R, w: &mut [R]) {
-    for (wi, mi) in w.iter_mut().zip(qp.row(r)) {
+    axpy(qp.row(r), scale, w);
+}
+
+/// Adds `scale·m` to `w`.
+#[inline(always)]
+fn axpy<R: Real>(m: &[R], scale: R, w: &mut [R]) {
+    for (wi, mi) in w.iter_mut().zip(m) {
         *wi += scale * *mi;
     }
 }
@@ -1290,7 +1305,6 @@ fn solve_dense<R: Real, I: Slot>(
     let (factor, rest) = scratch.split_at_mut(n * n);
     let (v, rest) = rest.split_at_mut(n);
     let (w_fixed, rest) = rest.split_at_mut(n);
-    let (w, rest) = rest.split_at_mut(n);
     let (target, rest) = rest.split_at_mut(n);
     let (tmp, rest) = rest.split_at_mut(n);
     let direction = &mut rest[..n];
@@ -1341,8 +1355,11 @@ fn solve_dense<R: Real, I: Slot>(
         ws.solve_gram(&mut target[..k]);
         let mut alpha = R::ONE;
         let mut blocking: Option<(usize, u16)> = None;
+        // μ takes μ* and `target` keeps the multipliers before (a swap, for the step below).
         for a in 0..k {
             let (now, next) = (ws.mu[a], target[a]);
+            ws.mu[a] = next;
+            target[a] = now;
             let r = usize::from(ws.active[a].get());
             if next < R::ZERO {
                 let t = now / (now - next);
@@ -1362,8 +1379,9 @@ fn solve_dense<R: Real, I: Slot>(
         }
         if let Some((a, new_state)) = blocking {
             let alpha = alpha.clamp_to(R::ZERO, R::ONE);
+            // μ ← μ_before + α (μ* − μ_before).
             for b in 0..k {
-                ws.mu[b] += alpha * (target[b] - ws.mu[b]);
+                ws.mu[b] = target[b] + alpha * (ws.mu[b] - target[b]);
             }
             ws.remove(a, new_state, target);
             if new_state != FREE {
@@ -1371,11 +1389,10 @@ fn solve_dense<R: Real, I: Slot>(
             }
             continue;
         }
-        ws.mu[..k].copy_from_slice(&target[..k]);
         // (b) The primal point of W, refined so that W's rows hold to rounding (w sums terms
         // that can be far larger than itself when multipliers are large), and from it the most
         // violated inactive row, or the saturated row most clearly satisfied.
-        ws.primal(lo, hi, w_fixed, w, z, tmp, target, direction);
+        ws.primal(lo, hi, w_fixed, tmp, target);
         let (candidate, rows_at) = exact_candidate(qp, &ws, lo, hi, tmp, tolerance, start);
         let Some((c, c_state)) = candidate else {
             // No row to add or release: converged — unless the multipliers have run away along
@@ -1426,11 +1443,12 @@ fn solve_dense<R: Real, I: Slot>(
         // Dependent: along the ray Δμ_c = d, Δμ_W = −d·G⁻¹g (d = +1 adding, −1 releasing) w and z
         // stay fixed and the dual objective falls at the rate |σ_c|; go to the first boundary.
         let d = if releasing { -R::ONE } else { R::ONE };
-        direction[..k].copy_from_slice(&tmp[..k]);
-        ws.backward(&mut direction[..k]);
+        // Lᵀ x = −d·l solved for x directly: the bits of −d·(L⁻ᵀ l) (negation is exact and the
+        // rounding symmetric).
         for a in 0..k {
-            direction[a] = -d * direction[a];
+            direction[a] = -d * tmp[a];
         }
+        ws.backward(&mut direction[..k]);
         // Row c's own range: up to ρ_c when adding a soft row, down to 0 when releasing.
         let mut step = qp.cap(c).unwrap_or(inf);
         let mut block: Option<(usize, u16)> = None;
@@ -1499,8 +1517,10 @@ fn solve_dense<R: Real, I: Slot>(
     }
     if status != QpStatus::Converged {
         // The point of the working set reached (dual feasible, maybe primal infeasible).
-        ws.primal(lo, hi, w_fixed, w, z, tmp, target, direction);
+        ws.primal(lo, hi, w_fixed, tmp, target);
     }
+    // z = R⁻¹ u, once.
+    solve_upper(qp.factor, tmp, z, n);
     let saturated = ws
         .state
         .iter()
@@ -1619,12 +1639,37 @@ fn exact_candidate<R: Real, I: Slot>(
     tolerance: R,
     start: RowsAt<R>,
 ) -> (Option<(usize, u16)>, RowsAt<R>) {
+    // The rows' width known to the compiler for the common small blocks (their dot products
+    // unrolled, the same sums in the same order), any width otherwise.
+    match qp.n {
+        1 => scan_rows(qp, ws, lo, hi, u, 1, tolerance, start),
+        2 => scan_rows(qp, ws, lo, hi, u, 2, tolerance, start),
+        3 => scan_rows(qp, ws, lo, hi, u, 3, tolerance, start),
+        4 => scan_rows(qp, ws, lo, hi, u, 4, tolerance, start),
+        n => scan_rows(qp, ws, lo, hi, u, n, tolerance, start),
+    }
+}
+
+/// [`exact_candidate`]'s pass over the rows, of width `n` (= `qp.n`).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // exact_candidate's operands and the width
+fn scan_rows<R: Real, I: Slot>(
+    qp: &DualQp<'_, R>,
+    ws: &Working<'_, '_, R, I>,
+    lo: &[R],
+    hi: &[R],
+    u: &[R],
+    n: usize,
+    tolerance: R,
+    start: RowsAt<R>,
+) -> (Option<(usize, u16)>, RowsAt<R>) {
     let mut best = R::ZERO;
     let mut candidate = None;
     let mut e = start;
-    let (m, n, h) = (qp.m, qp.n, qp.hard_rows);
+    let (m, h) = (qp.m, qp.hard_rows);
     // Slices of exactly m rows, walked together: no bounds checks in the loop.
     let rows = qp.rows[..m * n].chunks_exact(n);
+    let u = &u[..n];
     let bounds = lo[..m].iter().zip(&hi[..m]);
     for (r, ((row, (&lo, &hi)), st)) in rows.zip(bounds).zip(&ws.state[..m]).enumerate() {
         let running = (&mut best, &mut candidate);

@@ -596,19 +596,21 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
             }
             return MpcReport { qp, relaxed_moves };
         }
-        let mut moved = false;
+        // The first move is U₀ clamped into its hard interval. A converged plan holds its hard
+        // rows to the tolerance, so the clamp moves U₀ by rounding at most: the plan stays the
+        // solver's point, and the report is the solve's own evaluation of it. A plan cut short
+        // (iteration limit, infeasible) takes the clamped move and is evaluated as returned.
         for i in 0..nu {
-            let u0 = (self.scaling[i] * z[i]).clamp_to(lo[i], hi[i]);
+            let planned = self.scaling[i] * z[i];
+            let u0 = planned.clamp_to(lo[i], hi[i]);
             first_move[i] = u0;
-            let clamped = u0 / self.scaling[i];
-            moved |= clamped.to_f64().to_bits() != z[i].to_f64().to_bits();
-            z[i] = clamped;
+            if at_solution.is_none() && u0.to_f64().to_bits() != planned.to_f64().to_bits() {
+                z[i] = u0 / self.scaling[i];
+            }
         }
-        // The solve's evaluation of its point when the clamp left every bit of the plan as it
-        // was (the usual case: U₀ inside its interval and D·z/D = z), else the plan evaluated.
         let e = match at_solution {
-            Some(e) if !moved => e,
-            _ => dual::evaluate(&self.qp, f, lo, hi, z, work.qp.scratch(n)),
+            Some(e) => e,
+            None => dual::evaluate(&self.qp, f, lo, hi, z, work.qp.scratch(n)),
         };
         qp.objective = e.objective;
         qp.penalty = e.penalty;
