@@ -1089,9 +1089,10 @@ pub fn solve<R: Real, I: Slot>(
 
 /// [`solve`] without filling the report's evaluation (`cost`, `objective`, `penalty` and the
 /// violations left 0), for a caller that changes the point and evaluates it itself
-/// ([`MpcConstraints::solve`](super::MpcConstraints::solve) clamps the first move); returned
-/// apart instead when the solve converged: the evaluation of the point written to `z`, the
-/// same as [`evaluate`] of it, from the solve's own last pass over the rows.
+/// ([`MpcConstraints::solve`](super::MpcConstraints::solve) clamps the first move of a plan cut
+/// short); returned apart instead when the solve converged: the evaluation of the point written
+/// to `z`, from the solve's own last pass over the rows. It is taken at u = R z as the solve
+/// holds it, so it equals [`evaluate`] of `z` to rounding (z = R⁻¹u rounds once more).
 #[allow(clippy::too_many_arguments)] // solve's operands and the flag
 pub(crate) fn solve_unevaluated<R: Real, I: Slot>(
     qp: &DualQp<'_, R>,

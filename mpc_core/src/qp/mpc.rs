@@ -532,7 +532,8 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
     /// status is [`QpStatus::InvalidInput`] and the first move holds u(k−1) clamped into that
     /// interval (`z` holds that move over the horizon).
     ///
-    /// Work: m·(NX + NU) for the right-hand sides, the dual solve, n² + m·n for the report.
+    /// Work: m·(NX + NU) for the right-hand sides, the dual solve, and n² + m·n for the report of
+    /// a solve that did not converge (a converged one is evaluated by the solve itself).
     pub fn solve<I: Slot>(
         &self,
         f: &[R],
@@ -655,8 +656,11 @@ pub struct MpcMeasurement<'a, R> {
 /// What one constrained solve did.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MpcReport<R> {
-    /// The QP's status, iterations, cost and violations, evaluated at the returned plan (first
-    /// move clamped). The cost is ½zᵀHz + fᵀz + Σρ s without the constant c of method §2.3.
+    /// The QP's status, iterations, cost and violations, evaluated at the returned plan: for a
+    /// converged solve the solver's point, by the solve's own last pass over the rows (its
+    /// applied first move is U₀ clamped into the hard interval, which the hard rows' tolerance
+    /// bounds to rounding); for a solve cut short the plan with that clamped first move. The
+    /// cost is ½zᵀHz + fᵀz + Σρ s without the constant c of method §2.3.
     pub qp: QpReport<R>,
     /// Moves, counted from the first, whose box the relaxation rule widened because it was out
     /// of reach at the maximal rate (0 normally).
