@@ -4,7 +4,7 @@
 // The firmware includes it as `generated::linear` (firmware/src/generated/mod.rs, which holds
 // the lint allowances for its literals); `FGMPC_CONTROLLER=FILE cargo build` in firmware/
 // selects a file other than src/generated/quadrotor.rs.
-// On the LM4F120 (estimated from the dimensions by mpc_core::design::config::budget): flash 134258
+// On the LM4F120 (estimated from the dimensions by mpc_core::design::config::budget): flash 142450
 // B of 262144 B (3186 B of controller constants), RAM 11336 B of 32768 B (1096 B of controller
 // state and workspace).
 

@@ -11,7 +11,8 @@
 //! The constant data is the upper Cholesky factor R of H (H = Rᵀ R) and the rows in the dual
 //! metric, M = A R⁻¹ (m × n), both computed offline. With v = R⁻ᵀ f and multipliers λ the primal
 //! point is z = −R⁻¹ (v + Mᵀ λ); the multipliers of the soft rows are capped, |λ_r| ≤ ρ_r, which
-//! is exactly the dual of the slack formulation above.
+//! is exactly the dual of the slack formulation above. The solve works with u = R z (row r's
+//! activity is M_r u) and forms z = R⁻¹ u once, when it ends.
 
 // Index loops mirror the matrix algebra (rows of row-major slices).
 #![allow(clippy::needless_range_loop)]
@@ -23,6 +24,13 @@
 // quadrotor took 13 980 host instructions before, 13 380 after (callgrind on
 // `mpc_core/examples/constrained_warm_profile.rs solve 10`, samples 40–159). The board keeps the
 // calls: inlined copies would cost flash, and its counts are asserted as they are.
+//
+// On every target the pass over the rows and the primal point are compiled once per block width
+// of 1 to 4 variables besides the general width (`exact_candidate`, `Working::primal`): the width
+// known to the compiler unrolls the rows' dot products, the same sums in the same order. On the
+// board the limited quadrotor's blocks (3 variables each) took 59 520 → 51 390 instructions in its
+// largest warm step for about 4 KB of flash, which `dot_cold` in the (cold) evaluation gives back
+// (method §2.4.3, "On the board"). The Gram solve stays one out-of-line copy on the board.
 
 use crate::fgm::SetupError;
 use crate::real::{all_finite, Real};
@@ -712,11 +720,19 @@ fn dot<R: Real>(a: &[R], b: &[R]) -> R {
     ((acc[0] + acc[1]) + (acc[2] + acc[3])) + tail
 }
 
+/// [`dot`] as one out-of-line copy on the board, for code off the hot path: [`evaluate`] runs only
+/// for a solve that did not converge (a converged one evaluates itself), and its inlined dot
+/// products cost flash for nothing. Same sums, same order.
+#[cfg_attr(target_arch = "arm", inline(never))]
+fn dot_cold<R: Real>(a: &[R], b: &[R]) -> R {
+    dot(a, b)
+}
+
 /// `out = R z` for the upper triangle of `r`.
 #[cfg_attr(not(target_arch = "arm"), inline(always))]
 fn upper_times<R: Real>(r: &[R], z: &[R], out: &mut [R], n: usize) {
     for i in 0..n {
-        out[i] = dot(&r[i * n + i..(i + 1) * n], &z[i..n]);
+        out[i] = dot_cold(&r[i * n + i..(i + 1) * n], &z[i..n]);
     }
 }
 
@@ -937,7 +953,9 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
         R::EPSILON.sqrt() * largest
     }
 
-    /// Solves L Lᵀ x = b in place (length `count`).
+    /// Solves L Lᵀ x = b in place (length `count`). One copy on the board, called by every width
+    /// of [`Working::primal`] (inlined into each it cost flash and saved no instructions).
+    #[cfg_attr(target_arch = "arm", inline(never))]
     fn solve_gram(&self, x: &mut [R]) {
         self.forward(x);
         self.backward(x);
@@ -1861,10 +1879,10 @@ pub fn evaluate<R: Real>(
         for &v in vars {
             linear += f[usize::from(v)] * z[usize::from(v)];
         }
-        e.objective += R::from_f64(0.5) * dot(u, u) + linear;
+        e.objective += R::from_f64(0.5) * dot_cold(u, u) + linear;
         for (r, &g) in rows.iter().enumerate() {
             let g = usize::from(g);
-            let v = violation(dot(sub.row(r), u), lo[g], hi[g]);
+            let v = violation(dot_cold(sub.row(r), u), lo[g], hi[g]);
             if r < sub.hard_rows {
                 if v > e.hard_violation {
                     e.hard_violation = v;
@@ -1905,12 +1923,12 @@ fn evaluate_dense<R: Real>(
     let mut e = Evaluation::zero();
     let u = &mut scratch[..n];
     upper_times(qp.factor, z, u, n);
-    e.objective = R::from_f64(0.5) * dot(u, u) + dot(f, z);
+    e.objective = R::from_f64(0.5) * dot_cold(u, u) + dot_cold(f, z);
     // Hard rows, then soft rows with their penalties: zipped slices, no bounds checks.
     let h = qp.hard_rows;
     let rows = qp.rows[..h * n].chunks_exact(n);
     for (row, (&lo, &hi)) in rows.zip(lo[..h].iter().zip(&hi[..h])) {
-        let v = violation(dot(row, u), lo, hi);
+        let v = violation(dot_cold(row, u), lo, hi);
         if v > e.hard_violation {
             e.hard_violation = v;
         }
@@ -1918,7 +1936,7 @@ fn evaluate_dense<R: Real>(
     let rows = qp.rows[h * n..m * n].chunks_exact(n);
     let soft = lo[h..].iter().zip(&hi[h..]).zip(qp.penalty);
     for (row, ((&lo, &hi), &rho)) in rows.zip(soft) {
-        let v = violation(dot(row, u), lo, hi);
+        let v = violation(dot_cold(row, u), lo, hi);
         if v > e.soft_violation {
             e.soft_violation = v;
         }
