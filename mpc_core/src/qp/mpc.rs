@@ -598,8 +598,9 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
             return MpcReport { qp, relaxed_moves };
         }
         // The first move is U₀ clamped into its hard interval. A converged plan holds its hard
-        // rows to the tolerance, so the clamp moves U₀ by rounding at most: the plan stays the
-        // solver's point, and the report is the solve's own evaluation of it. A plan cut short
+        // rows to the feasibility tolerance (τ(1 + |bound|) and the slack's round-off), so the
+        // clamp moves U₀ by no more than that: the plan stays the solver's point, and the report
+        // is the solve's own evaluation of it. A plan cut short
         // (iteration limit, infeasible) takes the clamped move and is evaluated as returned.
         for i in 0..nu {
             let planned = self.scaling[i] * z[i];
@@ -658,8 +659,9 @@ pub struct MpcMeasurement<'a, R> {
 pub struct MpcReport<R> {
     /// The QP's status, iterations, cost and violations, evaluated at the returned plan: for a
     /// converged solve the solver's point, by the solve's own last pass over the rows (its
-    /// applied first move is U₀ clamped into the hard interval, which the hard rows' tolerance
-    /// bounds to rounding); for a solve cut short the plan with that clamped first move. The
+    /// applied first move is U₀ clamped into the hard interval, a change no larger than the
+    /// feasibility tolerance to which its hard rows hold); for a solve cut short the plan with
+    /// that clamped first move. The
     /// cost is ½zᵀHz + fᵀz + Σρ s without the constant c of method §2.3.
     pub qp: QpReport<R>,
     /// Moves, counted from the first, whose box the relaxation rule widened because it was out
