@@ -368,28 +368,27 @@ pub struct Board {
 /// The Stellaris LM4F120 (256 KB flash, 32 KB SRAM, `firmware/memory.x`) with the firmware of
 /// `firmware/`: both laws, the link, the watchdog.
 ///
-/// `image_flash` and `image_ram` are measured (commit 2d41b5a + the generic linear law) and
-/// rounded up. Flash of the lm4f120 image less the linear law's constants: 106 792 B with the
-/// quadrotor law (109 224 B − 2 432 B), 104 304 B with a 4-state, 2-input model (box only),
-/// 108 236 B with it and a soft output limit, 107 008 B with the quadrotor at Nc = 10, 111 000 B
-/// with the rate- and tilt-limited quadrotor (code unrolled for the law's dimensions, both laws'
-/// dual active-set paths, the pH law's 7 168 B of constants). The decoupled blocks of the
-/// constrained QP (method §2.4.3) added about 10 KB of code to the constrained images: the
-/// AFTI-16 with its attack limit 115 940 B → 125 920 B of flash (124 452 B without its 1 468 B of
-/// constants; `llvm-size` of the `firmware_own_controller` images). The box QP's blocked FGM (method §2.5.1) added 6 360 B to the
+/// `image_flash` and `image_ram` are measured (commit 2d41b5a + the generic linear law) and rounded
+/// up. Flash of the lm4f120 image less the linear law's constants: 106 792 B with the quadrotor law
+/// (109 224 B − 2 432 B), 104 304 B with a 4-state, 2-input model (box only), 108 236 B with it and
+/// a soft output limit, 107 008 B with the quadrotor at Nc = 10, 111 000 B with the rate- and
+/// tilt-limited quadrotor (code unrolled for the law's dimensions, both laws' dual active-set
+/// paths, the pH law's 7 168 B of constants). The decoupled blocks of the constrained QP (method
+/// §2.4.3) added about 10 KB of code to the constrained images: the AFTI-16 with its attack limit
+/// 115 940 B → 125 920 B of flash (124 452 B without its 1 468 B of constants; `llvm-size` of the
+/// `firmware_own_controller` images). The box QP's blocked FGM (method §2.5.1) added 6 360 B to the
 /// quadrotor's lm4f120 image (126 504 B → 132 864 B, 450 B of it constants); the other images'
 /// growth was not measured. The dual active-set solver's work of method §2.4.3 ("On the board",
 /// last row: kernels compiled once per block width of 1 to 4 variables, the evaluation's dot
 /// products out of line) added 280 B to the AFTI-16 images (132 344 → 132 624 B with its attack
-/// limit, 131 156 B without its constants; box only 127 944 → 128 224 B) and 1 340 B to the
-/// default lm4f120 image (the quadrotor law: 135 792 → 137 132 B, 134 250 B without its 2 882 B
-/// of constants): 136 KiB allowed. RAM: the linear law's state and workspace are static (`.bss`, counted
-/// from the dimensions); the rest is 8 B of statics and the stack of the link application
-/// serving both laws, whose high-water mark QEMU measures at 8 440–8 512 B for all five laws
-/// above: 10 KiB allowed. `tests/tests/firmware_own_controller.rs` checks that the estimate of
-/// a generated controller covers the image built from it. (`firmware/memory-report.sh` budgets
-/// a 16 KiB stack and wants 25 % headroom: a stricter rule, for the images this repository
-/// ships.)
+/// limit, 131 156 B without its constants; box only 127 944 → 128 224 B) and 1 340 B to the default
+/// lm4f120 image (the quadrotor law: 135 792 → 137 132 B, 134 250 B without its 2 882 B of
+/// constants): 136 KiB allowed. RAM: the linear law's state and workspace are static (`.bss`,
+/// counted from the dimensions); the rest is 8 B of statics and the stack of the link application
+/// serving both laws, whose high-water mark QEMU measures at 8 440–8 512 B for all five laws above:
+/// 10 KiB allowed. `tests/tests/firmware_own_controller.rs` checks that the estimate of a generated
+/// controller covers the image built from it. (`firmware/memory-report.sh` budgets a 16 KiB stack
+/// and wants 25 % headroom: a stricter rule, for the images this repository ships.)
 pub const LM4F120: Board = Board {
     name: "LM4F120",
     flash: 256 * 1024,
