@@ -32,6 +32,33 @@
 // largest warm step for about 4 KB of flash, which `dot_cold` in the (cold) evaluation gives back
 // (method §2.4.3, "On the board"). The Gram solve stays one out-of-line copy on the board.
 
+/// `$body` with `$w` bound to the block width `$n`: a constant for the common small blocks of 1
+/// to 4 variables (the compiler unrolls their rows' dot products, the same sums in the same
+/// order), any width otherwise. One copy of `$body` per arm.
+macro_rules! by_width {
+    ($n:expr, $w:ident => $body:expr) => {
+        match $n {
+            1 => {
+                let $w = 1;
+                $body
+            }
+            2 => {
+                let $w = 2;
+                $body
+            }
+            3 => {
+                let $w = 3;
+                $body
+            }
+            4 => {
+                let $w = 4;
+                $body
+            }
+            $w => $body,
+        }
+    };
+}
+
 use crate::fgm::SetupError;
 use crate::real::{all_finite, Real};
 
@@ -969,14 +996,7 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
     /// once, when the solve ends. Leaves u in `u`; `r` is scratch (n).
     #[cfg_attr(not(target_arch = "arm"), inline(always))]
     fn primal(&self, lo: &[R], hi: &[R], w_fixed: &[R], u: &mut [R], r: &mut [R]) {
-        // The width known to the compiler for the common small blocks, as in exact_candidate.
-        match self.qp.n {
-            1 => self.primal_of_width(lo, hi, w_fixed, u, r, 1),
-            2 => self.primal_of_width(lo, hi, w_fixed, u, r, 2),
-            3 => self.primal_of_width(lo, hi, w_fixed, u, r, 3),
-            4 => self.primal_of_width(lo, hi, w_fixed, u, r, 4),
-            n => self.primal_of_width(lo, hi, w_fixed, u, r, n),
-        }
+        by_width!(self.qp.n, w => self.primal_of_width(lo, hi, w_fixed, u, r, w))
     }
 
     /// [`Working::primal`] for rows of width `n` (= `qp.n`).
@@ -1658,15 +1678,7 @@ fn exact_candidate<R: Real, I: Slot>(
     tolerance: R,
     start: RowsAt<R>,
 ) -> (Option<(usize, u16)>, RowsAt<R>) {
-    // The rows' width known to the compiler for the common small blocks (their dot products
-    // unrolled, the same sums in the same order), any width otherwise.
-    match qp.n {
-        1 => scan_rows(qp, ws, lo, hi, u, 1, tolerance, start),
-        2 => scan_rows(qp, ws, lo, hi, u, 2, tolerance, start),
-        3 => scan_rows(qp, ws, lo, hi, u, 3, tolerance, start),
-        4 => scan_rows(qp, ws, lo, hi, u, 4, tolerance, start),
-        n => scan_rows(qp, ws, lo, hi, u, n, tolerance, start),
-    }
+    by_width!(qp.n, w => scan_rows(qp, ws, lo, hi, u, w, tolerance, start))
 }
 
 /// [`exact_candidate`]'s pass over the rows, of width `n` (= `qp.n`).
