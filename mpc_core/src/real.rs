@@ -70,7 +70,17 @@ impl Real for f32 {
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
-        libm::sqrtf(self)
+        // On a hard-float ARM core (the Cortex-M4F) the FPU's VSQRT.F32 ([`vsqrtf`]), where
+        // libm's software root takes about forty instructions. Both are IEEE 754's correctly
+        // rounded square root: the same bits.
+        #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+        {
+            vsqrtf(self)
+        }
+        #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+        {
+            libm::sqrtf(self)
+        }
     }
     #[inline(always)]
     fn abs(self) -> Self {
@@ -112,4 +122,33 @@ impl Real for f64 {
 #[inline]
 pub fn all_finite<R: Real>(v: &[R]) -> bool {
     v.iter().all(|x| x.is_finite())
+}
+
+// VSQRT.F32 as a two-instruction function (the argument and the result in s0, as the hard-float
+// ABI passes them). Stable Rust has no square-root intrinsic outside std, and `asm!` with S
+// registers needs the `vfp2` target feature, which is unstable; the assembler directive names
+// the Cortex-M4F's FPU instead.
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+core::arch::global_asm!(
+    ".section .text.fgmpc_vsqrtf,\"ax\",%progbits",
+    ".globl fgmpc_vsqrtf",
+    ".type fgmpc_vsqrtf,%function",
+    ".p2align 1",
+    ".thumb_func",
+    ".fpu fpv4-sp-d16",
+    "fgmpc_vsqrtf:",
+    "vsqrt.f32 s0, s0",
+    "bx lr",
+    ".size fgmpc_vsqrtf, . - fgmpc_vsqrtf",
+);
+
+/// The square root by the FPU (above).
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+#[inline(always)]
+fn vsqrtf(x: f32) -> f32 {
+    extern "C" {
+        fn fgmpc_vsqrtf(x: f32) -> f32;
+    }
+    // SAFETY: the function reads s0 and writes s0, nothing else (no memory, no stack).
+    unsafe { fgmpc_vsqrtf(x) }
 }

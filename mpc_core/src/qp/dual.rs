@@ -26,22 +26,20 @@
 // calls: inlined copies would cost flash, and its counts are asserted as they are.
 //
 // On every target the pass over the rows and the primal point are compiled once per block width
-// of 1 to 4 variables besides the general width (`exact_candidate`, `Working::primal`): the width
+// of 2 to 4 variables besides the general width (`exact_candidate`, `Working::primal`): the width
 // known to the compiler unrolls the rows' dot products, the same sums in the same order. On the
 // board the limited quadrotor's blocks (3 variables each) took 59 520 → 51 390 instructions in its
 // largest warm step for about 4 KB of flash, which `dot_cold` in the (cold) evaluation gives back
-// (method §2.4.3, "On the board"). The Gram solve stays one out-of-line copy on the board.
+// (method §2.4.3, "On the board"). A one-variable block takes the general width: its rows are a
+// single product, and a copy of its own cost 1.1 KB of flash. The Gram solve stays one
+// out-of-line copy on the board, with working sets of up to three rows written out.
 
-/// `$body` with `$w` bound to the block width `$n`: a constant for the common small blocks of 1
+/// `$body` with `$w` bound to the block width `$n`: a constant for the common small blocks of 2
 /// to 4 variables (the compiler unrolls their rows' dot products, the same sums in the same
 /// order), any width otherwise. One copy of `$body` per arm.
 macro_rules! by_width {
     ($n:expr, $w:ident => $body:expr) => {
         match $n {
-            1 => {
-                let $w = 1;
-                $body
-            }
             2 => {
                 let $w = 2;
                 $body
@@ -81,6 +79,10 @@ pub trait Slot: Copy {
     fn get(self) -> u16;
     /// Stores an index.
     fn put(value: u16) -> Self;
+    /// Whether this is exactly `put(0)` (all bits zero): then `get()` is 0. Cheaper than
+    /// `get()` for a float slot (no conversion); a slot that reads as 0 without being
+    /// `put(0)` (a corrupted entry) answers false and is read by `get()` instead.
+    fn is_put_zero(self) -> bool;
 }
 
 impl Slot for u16 {
@@ -91,6 +93,10 @@ impl Slot for u16 {
     #[inline(always)]
     fn put(value: u16) -> Self {
         value
+    }
+    #[inline(always)]
+    fn is_put_zero(self) -> bool {
+        self == 0
     }
 }
 
@@ -105,6 +111,10 @@ impl Slot for f32 {
     #[inline(always)]
     fn put(value: u16) -> Self {
         f32::from(value)
+    }
+    #[inline(always)]
+    fn is_put_zero(self) -> bool {
+        self.to_bits() == 0
     }
 }
 
@@ -121,6 +131,10 @@ impl Slot for f64 {
     #[inline(always)]
     fn put(value: u16) -> Self {
         f64::from(value)
+    }
+    #[inline(always)]
+    fn is_put_zero(self) -> bool {
+        self.to_bits() == 0
     }
 }
 
@@ -741,6 +755,24 @@ fn dot<R: Real>(a: &[R], b: &[R]) -> R {
         acc[3] += x[3] * y[3];
     }
     let mut tail = R::ZERO;
+    // The remainder's terms in order, written out on the board (no loop for 1 to 3 terms: the
+    // blocks' rows are that short); the loop on hosts, where the branches cost more than they
+    // save.
+    #[cfg(target_arch = "arm")]
+    match (ra, rb) {
+        ([x0], [y0]) => tail += *x0 * *y0,
+        ([x0, x1], [y0, y1]) => {
+            tail += *x0 * *y0;
+            tail += *x1 * *y1;
+        }
+        ([x0, x1, x2], [y0, y1, y2]) => {
+            tail += *x0 * *y0;
+            tail += *x1 * *y1;
+            tail += *x2 * *y2;
+        }
+        _ => {}
+    }
+    #[cfg(not(target_arch = "arm"))]
     for (x, y) in ra.iter().zip(rb) {
         tail += *x * *y;
     }
@@ -984,8 +1016,37 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
     /// of [`Working::primal`] (inlined into each it cost flash and saved no instructions).
     #[cfg_attr(target_arch = "arm", inline(never))]
     fn solve_gram(&self, x: &mut [R]) {
-        self.forward(x);
-        self.backward(x);
+        let (n, k) = (self.qp.n, x.len().min(self.count));
+        // Working sets of up to three rows written out: the operations of the loops in their
+        // order, without their index arithmetic (a block's working set is this small whenever
+        // the block has at most three variables).
+        let f = &*self.factor;
+        match (k, &mut x[..k]) {
+            (1, [x0]) if !f.is_empty() => {
+                *x0 = *x0 / f[0] / f[0];
+            }
+            (2, [x0, x1]) if f.len() > n + 1 => {
+                let (l00, l10, l11) = (f[0], f[n], f[n + 1]);
+                let y0 = *x0 / l00;
+                let y1 = (*x1 - l10 * y0) / l11;
+                *x1 = y1 / l11;
+                *x0 = (y0 - l10 * *x1) / l00;
+            }
+            (3, [x0, x1, x2]) if f.len() > 2 * n + 2 => {
+                let (l00, l10, l11) = (f[0], f[n], f[n + 1]);
+                let (l20, l21, l22) = (f[2 * n], f[2 * n + 1], f[2 * n + 2]);
+                let y0 = *x0 / l00;
+                let y1 = (*x1 - l10 * y0) / l11;
+                let y2 = ((*x2 - l20 * y0) - l21 * y1) / l22;
+                *x2 = y2 / l22;
+                *x1 = (y1 - l21 * *x2) / l11;
+                *x0 = ((y0 - l10 * *x1) - l20 * *x2) / l00;
+            }
+            _ => {
+                self.forward(x);
+                self.backward(x);
+            }
+        }
     }
 
     /// The primal point of the current working set in the factor's coordinates, u = R z:
@@ -1588,10 +1649,9 @@ struct RowsAt<R> {
 /// One row r of [`exact_candidate`]: the candidate updated if it is a free row violated, or a
 /// saturated row satisfied, by more than any row before; then, as long as no candidate has been
 /// found in this pass (else the pass is not the last and its evaluation is not used), its
-/// violation (as [`violation`]) accounted for in `e` (the largest hard or soft violation, and
-/// ρ_r times it added to the penalty for a soft row, r ≥ h, `penalty[r − h]`). A free row within
-/// its bounds, the usual case, costs nothing more than its test: its violation is 0, which
-/// changes nothing in `e` (all start at +0 and only grow).
+/// violation (as [`violation`]) accounted for in `e` ([`account_row`]). A free row within its
+/// bounds, the usual case, costs nothing more than its test ([`judge_free`]): its violation is 0,
+/// which changes nothing in `e` (all start at +0 and only grow).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // the row, the running candidate and the evaluation
 fn judge_row<R: Real>(
@@ -1611,25 +1671,9 @@ fn judge_row<R: Real>(
     }
     let az = dot(row, u);
     let v = if s == FREE {
-        let (upper, lower) = (hi - az, az - lo);
-        let (slack, side, bound) = if upper < lower {
-            (upper, ACTIVE_UPPER, hi)
-        } else {
-            (lower, ACTIVE_LOWER, lo)
-        };
-        if slack < R::ZERO {
-            if -slack > *best
-                && slack < -tolerance * (R::ONE + bound.abs())
-                && -slack > round_off(row, u, bound)
-            {
-                *best = -slack;
-                *candidate = Some((r, side));
-            }
-            // Violated, by −slack: exactly az − hi or lo − az, the row's violation.
-            -slack
-        } else {
-            // Within its bounds (or NaN): no candidate, violation 0.
-            return;
+        match judge_free(r, row, u, az, (lo, hi), tolerance, (best, candidate)) {
+            Some(v) => v,
+            None => return,
         }
     } else {
         if !active {
@@ -1645,6 +1689,53 @@ fn judge_row<R: Real>(
         }
         violation(az, lo, hi)
     };
+    account_row((r, h), v, candidate, e, penalty);
+}
+
+/// A free row r at its activity `az` = M_r u: `None` within its bounds (or NaN); else its
+/// violation (exactly az − hi or lo − az), the candidate updated if it is violated by more than
+/// any row before and by more than τ(1 + |b̃|) and the round-off of M_r u.
+#[inline(always)]
+fn judge_free<R: Real>(
+    r: usize,
+    row: &[R],
+    u: &[R],
+    az: R,
+    (lo, hi): (R, R),
+    tolerance: R,
+    (best, candidate): (&mut R, &mut Option<(usize, u16)>),
+) -> Option<R> {
+    let (upper, lower) = (hi - az, az - lo);
+    let (slack, side, bound) = if upper < lower {
+        (upper, ACTIVE_UPPER, hi)
+    } else {
+        (lower, ACTIVE_LOWER, lo)
+    };
+    let violated = slack < R::ZERO;
+    if !violated {
+        return None;
+    }
+    if -slack > *best
+        && slack < -tolerance * (R::ONE + bound.abs())
+        && -slack > round_off(row, u, bound)
+    {
+        *best = -slack;
+        *candidate = Some((r, side));
+    }
+    Some(-slack)
+}
+
+/// Row r's violation `v` in the evaluation `e` (the largest hard or soft violation, and ρ_r
+/// times it added to the penalty for a soft row, r ≥ h, `penalty[r − h]`), unless a candidate
+/// has been found in this pass.
+#[inline(always)]
+fn account_row<R: Real>(
+    (r, h): (usize, usize),
+    v: R,
+    candidate: &Option<(usize, u16)>,
+    e: &mut RowsAt<R>,
+    penalty: &[R],
+) {
     if candidate.is_some() {
         return;
     }
@@ -1700,9 +1791,32 @@ fn scan_rows<R: Real, I: Slot>(
     let (m, h) = (qp.m, qp.hard_rows);
     // Slices of exactly m rows, walked together: no bounds checks in the loop.
     let rows = qp.rows[..m * n].chunks_exact(n);
-    let u = &u[..n];
+    // The point as a local array when the width is one of the small constants: its entries
+    // stay in registers across the rows instead of being loaded again for each.
+    let mut local = [R::ZERO; 4];
+    let u = if n <= 4 {
+        local[..n].copy_from_slice(&u[..n]);
+        &local[..n]
+    } else {
+        &u[..n]
+    };
     let bounds = lo[..m].iter().zip(&hi[..m]);
     for (r, ((row, (&lo, &hi)), st)) in rows.zip(bounds).zip(&ws.state[..m]).enumerate() {
+        if st.is_put_zero() {
+            // A free row (most rows), without reading the state's index: judge_row's free
+            // branch. Within its bounds (upper and lower slack not negative, exactly when the
+            // smaller is not) it costs its test alone.
+            let az = dot(row, u);
+            let violated = hi - az < R::ZERO || az - lo < R::ZERO;
+            if !violated {
+                continue;
+            }
+            let running = (&mut best, &mut candidate);
+            if let Some(v) = judge_free(r, row, u, az, (lo, hi), tolerance, running) {
+                account_row((r, h), v, &candidate, &mut e, qp.penalty);
+            }
+            continue;
+        }
         let running = (&mut best, &mut candidate);
         let s = st.get();
         judge_row(
@@ -1749,10 +1863,13 @@ fn active_state(s: u16) -> u16 {
 /// saturated soft rows.
 fn fixed_force<R: Real, I: Slot>(qp: &DualQp<'_, R>, state: &[I], v: &[R], w_fixed: &mut [R]) {
     w_fixed.copy_from_slice(v);
-    for r in qp.hard_rows..qp.m {
-        let s = state[r].get();
+    let (n, h, m) = (qp.n, qp.hard_rows, qp.m);
+    // The soft rows' states, penalties and rows walked together (no bounds checks inside).
+    let soft = state[h..m].iter().zip(&qp.penalty[..m - h]);
+    for ((st, &rho), row) in soft.zip(qp.rows[h * n..m * n].chunks_exact(n)) {
+        let s = st.get();
         if s == SATURATED_UPPER || s == SATURATED_LOWER {
-            axpy_row(qp, r, sign::<R>(s) * qp.penalty[r - qp.hard_rows], w_fixed);
+            axpy(row, sign::<R>(s) * rho, w_fixed);
         }
     }
 }

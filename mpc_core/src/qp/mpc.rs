@@ -469,12 +469,14 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
         } else {
             // The same sums without their exactly zero terms (the pattern lists the others in
             // the dense order: E's columns, then V's). `new` checked the lists.
+            // Row r's terms are cols[ends[r − 1]..ends[r]]: taken in turn from one iterator.
             let (ends, cols) = self.output_pattern.split_at(soft);
+            let mut cols = cols.iter();
             let mut start = 0;
             for ((((e, v), &c), (lo, hi)), &end) in rows.zip(ends) {
                 let (c, end) = (usize::from(c), usize::from(end));
                 let mut free = yc[c];
-                for &k in cols.get(start..end).unwrap_or(&[]) {
+                for &k in cols.by_ref().take(end.saturating_sub(start)) {
                     let k = usize::from(k);
                     free += if k < nx {
                         e[k] * meas.dx[k]

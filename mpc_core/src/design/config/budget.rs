@@ -383,7 +383,8 @@ pub struct Board {
 /// products out of line) added 280 B to the AFTI-16 images (132 344 → 132 624 B with its attack
 /// limit, 131 156 B without its constants; box only 127 944 → 128 224 B) and 1 340 B to the default
 /// lm4f120 image (the quadrotor law: 135 792 → 137 132 B, 134 250 B without its 2 882 B of
-/// constants): 136 KiB allowed. RAM: the linear law's state and workspace are static (`.bss`,
+/// constants); its small-case kernels after that (the last row there) 1 248 B more (→ 138 380 B):
+/// 136 KiB allowed. RAM: the linear law's state and workspace are static (`.bss`,
 /// counted from the dimensions); the rest is 8 B of statics and the stack of the link application
 /// serving both laws, whose high-water mark QEMU measures at 8 440–8 512 B for all five laws above:
 /// 10 KiB allowed. `tests/tests/firmware_own_controller.rs` checks that the estimate of a generated
