@@ -31,7 +31,7 @@ const STEPS: usize = 40;
 /// The documented instruction counts (per step; method §2.4.3, firmware/README): cold k = 0,
 /// warm median, warm maximum. The counts are deterministic (two runs must print the same), and
 /// each must stay within 2 % of its figure (code layout elsewhere moves them by a few tens).
-const EXPECTED: [f64; 3] = [70_568.0, 20_780.0, 44_670.0];
+const EXPECTED: [f64; 3] = [68_544.0, 20_790.0, 43_770.0];
 
 /// The goal of issue 10 for the constrained step: 60 000 instructions. The warm-started steps
 /// along the loop meet it (median and maximum); the cold k = 0 step does not.

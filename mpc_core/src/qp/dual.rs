@@ -1593,6 +1593,8 @@ fn solve_dense<R: Real, I: Slot>(
             let cap = qp.cap(usize::from(ws.active[a].get())).unwrap_or(inf);
             ws.mu[a] = (ws.mu[a] + step * direction[a]).clamp_to(R::ZERO, cap);
         }
+        // The saturated rows change unless a row of W left to free and c was not saturated.
+        let saturation_changed = releasing || !matches!(block, Some((_, FREE)));
         match block {
             // Row c ran through its own range: saturated (added) or inactive (released).
             None => {
@@ -1613,7 +1615,9 @@ fn solve_dense<R: Real, I: Slot>(
                 ws.refactor_from(k);
             }
         }
-        fixed_force(qp, ws.state, v, w_fixed);
+        if saturation_changed {
+            fixed_force(qp, ws.state, v, w_fixed);
+        }
     }
     if status != QpStatus::Converged {
         // The point of the working set reached (dual feasible, maybe primal infeasible).

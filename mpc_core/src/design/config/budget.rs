@@ -378,13 +378,13 @@ pub struct Board {
 /// 115 940 B → 125 920 B of flash (124 452 B without its 1 468 B of constants; `llvm-size` of the
 /// `firmware_own_controller` images). The box QP's blocked FGM (method §2.5.1) added 6 360 B to the
 /// quadrotor's lm4f120 image (126 504 B → 132 864 B, 450 B of it constants); the other images'
-/// growth was not measured. The dual active-set solver's work of method §2.4.3 ("On the board",
-/// last row: kernels compiled once per block width of 1 to 4 variables, the evaluation's dot
-/// products out of line) added 280 B to the AFTI-16 images (132 344 → 132 624 B with its attack
-/// limit, 131 156 B without its constants; box only 127 944 → 128 224 B) and 1 340 B to the default
-/// lm4f120 image (the quadrotor law: 135 792 → 137 132 B, 134 250 B without its 2 882 B of
-/// constants); its small-case kernels after that (the last row there) 1 248 B more (→ 138 380 B):
-/// 136 KiB allowed. RAM: the linear law's state and workspace are static (`.bss`,
+/// growth was not measured. The dual active-set solver's work of method §2.4.3 ("On the board":
+/// kernels compiled once per block width, the evaluation's dot products out of line) added 280 B
+/// to the AFTI-16 images (132 344 → 132 624 B with its attack limit, 131 156 B without its
+/// constants; box only 127 944 → 128 224 B) and 1 340 B to the default lm4f120 image (the
+/// quadrotor law: 135 792 → 137 132 B, 134 250 B without its 2 882 B of constants); its
+/// small-case kernels after that (the last two rows of that table) 936 B more (→ 138 068 B): 136 KiB
+/// allowed. RAM: the linear law's state and workspace are static (`.bss`,
 /// counted from the dimensions); the rest is 8 B of statics and the stack of the link application
 /// serving both laws, whose high-water mark QEMU measures at 8 440–8 512 B for all five laws above:
 /// 10 KiB allowed. `tests/tests/firmware_own_controller.rs` checks that the estimate of a generated
