@@ -172,6 +172,22 @@ fn scale(q: &common::ReferenceQp) -> f64 {
         .fold(0.0f64, |a, x| a.max(x.abs()))
 }
 
+/// The slack formulation's objective at U (½UᵀHU + fᵀU + Σ ρ_r·violation_r over the soft rows,
+/// without the constant) and the largest hard-row violation, on the independently built QP.
+fn soft_objective(q: &common::ReferenceQp, u: &DVector<f64>) -> (f64, f64) {
+    let a = &q.rows * u;
+    let (mut penalty, mut hard) = (0.0, 0.0f64);
+    for r in 0..a.len() {
+        let v = (a[r] - q.hi[r]).max(q.lo[r] - a[r]).max(0.0);
+        if r < q.hard {
+            hard = hard.max(v);
+        } else {
+            penalty += q.penalty[r - q.hard] * v;
+        }
+    }
+    (0.5 * u.dot(&(&q.h * u)) + q.f.dot(u) + penalty, hard)
+}
+
 proptest! {
     // Cases a configuration refuses (a window no move can influence, an infinite box side
     // where the validation asks for a finite one) are skipped, not counted as failures.
@@ -220,7 +236,26 @@ proptest! {
                     "soft {:e} vs {:e}", r.soft_violation, o.soft_violation);
                 let du = (&mine.u - &o.z).amax() / (1.0 + o.z.amax());
                 // Clarabel's point is only as accurate as its cost: ‖ΔU‖ ≲ √(2 ΔJ / λ_min(H)).
-                prop_assert!(du <= 1e-4, "U differs by {du:e}");
+                // Where the two differ by more than 1e-4, ours must be the certified optimum
+                // instead: its KKT residual at most 1e-9, its objective (evaluated here on the
+                // independently built QP) no higher than Clarabel's point's, and Clarabel's point
+                // within the strong convexity bound of it, ‖z − U*‖ ≤ √(2 (J(z) − J(U*)) / λ_min(H))
+                // (the penalised objective is λ_min(H)-strongly convex), its hard rows met to 1e-9.
+                if du > 1e-4 {
+                    let kkt = kkt_residual(&design, &cons, &c.sample, &mine);
+                    prop_assert!(kkt <= 1e-9, "U differs by {du:e}, KKT residual {kkt:e}");
+                    let (j_ours, _) = soft_objective(&q, &mine.u);
+                    let (j_clarabel, clarabel_hard) = soft_objective(&q, &o.z);
+                    let slack = 1e-12 * (1.0 + j_clarabel.abs());
+                    prop_assert!(j_ours <= j_clarabel + slack,
+                        "U differs by {du:e}; objective {j_ours} against Clarabel's {j_clarabel}");
+                    prop_assert!(clarabel_hard <= 1e-9, "U differs by {du:e}; Clarabel's hard rows off by {clarabel_hard:e}");
+                    let lambda_min = q.h.clone().symmetric_eigen().eigenvalues.min();
+                    let bound = (2.0 * (j_clarabel - j_ours + slack) / lambda_min).sqrt();
+                    let distance = (&mine.u - &o.z).norm();
+                    prop_assert!(distance <= bound,
+                        "U differs by {du:e}: ‖ΔU‖ = {distance:e} beyond the strong convexity bound {bound:e}");
+                }
             }
         }
     }
