@@ -8,6 +8,7 @@
 use crate::counter::{unit, Counter};
 use core::fmt::Write;
 use core::hint::black_box;
+use mpc_core::decimal::Fixed;
 use mpc_core::link::{
     crc32, encode, serialize, Decoder, Measurement, Message, Vector, MAX_ENCODED, MAX_FRAME,
     MAX_REFERENCE, MAX_STATE,
@@ -212,13 +213,13 @@ fn linear_bench<K: Counter>(
     if let Some(s) = summary {
         write!(
             out,
-            "  status={} iterations={} objective={:.6} u=[",
+            "  status={} iterations={} objective={} u=[",
             s.status.code(),
             s.iterations,
-            mpc.objective(),
+            Fixed(mpc.objective(), 6),
         )?;
-        for (i, u) in input.iter().enumerate() {
-            write!(out, "{}{u:.6}", if i == 0 { "" } else { ", " })?;
+        for (i, &u) in input.iter().enumerate() {
+            write!(out, "{}{}", if i == 0 { "" } else { ", " }, Fixed(u, 6))?;
         }
         writeln!(out, "]")?;
     }
@@ -387,17 +388,17 @@ fn ph_bench<K: Counter>(
     if let Some(s) = summary {
         writeln!(
             out,
-            "  status={} models_solved={} iterations={} u=[{:.6}] w=[{:.3}, {:.3}, {:.3}, {:.3}, {:.3}, {:.3}]",
+            "  status={} models_solved={} iterations={} u=[{}] w=[{}, {}, {}, {}, {}, {}]",
             s.status.code(),
             solved,
             s.iterations,
-            input[0],
-            w[0],
-            w[1],
-            w[2],
-            w[3],
-            w[4],
-            w[5]
+            Fixed(input[0], 6),
+            Fixed(w[0], 3),
+            Fixed(w[1], 3),
+            Fixed(w[2], 3),
+            Fixed(w[3], 3),
+            Fixed(w[4], 3),
+            Fixed(w[5], 3)
         )?;
     }
     Ok(())

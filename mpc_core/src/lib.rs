@@ -107,6 +107,7 @@
 
 pub mod box_blocks;
 pub mod controller;
+pub mod decimal;
 #[cfg(feature = "design")]
 pub mod design;
 pub mod fgm;
