@@ -23,7 +23,10 @@
 // inline(always))]`, the same operations in the same order. A settled warm solve of the limited
 // quadrotor took 13 980 host instructions before, 13 380 after (callgrind on
 // `mpc_core/examples/constrained_warm_profile.rs solve 10`, samples 40–159). The board keeps the
-// calls: inlined copies would cost flash, and its counts are asserted as they are.
+// calls: inlined copies would cost flash, and its counts are asserted as they are. On hosts the
+// whole block solve is also compiled once per small width (`solve_dense`): 11 645 → 10 473 host
+// instructions per solve and 18 848 → 17 357 per step on the same example, the board's one copy
+// unchanged (a copy per width there costs about 8 KB of flash each).
 //
 // On every target the pass over the rows and the primal point are compiled once per block width
 // of 2 to 4 variables besides the general width (`exact_candidate`, `Working::primal`): the width
@@ -1054,10 +1057,11 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
     /// residual of the active rows computed from u itself: the projection onto the active rows,
     /// which removes the cancellation error of large multipliers from the constrained
     /// directions. The rows are judged at u (row r's activity is M̃_r u); z = R⁻¹ u is formed
-    /// once, when the solve ends. Leaves u in `u`; `r` is scratch (n).
+    /// once, when the solve ends. Leaves u in `u`; `r` is scratch (n); `n` = `qp.n` (a constant
+    /// in a width's own copy of the solve).
     #[cfg_attr(not(target_arch = "arm"), inline(always))]
-    fn primal(&self, lo: &[R], hi: &[R], w_fixed: &[R], u: &mut [R], r: &mut [R]) {
-        by_width!(self.qp.n, w => self.primal_of_width(lo, hi, w_fixed, u, r, w))
+    fn primal(&self, lo: &[R], hi: &[R], w_fixed: &[R], u: &mut [R], r: &mut [R], n: usize) {
+        by_width!(n, w => self.primal_of_width(lo, hi, w_fixed, u, r, w))
     }
 
     /// [`Working::primal`] for rows of width `n` (= `qp.n`).
@@ -1387,6 +1391,7 @@ fn solve_blocks<R: Real, I: Slot>(
 /// blocked QP's earlier blocks): its rows' violations and penalties, and as the objective
 /// ½‖R z‖² alone (the caller adds fᵀz).
 #[allow(clippy::too_many_arguments)] // solve's operands, split
+#[cfg_attr(target_arch = "arm", inline(never))]
 fn solve_dense<R: Real, I: Slot>(
     qp: &DualQp<'_, R>,
     f: &[R],
@@ -1401,7 +1406,37 @@ fn solve_dense<R: Real, I: Slot>(
     settings: &QpSettings<R>,
     before: &Evaluation<R>,
 ) -> (QpReport<R>, usize, Option<Evaluation<R>>) {
-    let n = qp.n;
+    let (o, w) = (
+        (f, lo, hi, z, mu, scratch),
+        (state, active, previous, settings, before),
+    );
+    // On hosts, where flash is no constraint, one copy of the whole solve per small width (every
+    // row's products of a constant length); on the board one copy, its scan and primal point
+    // specialised inside (a copy per width there costs about 8 KB of flash each).
+    #[cfg(not(target_arch = "arm"))]
+    return by_width!(qp.n, n => solve_dense_of_width(qp, o, w, n));
+    #[cfg(target_arch = "arm")]
+    solve_dense_of_width(qp, o, w, qp.n)
+}
+
+/// [`solve_dense`] for blocks of width `n` (= `qp.n`; a constant in the callers' copies for
+/// small widths on hosts). The same operations in the same order at every width.
+#[inline(always)]
+#[allow(clippy::type_complexity)] // solve_dense's operands, grouped
+fn solve_dense_of_width<R: Real, I: Slot>(
+    qp: &DualQp<'_, R>,
+    (f, lo, hi, z, mu, scratch): (&[R], &[R], &[R], &mut [R], &mut [R], &mut [R]),
+    (state, active, previous, settings, before): (
+        &mut [I],
+        &mut [I],
+        Option<usize>,
+        &QpSettings<R>,
+        &Evaluation<R>,
+    ),
+    n: usize,
+) -> (QpReport<R>, usize, Option<Evaluation<R>>) {
+    // Row r of M̃ with the width as the caller knows it.
+    let row = |r: usize| &qp.rows[r * n..(r + 1) * n];
     let (factor, rest) = scratch.split_at_mut(n * n);
     let (v, rest) = rest.split_at_mut(n);
     let (w_fixed, rest) = rest.split_at_mut(n);
@@ -1450,7 +1485,7 @@ fn solve_dense<R: Real, I: Slot>(
         for a in 0..k {
             let r = usize::from(ws.active[a].get());
             let s = ws.state[r].get();
-            target[a] = -(oriented_bound(s, lo[r], hi[r]) + sign::<R>(s) * dot(qp.row(r), w_fixed));
+            target[a] = -(oriented_bound(s, lo[r], hi[r]) + sign::<R>(s) * dot(row(r), w_fixed));
         }
         ws.solve_gram(&mut target[..k]);
         let mut alpha = R::ONE;
@@ -1492,8 +1527,8 @@ fn solve_dense<R: Real, I: Slot>(
         // (b) The primal point of W, refined so that W's rows hold to rounding (w sums terms
         // that can be far larger than itself when multipliers are large), and from it the most
         // violated inactive row, or the saturated row most clearly satisfied.
-        ws.primal(lo, hi, w_fixed, tmp, target);
-        let (candidate, rows_at) = exact_candidate(qp, &ws, lo, hi, tmp, tolerance, start);
+        ws.primal(lo, hi, w_fixed, tmp, target, n);
+        let (candidate, rows_at) = exact_candidate(qp, &ws, lo, hi, tmp, n, tolerance, start);
         let Some((c, c_state)) = candidate else {
             // No row to add or release: converged — unless the multipliers have run away along
             // a dual ray that the pivot test did not recognise (nearly parallel hard rows with
@@ -1519,11 +1554,11 @@ fn solve_dense<R: Real, I: Slot>(
         let releasing = c_state == SATURATED_UPPER || c_state == SATURATED_LOWER;
         let side = active_state(c_state);
         let sc = sign::<R>(side);
-        let row_c = qp.row(c);
+        let row_c = row(c);
         // g = M̃_W M̃_cᵀ, l = L⁻¹ g (in tmp), Schur complement ‖M_c‖² − ‖l‖².
         for a in 0..k {
             let r = usize::from(ws.active[a].get());
-            tmp[a] = sign::<R>(ws.state[r].get()) * sc * dot(qp.row(r), row_c);
+            tmp[a] = sign::<R>(ws.state[r].get()) * sc * dot(row(r), row_c);
         }
         ws.forward(&mut tmp[..k]);
         let norm = dot(row_c, row_c);
@@ -1621,7 +1656,7 @@ fn solve_dense<R: Real, I: Slot>(
     }
     if status != QpStatus::Converged {
         // The point of the working set reached (dual feasible, maybe primal infeasible).
-        ws.primal(lo, hi, w_fixed, tmp, target);
+        ws.primal(lo, hi, w_fixed, tmp, target, n);
     }
     // z = R⁻¹ u, once.
     solve_upper(qp.factor, tmp, z, n);
@@ -1764,16 +1799,18 @@ fn account_row<R: Real>(
 /// the point is the solution, and this is its evaluation (when one is, the evaluation is
 /// incomplete: it stops at the first candidate).
 #[cfg_attr(not(target_arch = "arm"), inline(always))]
+#[allow(clippy::too_many_arguments)] // the scan's operands and the width
 fn exact_candidate<R: Real, I: Slot>(
     qp: &DualQp<'_, R>,
     ws: &Working<'_, '_, R, I>,
     lo: &[R],
     hi: &[R],
     u: &[R],
+    n: usize,
     tolerance: R,
     start: RowsAt<R>,
 ) -> (Option<(usize, u16)>, RowsAt<R>) {
-    by_width!(qp.n, w => scan_rows(qp, ws, lo, hi, u, w, tolerance, start))
+    by_width!(n, w => scan_rows(qp, ws, lo, hi, u, w, tolerance, start))
 }
 
 /// [`exact_candidate`]'s pass over the rows, of width `n` (= `qp.n`).
