@@ -172,22 +172,6 @@ fn scale(q: &common::ReferenceQp) -> f64 {
         .fold(0.0f64, |a, x| a.max(x.abs()))
 }
 
-/// The slack formulation's objective at U (½UᵀHU + fᵀU + Σ ρ_r·violation_r over the soft rows,
-/// without the constant) and the largest hard-row violation, on the independently built QP.
-fn soft_objective(q: &common::ReferenceQp, u: &DVector<f64>) -> (f64, f64) {
-    let a = &q.rows * u;
-    let (mut penalty, mut hard) = (0.0, 0.0f64);
-    for r in 0..a.len() {
-        let v = (a[r] - q.hi[r]).max(q.lo[r] - a[r]).max(0.0);
-        if r < q.hard {
-            hard = hard.max(v);
-        } else {
-            penalty += q.penalty[r - q.hard] * v;
-        }
-    }
-    (0.5 * u.dot(&(&q.h * u)) + q.f.dot(u) + penalty, hard)
-}
-
 proptest! {
     // Cases a configuration refuses (a window no move can influence, an infinite box side
     // where the validation asks for a finite one) are skipped, not counted as failures.
@@ -244,8 +228,8 @@ proptest! {
                 if du > 1e-4 {
                     let kkt = kkt_residual(&design, &cons, &c.sample, &mine);
                     prop_assert!(kkt <= 1e-9, "U differs by {du:e}, KKT residual {kkt:e}");
-                    let (j_ours, _) = soft_objective(&q, &mine.u);
-                    let (j_clarabel, clarabel_hard) = soft_objective(&q, &o.z);
+                    let (j_ours, _, _) = q.evaluate(&mine.u);
+                    let (j_clarabel, clarabel_hard, _) = q.evaluate(&o.z);
                     let slack = 1e-12 * (1.0 + j_clarabel.abs());
                     prop_assert!(j_ours <= j_clarabel + slack,
                         "U differs by {du:e}; objective {j_ours} against Clarabel's {j_clarabel}");

@@ -1406,33 +1406,36 @@ fn solve_dense<R: Real, I: Slot>(
     settings: &QpSettings<R>,
     before: &Evaluation<R>,
 ) -> (QpReport<R>, usize, Option<Evaluation<R>>) {
-    let (o, w) = (
-        (f, lo, hi, z, mu, scratch),
-        (state, active, previous, settings, before),
-    );
     // On hosts, where flash is no constraint, one copy of the whole solve per small width (every
     // row's products of a constant length); on the board one copy, its scan and primal point
     // specialised inside (a copy per width there costs about 8 KB of flash each).
     #[cfg(not(target_arch = "arm"))]
-    return by_width!(qp.n, n => solve_dense_of_width(qp, o, w, n));
+    return by_width!(qp.n, n => solve_dense_of_width(
+        qp, f, lo, hi, z, mu, scratch, state, active, previous, settings, before, n
+    ));
     #[cfg(target_arch = "arm")]
-    solve_dense_of_width(qp, o, w, qp.n)
+    solve_dense_of_width(
+        qp, f, lo, hi, z, mu, scratch, state, active, previous, settings, before, qp.n,
+    )
 }
 
 /// [`solve_dense`] for blocks of width `n` (= `qp.n`; a constant in the callers' copies for
 /// small widths on hosts). The same operations in the same order at every width.
 #[inline(always)]
-#[allow(clippy::type_complexity)] // solve_dense's operands, grouped
+#[allow(clippy::too_many_arguments)] // solve_dense's operands and the width
 fn solve_dense_of_width<R: Real, I: Slot>(
     qp: &DualQp<'_, R>,
-    (f, lo, hi, z, mu, scratch): (&[R], &[R], &[R], &mut [R], &mut [R], &mut [R]),
-    (state, active, previous, settings, before): (
-        &mut [I],
-        &mut [I],
-        Option<usize>,
-        &QpSettings<R>,
-        &Evaluation<R>,
-    ),
+    f: &[R],
+    lo: &[R],
+    hi: &[R],
+    z: &mut [R],
+    mu: &mut [R],
+    scratch: &mut [R],
+    state: &mut [I],
+    active: &mut [I],
+    previous: Option<usize>,
+    settings: &QpSettings<R>,
+    before: &Evaluation<R>,
     n: usize,
 ) -> (QpReport<R>, usize, Option<Evaluation<R>>) {
     // Row r of M̃ with the width as the caller knows it.
