@@ -44,9 +44,16 @@ pub type StateBuffer = &'static mut [f32; g::STATE_LEN];
 /// The linear law's workspace buffer (`WORK_LEN` f32, in `.bss`).
 pub type WorkBuffer = &'static mut [f32; g::WORK_LEN];
 
+/// The width of the constrained QP's blocks, as generated (`DUAL_BLOCK_WIDTH`; 0 without
+/// constraints): the law's solve is compiled for it (`LinearMpc::for_block_width`).
+#[cfg(fgmpc_constraints)]
+const BLOCK_WIDTH: usize = g::DUAL_BLOCK_WIDTH;
+#[cfg(not(fgmpc_constraints))]
+const BLOCK_WIDTH: usize = 0;
+
 /// The linear law's law, data, state and workspace: flash constants, the state and workspace in
 /// static RAM.
-pub type LinearRunner = Runner<'static, LinearMpc<f32>, StateBuffer, WorkBuffer>;
+pub type LinearRunner = Runner<'static, LinearMpc<f32, BLOCK_WIDTH>, StateBuffer, WorkBuffer>;
 
 /// The state and workspace of the one linear law alive at a time, in `.bss`: their RAM is
 /// a linker figure fixed by the generated dimensions, not a stack depth that depends on how
@@ -186,6 +193,7 @@ fn with_constraints(
         output_state_gain: &g::OUTPUT_STATE_GAIN,
         output_input_gain: &g::OUTPUT_INPUT_GAIN,
         output_pattern: &g::OUTPUT_PATTERN,
+        output_terms: &g::OUTPUT_TERMS,
     })?)
 }
 
@@ -243,7 +251,9 @@ impl LinearLaw {
             "the linear law's static state is in use (one LinearLaw at a time)",
         ))?;
         let runner = Runner::with_storage(
-            LinearMpc::new(settings).with_constrained(constrained_settings()),
+            LinearMpc::new(settings)
+                .with_constrained(constrained_settings())
+                .for_block_width::<BLOCK_WIDTH>(),
             data,
             state,
             work,

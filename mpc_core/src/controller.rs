@@ -728,8 +728,12 @@ impl<R: Real, B: AsRef<[R]> + AsMut<[R]>> Workspace<R, B> {
 /// The linear MPC (method §2) as a [`ControlLaw`]: its tuning is the solver [`Settings`], its
 /// data a [`ControllerData`], its state a [`ControllerState`] and its workspace a
 /// [`Workspace`].
+///
+/// `BLOCK_WIDTH`: the width of the constrained QP's blocks (its n without blocks) when the
+/// caller knows it as it compiles (the generated firmware), or 0
+/// ([`MpcConstraints::solve_for_width`]): the same results, fewer instructions on the board.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LinearMpc<R> {
+pub struct LinearMpc<R, const BLOCK_WIDTH: usize = 0> {
     /// Solver options.
     pub settings: Settings<R>,
     /// Options of the constrained solve (data with constraints only); its `warm_start` is
@@ -752,6 +756,17 @@ impl<R: Real> LinearMpc<R> {
         self
     }
 
+    /// This law compiled for constrained QPs whose blocks have `WIDTH` variables (see
+    /// [`LinearMpc`]).
+    pub fn for_block_width<const WIDTH: usize>(self) -> LinearMpc<R, WIDTH> {
+        LinearMpc {
+            settings: self.settings,
+            constrained: self.constrained,
+        }
+    }
+}
+
+impl<R: Real, const BLOCK_WIDTH: usize> LinearMpc<R, BLOCK_WIDTH> {
     /// The step with constraints (method §2.4.3): the linear term as for the box QP, then the
     /// dual active-set solve warm-started from the last working set, and u(k) = its first move,
     /// which satisfies the box and the rate bound exactly whatever the solve's status.
@@ -803,7 +818,7 @@ impl<R: Real> LinearMpc<R> {
             y,
             u_prev: p.u_prev,
         };
-        let report = c.solve(
+        let report = c.solve_for_width::<_, BLOCK_WIDTH>(
             f,
             &meas,
             p.solution,
@@ -874,7 +889,7 @@ fn finish_step<R: Real, S: Buffer<R>>(
 /// Largest NU of a controller with constraints (the first move is formed on the stack).
 pub const MAX_INPUTS: usize = 16;
 
-impl<R: Real> ControlLaw for LinearMpc<R> {
+impl<R: Real, const BLOCK_WIDTH: usize> ControlLaw for LinearMpc<R, BLOCK_WIDTH> {
     type Real = R;
     type Data<'d> = ControllerData<'d, R>;
     type State<B> = ControllerState<R, B>;

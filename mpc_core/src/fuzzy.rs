@@ -743,6 +743,7 @@ impl<R: Real> FuzzyMpc<R> {
                     output_state_gain: &[],
                     output_input_gain: &[],
                     output_pattern: &[],
+                    output_terms: &[],
                 })
                 .ok()
             } else {

@@ -315,6 +315,11 @@ proptest! {
         }
         let buffers = design.buffers::<f64>();
         let data = buffers.data().unwrap();
+        // The width a caller may compile the solve for: the blocks' common width, if any.
+        let widths: Vec<usize> = design.blocks.iter().flatten().map(|b| b.vars.len()).collect();
+        let common = widths.iter().all(|&w| w == widths[0]).then_some(widths[0]);
+        prop_assert_eq!(data.uniform_width(), common);
+        prop_assert_eq!(design.dense_buffers::<f64>().data().unwrap().uniform_width(), Some(n));
         let mut floats = vec![0.0; QpWork::<f64>::floats_len(n)];
         let mut indices = vec![0u16; QpWork::<f64>::indices_len(n, m)];
         let mut work = QpWork::new(&mut floats, &mut indices);

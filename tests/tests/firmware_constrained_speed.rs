@@ -31,10 +31,10 @@ const STEPS: usize = 40;
 /// The documented instruction counts (per step; method §2.4.3, firmware/README): cold k = 0,
 /// warm median, warm maximum. The counts are deterministic (two runs must print the same), and
 /// each must stay within 2 % of its figure (code layout elsewhere moves them by a few tens).
-const EXPECTED: [f64; 3] = [68_544.0, 20_790.0, 43_770.0];
+const EXPECTED: [f64; 3] = [56_208.0, 18_150.0, 37_310.0];
 
-/// The goal of issue 10 for the constrained step: 60 000 instructions. The warm-started steps
-/// along the loop meet it (median and maximum); the cold k = 0 step does not.
+/// The goal of issue 10 for the constrained step: 60 000 instructions. Every step meets it: the
+/// cold k = 0 step and the warm-started steps along the loop (median and maximum).
 const STEP_GOAL: f64 = 60_000.0;
 
 /// `cargo build --release --features bench-loop` in firmware/ with `FGMPC_CONTROLLER=file`.
@@ -169,7 +169,7 @@ fn constrained_quadrotor_step_cold_and_along_the_loop() {
         );
     }
     assert!(
-        median <= STEP_GOAL && max <= STEP_GOAL,
-        "warm median {median}, max {max}"
+        cold <= STEP_GOAL && median <= STEP_GOAL && max <= STEP_GOAL,
+        "cold {cold}, warm median {median}, max {max}"
     );
 }

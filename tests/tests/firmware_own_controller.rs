@@ -189,7 +189,7 @@ fn estimate_covers_the_image(config: &ControllerConfig, dir: &std::path::Path) -
 /// documents are updated with the test).
 const AFTI16_STEP_INSTRUCTIONS: [(&str, f64); 2] = [
     ("linear_step_it30_finish8", 11_188.0),
-    ("linear_step_constrained", 20_696.0),
+    ("linear_step_constrained", 13_900.0),
 ];
 
 fn check_documented_count(name: &str, measured: f64) {
@@ -288,7 +288,8 @@ fn a_controller_too_large_for_the_board_is_refused_and_nothing_is_written() {
 /// bounds: the constrained law with n = 12, m = 60 rows) on the board, closing the loop on the
 /// nonlinear quadrotor from the paper's tilted start: every command, status and iteration count
 /// bit-identical to the host's f32 controller fed the same f32 state, every move within its
-/// rate bound.
+/// rate bound; the generated file's flash and RAM estimate covers the image (its solve compiled
+/// for the blocks' width 3 as well: `DUAL_BLOCK_WIDTH`).
 #[test]
 fn limited_quadrotor_on_the_board_matches_the_host_bit_for_bit() {
     use mpc_core::design::quadrotor::paper_scenario;
@@ -303,6 +304,7 @@ fn limited_quadrotor_on_the_board_matches_the_host_bit_for_bit() {
         panic!("quadrotor_limited.yaml is a linear controller configuration")
     };
     let dir = build_with("quadrotor_limited", &config);
+    estimate_covers_the_image(&config, &dir);
     let design = config.design().unwrap();
     let buffers = design.buffers::<f32>();
     let params = QuadrotorParams::default();

@@ -332,6 +332,10 @@ fn comment_lines(text: &str) -> String {
 /// data (method §2.4.3) of a configuration with input-rate bounds or output limits.
 struct ConstraintArrays {
     buffers: ConstraintBuffers<f32>,
+    /// E and V dense (what the hash covers, whichever form the buffers carry them in).
+    gains: (Vec<f32>, Vec<f32>),
+    /// [`ConstraintBuffers::block_width`].
+    block_width: usize,
     settings: QpSettings<f32>,
 }
 
@@ -344,9 +348,14 @@ fn render_linear(config: &ControllerConfig) -> Result<String> {
     let constraints = config
         .constraints(&design)
         .map_err(|e| CodegenError(e.to_string()))?
-        .map(|c| ConstraintArrays {
-            buffers: c.buffers::<f32>(),
-            settings: config.qp_settings::<f32>(),
+        .map(|c| {
+            let buffers = c.buffers::<f32>();
+            ConstraintArrays {
+                gains: c.output_gains::<f32>(),
+                block_width: buffers.block_width(),
+                buffers,
+                settings: config.qp_settings::<f32>(),
+            }
         });
     let footprint = budget::LM4F120.footprint(&budget::LinearFootprint::of(
         &b,
@@ -490,16 +499,9 @@ fn render_linear(config: &ControllerConfig) -> Result<String> {
                     "Soft output limits, upper, NYC (+∞ = none).",
                     &cb.output_max,
                 ),
-                (
-                    "OUTPUT_STATE_GAIN",
-                    "E: free response of each soft row to Δx, soft rows × NX.",
-                    &cb.output_state_gain,
-                ),
-                (
-                    "OUTPUT_INPUT_GAIN",
-                    "V: free response of each soft row to u(k−1), soft rows × NU.",
-                    &cb.output_input_gain,
-                ),
+                // Hashed dense; written as the buffers carry them (below).
+                ("OUTPUT_STATE_GAIN", "", &c.gains.0),
+                ("OUTPUT_INPUT_GAIN", "", &c.gains.1),
             ]
         }
     };
@@ -691,20 +693,52 @@ fn render_linear(config: &ControllerConfig) -> Result<String> {
              /// Constrained outputs NYC.\npub const NYC: usize = {};\n\
              /// Iteration cap of the dual active-set solve.\n\
              pub const CONSTRAINT_ITERATIONS: u32 = {};\n\
-             /// Its relative feasibility tolerance.\npub const CONSTRAINT_TOLERANCE: f32 = {:?};\n",
+             /// Its relative feasibility tolerance.\npub const CONSTRAINT_TOLERANCE: f32 = {:?};\n\
+             /// Variables of each of the QP's blocks (its n without blocks; 0: they differ): the\n\
+             /// width the firmware compiles the solve for (`LinearMpc::for_block_width`).\n\
+             pub const DUAL_BLOCK_WIDTH: usize = {};\n",
             cb.qp.m,
             cb.qp.hard_rows,
             cb.output_min.len(),
             c.settings.max_iterations,
             c.settings.tolerance,
+            c.block_width,
         );
     }
     push_arrays(&mut s, &arrays);
-    push_arrays(&mut s, &constraint_arrays);
+    // E and V as the runtime data carries them: dense, or empty beside their pattern's listed
+    // entries (OUTPUT_TERMS). The hash covers them dense.
+    let written: Vec<Array<'_>> = match &constraints {
+        None => Vec::new(),
+        Some(c) => {
+            let cb = &c.buffers;
+            let gains: [Array<'_>; 2] = [
+                (
+                    "OUTPUT_STATE_GAIN",
+                    "E: free response of each soft row to Δx, soft rows × NX (empty: listed in \
+                     OUTPUT_TERMS).",
+                    &cb.output_state_gain,
+                ),
+                (
+                    "OUTPUT_INPUT_GAIN",
+                    "V: free response of each soft row to u(k−1), soft rows × NU (empty: listed \
+                     in OUTPUT_TERMS).",
+                    &cb.output_input_gain,
+                ),
+            ];
+            let hashed_dense = constraint_arrays.len() - gains.len();
+            constraint_arrays[..hashed_dense]
+                .iter()
+                .copied()
+                .chain(gains)
+                .collect()
+        }
+    };
+    push_arrays(&mut s, &written);
     push_arrays(&mut s, &block_arrays);
     push_index_arrays(&mut s, &index_arrays);
-    // Derived from E and V (where they are exactly 0), so not hashed: the hash stays the one
-    // boards and bags of the same controller announce.
+    // Derived from E and V (their entries that are not exactly 0), so not hashed: the hash
+    // stays the one boards and bags of the same controller announce.
     if let Some(c) = &constraints {
         push_index_arrays(
             &mut s,
@@ -713,6 +747,15 @@ fn render_linear(config: &ControllerConfig) -> Result<String> {
                 "The columns of [E V] that are not exactly 0, per soft row \
                  (qp::MpcConstraintParts::output_pattern: [running ends, columns]); empty: dense.",
                 &c.buffers.output_pattern,
+            )],
+        );
+        push_arrays(
+            &mut s,
+            &[(
+                "OUTPUT_TERMS",
+                "The entries of [E V] that OUTPUT_PATTERN lists, in its order \
+                 (qp::MpcConstraintParts::output_terms); empty: dense.",
+                &c.buffers.output_terms,
             )],
         );
     }
@@ -1057,6 +1100,7 @@ mod tests {
                     "OUTPUT_STATE_GAIN",
                     "OUTPUT_INPUT_GAIN",
                     "OUTPUT_PATTERN",
+                    "OUTPUT_TERMS",
                 ] {
                     assert!(text.contains(&format!("pub static {name}: [")), "{name}");
                 }

@@ -613,6 +613,19 @@ impl ConstraintDesign {
                 vec![R::from_f64(f64::INFINITY); nyc],
             ),
         };
+        // E and V as their pattern's listed entries, or dense when none is exactly 0.
+        let output_pattern = output_pattern(&self.output_state_gain, &self.output_input_gain);
+        let (output_state_gain, output_input_gain, output_terms) = if output_pattern.is_empty() {
+            let (e, v) = self.output_gains();
+            (e, v, Vec::new())
+        } else {
+            let terms = listed_terms(
+                &self.output_state_gain,
+                &self.output_input_gain,
+                &output_pattern,
+            );
+            (Vec::new(), Vec::new(), terms)
+        };
         ConstraintBuffers {
             nx: self.nx,
             nu: self.nu,
@@ -632,10 +645,20 @@ impl ConstraintDesign {
             output_min,
             output_max,
             output_index: self.output_row_of.iter().map(|&(_, c)| c as u16).collect(),
-            output_state_gain: row_major(&self.output_state_gain),
-            output_input_gain: row_major(&self.output_input_gain),
-            output_pattern: output_pattern(&self.output_state_gain, &self.output_input_gain),
+            output_state_gain,
+            output_input_gain,
+            output_pattern,
+            output_terms,
         }
+    }
+
+    /// E and V dense (soft rows × NX and × NU, row-major) in precision `R`: what the free
+    /// responses are, whichever form [`ConstraintDesign::buffers`] carries them in.
+    pub fn output_gains<R: Real>(&self) -> (Vec<R>, Vec<R>) {
+        (
+            row_major(&self.output_state_gain),
+            row_major(&self.output_input_gain),
+        )
     }
 }
 
@@ -666,6 +689,31 @@ pub fn output_pattern(state_gain: &DMatrix<f64>, input_gain: &DMatrix<f64>) -> V
     ends
 }
 
+/// The entries of [E V] that `pattern` ([`output_pattern`], not empty) lists, in its order: the
+/// [`MpcConstraintParts::output_terms`].
+fn listed_terms<R: Real>(
+    state_gain: &DMatrix<f64>,
+    input_gain: &DMatrix<f64>,
+    pattern: &[u16],
+) -> Vec<R> {
+    let (soft, nx) = (state_gain.nrows(), state_gain.ncols());
+    let (ends, cols) = pattern.split_at(soft);
+    let mut terms = Vec::with_capacity(cols.len());
+    let mut start = 0;
+    for (r, &end) in ends.iter().enumerate() {
+        for &c in &cols[start..usize::from(end)] {
+            let c = usize::from(c);
+            terms.push(R::from_f64(if c < nx {
+                state_gain[(r, c)]
+            } else {
+                input_gain[(r, c - nx)]
+            }));
+        }
+        start = usize::from(end);
+    }
+    terms
+}
+
 /// Owned runtime data of [`MpcConstraints`] (the "flash image" on the host); fields as in
 /// [`MpcConstraintParts`].
 #[derive(Clone, Debug, PartialEq)]
@@ -687,6 +735,7 @@ pub struct ConstraintBuffers<R> {
     pub output_state_gain: Vec<R>,
     pub output_input_gain: Vec<R>,
     pub output_pattern: Vec<u16>,
+    pub output_terms: Vec<R>,
 }
 
 impl<R: Real> ConstraintBuffers<R> {
@@ -712,7 +761,18 @@ impl<R: Real> ConstraintBuffers<R> {
             output_state_gain: &self.output_state_gain,
             output_input_gain: &self.output_input_gain,
             output_pattern: &self.output_pattern,
+            output_terms: &self.output_terms,
         })
+    }
+
+    /// The width every block of the QP has (its n without blocks), which the generated firmware
+    /// compiles its solve for ([`crate::controller::LinearMpc::for_block_width`]), or 0 when
+    /// the blocks' widths differ (or the data does not check).
+    pub fn block_width(&self) -> usize {
+        crate::qp::DualQp::new(self.qp.parts())
+            .ok()
+            .and_then(|q| q.uniform_width())
+            .unwrap_or(0)
     }
 
     /// Scalars of constant data (what goes to flash), not counting the `u16` output indices.
@@ -729,6 +789,7 @@ impl<R: Real> ConstraintBuffers<R> {
             + self.output_max.len()
             + self.output_state_gain.len()
             + self.output_input_gain.len()
+            + self.output_terms.len()
     }
 }
 
@@ -835,9 +896,10 @@ mod tests {
         );
     }
 
-    /// The soft rows' free responses through the pattern of E and V's exact zeros are the dense
-    /// sums bit for bit (f32 and f64), and a pattern that leaves out a non-zero entry, lists a
-    /// column twice or out of order, or runs past the lists is refused by `new`.
+    /// The soft rows' free responses through the pattern of E and V's exact zeros and its listed
+    /// entries are the dense sums bit for bit (f32 and f64); the listed entries are E and V's
+    /// non-zeros; a pattern that lists a column twice or out of order, runs past the lists, or
+    /// does not have one term per column, or comes with dense E and V, is refused by `new`.
     #[test]
     fn output_pattern_skips_exact_zeros_only() {
         let design = quadrotor();
@@ -848,8 +910,21 @@ mod tests {
             let listed = b.output_pattern.len() - soft;
             // Quadrotor: each soft row's output is one angle or position, so few columns.
             assert!(listed > 0 && listed < soft * (b.nx + b.nu) / 2, "{listed}");
+            assert!(b.output_state_gain.is_empty() && b.output_input_gain.is_empty());
+            let (e, v) = cons.output_gains::<R>();
+            // Every non-zero of [E V] is listed (with its value), in row order.
+            let nonzeros: Vec<R> = (0..soft)
+                .flat_map(|r| {
+                    let row = e[r * b.nx..(r + 1) * b.nx].iter();
+                    row.chain(&v[r * b.nu..(r + 1) * b.nu]).copied()
+                })
+                .filter(|x| *x != R::ZERO)
+                .collect();
+            assert_eq!(nonzeros, b.output_terms);
             let mut dense = b.clone();
             dense.output_pattern.clear();
+            dense.output_terms.clear();
+            (dense.output_state_gain, dense.output_input_gain) = (e, v);
             let (sparse, dense) = (b.data().unwrap(), dense.data().unwrap());
             let (nx, m) = (b.nx, sparse.m());
             for k in 0..20 {
@@ -883,30 +958,38 @@ mod tests {
         compare::<f64>(&cons);
         let b = cons.buffers::<f64>();
         let soft = b.output_index.len();
-        let refused = |edit: &dyn Fn(&mut Vec<u16>)| {
+        let refused = |edit: &dyn Fn(&mut ConstraintBuffers<f64>)| {
             let mut bad = b.clone();
-            edit(&mut bad.output_pattern);
+            edit(&mut bad);
             bad.data().is_err()
         };
-        // A non-zero column left out (row 0's last listed column, the lists shortened).
-        assert!(refused(&|p| {
+        assert!(!refused(&|_| ()));
+        // A column left out of the lists (row 0's last, the ends shortened) with its term kept.
+        assert!(refused(&|b| {
+            let p = &mut b.output_pattern;
             let end0 = usize::from(p[0]);
             p.remove(soft + end0 - 1);
             for e in p[..soft].iter_mut() {
                 *e -= 1;
             }
         }));
-        // Row 0's first column listed twice.
-        assert!(refused(&|p| {
+        // Row 0's first column listed twice (with its term twice).
+        assert!(refused(&|b| {
+            let p = &mut b.output_pattern;
             let c = p[soft];
             p.insert(soft, c);
             for e in p[..soft].iter_mut() {
                 *e += 1;
             }
+            b.output_terms.insert(0, b.output_terms[0]);
         }));
-        // A column beyond NX + NU, and an end past the lists.
-        assert!(refused(&|p| p[soft] = (b.nx + b.nu) as u16));
-        assert!(refused(&|p| p[soft - 1] += 1));
-        assert!(refused(&|p| p.truncate(soft - 1)));
+        // A column beyond NX + NU, an end past the lists, the lists cut short.
+        let nxu = (b.nx + b.nu) as u16;
+        assert!(refused(&|b| b.output_pattern[soft] = nxu));
+        assert!(refused(&|b| b.output_pattern[soft - 1] += 1));
+        assert!(refused(&|b| b.output_pattern.truncate(soft - 1)));
+        // Dense E beside the pattern, and terms without a pattern.
+        assert!(refused(&|b| b.output_state_gain = vec![0.0; soft * b.nx]));
+        assert!(refused(&|b| b.output_pattern.clear()));
     }
 }

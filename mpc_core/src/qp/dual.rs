@@ -419,6 +419,19 @@ impl<'a, R: Real> DualQp<'a, R> {
         }
     }
 
+    /// The width every block has (n for a dense QP), or `None` when they differ: the
+    /// `WIDTH` a caller may compile the solve for
+    /// ([`MpcConstraints::solve_for_width`](super::MpcConstraints::solve_for_width)).
+    pub fn uniform_width(&self) -> Option<usize> {
+        if self.blocks.is_empty() {
+            return Some(self.n);
+        }
+        let first = self.block_size(0).0;
+        (1..self.block_count())
+            .all(|b| self.block_size(b).0 == first)
+            .then_some(first)
+    }
+
     /// (n_b, m_b, h_b) of block `b` (of a blocked QP).
     fn block_size(&self, b: usize) -> (usize, usize, usize) {
         let s = &self.blocks[1 + 3 * b..4 + 3 * b];
@@ -799,8 +812,8 @@ fn upper_times<R: Real>(r: &[R], z: &[R], out: &mut [R], n: usize) {
 }
 
 /// Solves `Rᵀ v = f` (forward substitution with the transpose of the upper factor).
-#[cfg_attr(not(target_arch = "arm"), inline(always))]
-fn solve_transposed<R: Real>(r: &[R], f: &[R], v: &mut [R], n: usize) {
+#[inline(always)] // into the board's copy for one width; out of line there otherwise (below)
+fn solve_transposed_of_width<R: Real>(r: &[R], f: &[R], v: &mut [R], n: usize) {
     for i in 0..n {
         let mut acc = f[i];
         for j in 0..i {
@@ -810,13 +823,43 @@ fn solve_transposed<R: Real>(r: &[R], f: &[R], v: &mut [R], n: usize) {
     }
 }
 
-/// Solves `R z = b` (back substitution).
+/// [`solve_transposed_of_width`] out of line, or inlined for a constant width `W` ≠ 0 (= n).
+#[inline(always)]
+fn solve_transposed<R: Real, const W: usize>(r: &[R], f: &[R], v: &mut [R], n: usize) {
+    if W == 0 {
+        solve_transposed_any(r, f, v, n);
+    } else {
+        solve_transposed_of_width(r, f, v, W);
+    }
+}
+
 #[cfg_attr(not(target_arch = "arm"), inline(always))]
-fn solve_upper<R: Real>(r: &[R], b: &[R], z: &mut [R], n: usize) {
+fn solve_transposed_any<R: Real>(r: &[R], f: &[R], v: &mut [R], n: usize) {
+    solve_transposed_of_width(r, f, v, n);
+}
+
+/// Solves `R z = b` (back substitution).
+#[inline(always)] // into the board's copy for one width; out of line there otherwise (below)
+fn solve_upper_of_width<R: Real>(r: &[R], b: &[R], z: &mut [R], n: usize) {
     for i in (0..n).rev() {
         let acc = b[i] - dot(&r[i * n + i + 1..(i + 1) * n], &z[i + 1..n]);
         z[i] = acc / r[i * n + i];
     }
+}
+
+/// [`solve_upper_of_width`] out of line, or inlined for a constant width `W` ≠ 0 (= n).
+#[inline(always)]
+fn solve_upper<R: Real, const W: usize>(r: &[R], b: &[R], z: &mut [R], n: usize) {
+    if W == 0 {
+        solve_upper_any(r, b, z, n);
+    } else {
+        solve_upper_of_width(r, b, z, W);
+    }
+}
+
+#[cfg_attr(not(target_arch = "arm"), inline(always))]
+fn solve_upper_any<R: Real>(r: &[R], b: &[R], z: &mut [R], n: usize) {
+    solve_upper_of_width(r, b, z, n);
 }
 
 fn sign<R: Real>(state: u16) -> R {
@@ -845,8 +888,9 @@ fn bounds_valid<R: Real>(lo: &[R], hi: &[R]) -> bool {
 }
 
 /// The factorisation state of the working set: `factor` holds the lower Cholesky factor of
-/// G = M̃_W M̃_Wᵀ with row stride n.
-struct Working<'w, 'q, R, I> {
+/// G = M̃_W M̃_Wᵀ with row stride n. `W`: n as a constant (the board's copy of the solve for one
+/// width), or 0 for `qp.n`.
+struct Working<'w, 'q, R, I, const W: usize> {
     qp: &'w DualQp<'q, R>,
     factor: &'w mut [R],
     state: &'w mut [I],
@@ -857,7 +901,24 @@ struct Working<'w, 'q, R, I> {
     pivot: R,
 }
 
-impl<R: Real, I: Slot> Working<'_, '_, R, I> {
+impl<R: Real, I: Slot, const W: usize> Working<'_, '_, R, I, W> {
+    /// Variables n of the QP: `W`, or `qp.n` when that is 0.
+    #[inline(always)]
+    fn n(&self) -> usize {
+        if W == 0 {
+            self.qp.n
+        } else {
+            W
+        }
+    }
+
+    /// Row r of M̃ (n entries).
+    #[inline(always)]
+    fn row(&self, r: usize) -> &[R] {
+        let n = self.n();
+        &self.qp.rows[r * n..(r + 1) * n]
+    }
+
     /// G_ab = s_a s_b M_ra · M_rb.
     #[cfg_attr(not(target_arch = "arm"), inline(always))]
     fn gram(&self, a: usize, b: usize) -> R {
@@ -865,7 +926,7 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
             usize::from(self.active[a].get()),
             usize::from(self.active[b].get()),
         );
-        let g = dot(self.qp.row(ra), self.qp.row(rb));
+        let g = dot(self.row(ra), self.row(rb));
         if (self.state[ra].get() == ACTIVE_LOWER) == (self.state[rb].get() == ACTIVE_LOWER) {
             g
         } else {
@@ -879,7 +940,7 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
     /// continues.
     #[cfg_attr(not(target_arch = "arm"), inline(always))]
     fn refactor_from(&mut self, from: usize) {
-        let n = self.qp.n;
+        let n = self.n();
         let mut a = from;
         while a < self.count {
             let mut ok = true;
@@ -913,7 +974,7 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
     /// Appends row `c` on `side` with multiplier `value`, given l = L⁻¹ g (`l`, of length
     /// `count`) and its Schur complement `schur` > 0: the factor grows by one row.
     fn append(&mut self, c: usize, side: u16, value: R, l: &[R], schur: R) {
-        let (n, k) = (self.qp.n, self.count);
+        let (n, k) = (self.n(), self.count);
         self.factor[k * n..k * n + k].copy_from_slice(l);
         self.factor[k * n + k] = schur.sqrt();
         self.active[k] = I::put(c as u16);
@@ -940,7 +1001,7 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
     /// products of rows). An update of a positive definite matrix stays positive definite, so no
     /// row becomes dependent. `x` is scratch (at least `count` entries).
     fn remove(&mut self, a: usize, new_state: u16, x: &mut [R]) {
-        let (n, k) = (self.qp.n, self.count);
+        let (n, k) = (self.n(), self.count);
         let r = usize::from(self.active[a].get());
         self.state[r] = I::put(new_state);
         let t = k - a - 1;
@@ -979,7 +1040,7 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
 
     /// Solves L x = b in place (length `count`).
     fn forward(&self, x: &mut [R]) {
-        let n = self.qp.n;
+        let n = self.n();
         for a in 0..x.len().min(self.count) {
             let mut s = x[a];
             for c in 0..a {
@@ -991,7 +1052,7 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
 
     /// Solves Lᵀ x = b in place (length `count`).
     fn backward(&self, x: &mut [R]) {
-        let n = self.qp.n;
+        let n = self.n();
         let k = x.len().min(self.count);
         for a in (0..k).rev() {
             let mut s = x[a];
@@ -1019,7 +1080,7 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
     /// of [`Working::primal`] (inlined into each it cost flash and saved no instructions).
     #[cfg_attr(target_arch = "arm", inline(never))]
     fn solve_gram(&self, x: &mut [R]) {
-        let (n, k) = (self.qp.n, x.len().min(self.count));
+        let (n, k) = (self.n(), x.len().min(self.count));
         // Working sets of up to three rows written out: the operations of the loops in their
         // order, without their index arithmetic (a block's working set is this small whenever
         // the block has at most three variables).
@@ -1128,7 +1189,7 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
         let limit = (R::ONE + scale) * factor;
         let limit = limit * limit;
         (0..self.count).any(|a| {
-            let row = self.qp.row(usize::from(self.active[a].get()));
+            let row = self.row(usize::from(self.active[a].get()));
             self.mu[a] * self.mu[a] * dot(row, row) > limit
         })
     }
@@ -1140,7 +1201,7 @@ impl<R: Real, I: Slot> Working<'_, '_, R, I> {
             let r = usize::from(self.active[a].get());
             let s = self.state[r].get();
             let bound = oriented_bound(s, lo[r], hi[r]);
-            let row = self.qp.row(r);
+            let row = self.row(r);
             let residual = (bound - sign::<R>(s) * dot(row, u)).abs();
             residual <= tolerance * (R::ONE + bound.abs()) || residual <= round_off(row, u, bound)
         })
@@ -1187,7 +1248,7 @@ pub fn solve<R: Real, I: Slot>(
     work: &mut QpWork<'_, R, I>,
     settings: &QpSettings<R>,
 ) -> QpReport<R> {
-    solve_with(qp, f, lo, hi, z, work, settings, true).0
+    solve_with::<R, I, 0>(qp, f, lo, hi, z, work, settings, true).0
 }
 
 /// [`solve`] without filling the report's evaluation (`cost`, `objective`, `penalty` and the
@@ -1196,8 +1257,13 @@ pub fn solve<R: Real, I: Slot>(
 /// short); returned apart instead when the solve converged: the evaluation of the point written
 /// to `z`, from the solve's own last pass over the rows. It is taken at u = R z as the solve
 /// holds it, so it equals [`evaluate`] of `z` to rounding (z = R⁻¹u rounds once more).
+///
+/// `WIDTH`: the width of the QP's blocks (its n when it has none) as the caller knows it when
+/// compiling, or 0. On the board the solve of blocks of that width is compiled for it alone
+/// (every row's products of a constant length); blocks of other widths take the one general
+/// copy. Hosts compile every small width anyway ([`solve_dense`]), so there it changes nothing.
 #[allow(clippy::too_many_arguments)] // solve's operands and the flag
-pub(crate) fn solve_unevaluated<R: Real, I: Slot>(
+pub(crate) fn solve_unevaluated<R: Real, I: Slot, const WIDTH: usize>(
     qp: &DualQp<'_, R>,
     f: &[R],
     lo: &[R],
@@ -1206,11 +1272,11 @@ pub(crate) fn solve_unevaluated<R: Real, I: Slot>(
     work: &mut QpWork<'_, R, I>,
     settings: &QpSettings<R>,
 ) -> (QpReport<R>, Option<Evaluation<R>>) {
-    solve_with(qp, f, lo, hi, z, work, settings, false)
+    solve_with::<R, I, WIDTH>(qp, f, lo, hi, z, work, settings, false)
 }
 
 #[allow(clippy::too_many_arguments)] // solve's operands and the flag
-fn solve_with<R: Real, I: Slot>(
+fn solve_with<R: Real, I: Slot, const WIDTH: usize>(
     qp: &DualQp<'_, R>,
     f: &[R],
     lo: &[R],
@@ -1239,7 +1305,7 @@ fn solve_with<R: Real, I: Slot>(
         let (mu, scratch) = work.floats.split_at_mut(n);
         let (state, active) = work.indices.split_at_mut(m);
         let previous = if warm { Some(work.count) } else { None };
-        let (r, count, at) = solve_dense(
+        let (r, count, at) = solve_dense::<R, I, WIDTH>(
             qp,
             f,
             lo,
@@ -1261,7 +1327,7 @@ fn solve_with<R: Real, I: Slot>(
         });
         (r, at)
     } else {
-        let (r, count, at) = solve_blocks(qp, f, lo, hi, z, work, warm, settings);
+        let (r, count, at) = solve_blocks::<R, I, WIDTH>(qp, f, lo, hi, z, work, warm, settings);
         work.count = count;
         (r, at)
     };
@@ -1288,7 +1354,7 @@ fn solve_with<R: Real, I: Slot>(
 /// (unevaluated), the working sets' total size and, if every block converged, the evaluation of
 /// the returned point (the blocks' own, continued block after block as [`evaluate`] does).
 #[allow(clippy::too_many_arguments)] // solve's operands
-fn solve_blocks<R: Real, I: Slot>(
+fn solve_blocks<R: Real, I: Slot, const WIDTH: usize>(
     qp: &DualQp<'_, R>,
     f: &[R],
     lo: &[R],
@@ -1334,7 +1400,7 @@ fn solve_blocks<R: Real, I: Slot>(
         // state is active, which the slots list first (the rest is checked and dropped).
         let previous = warm.then_some(nb);
         let before = evaluated.unwrap_or_else(Evaluation::zero);
-        let (r, c, at) = solve_dense(
+        let (r, c, at) = solve_dense::<R, I, WIDTH>(
             &sub,
             &fb[..nb],
             &lob[..mb],
@@ -1391,8 +1457,8 @@ fn solve_blocks<R: Real, I: Slot>(
 /// blocked QP's earlier blocks): its rows' violations and penalties, and as the objective
 /// ½‖R z‖² alone (the caller adds fᵀz).
 #[allow(clippy::too_many_arguments)] // solve's operands, split
-#[cfg_attr(target_arch = "arm", inline(never))]
-fn solve_dense<R: Real, I: Slot>(
+#[inline(always)]
+fn solve_dense<R: Real, I: Slot, const WIDTH: usize>(
     qp: &DualQp<'_, R>,
     f: &[R],
     lo: &[R],
@@ -1407,15 +1473,47 @@ fn solve_dense<R: Real, I: Slot>(
     before: &Evaluation<R>,
 ) -> (QpReport<R>, usize, Option<Evaluation<R>>) {
     // On hosts, where flash is no constraint, one copy of the whole solve per small width (every
-    // row's products of a constant length); on the board one copy, its scan and primal point
-    // specialised inside (a copy per width there costs about 8 KB of flash each).
+    // row's products of a constant length); on the board one general copy, its scan and primal
+    // point specialised inside (a copy per width there costs about 8 KB of flash each), and
+    // one copy for the width `WIDTH` its caller compiles for, if any.
     #[cfg(not(target_arch = "arm"))]
-    return by_width!(qp.n, n => solve_dense_of_width(
+    return by_width!(qp.n, n => solve_dense_of_width::<R, I, 0>(
         qp, f, lo, hi, z, mu, scratch, state, active, previous, settings, before, n
     ));
     #[cfg(target_arch = "arm")]
-    solve_dense_of_width(
-        qp, f, lo, hi, z, mu, scratch, state, active, previous, settings, before, qp.n,
+    if WIDTH != 0 && qp.n == WIDTH {
+        solve_dense_copy::<R, I, WIDTH>(
+            qp, f, lo, hi, z, mu, scratch, state, active, previous, settings, before,
+        )
+    } else {
+        solve_dense_copy::<R, I, 0>(
+            qp, f, lo, hi, z, mu, scratch, state, active, previous, settings, before,
+        )
+    }
+}
+
+/// One of the board's copies of [`solve_dense`]: for blocks of the width `W` (= `qp.n`), or
+/// the general one (`W` = 0, any width, known at run time).
+#[cfg(target_arch = "arm")]
+#[inline(never)]
+#[allow(clippy::too_many_arguments)] // solve_dense's operands
+fn solve_dense_copy<R: Real, I: Slot, const W: usize>(
+    qp: &DualQp<'_, R>,
+    f: &[R],
+    lo: &[R],
+    hi: &[R],
+    z: &mut [R],
+    mu: &mut [R],
+    scratch: &mut [R],
+    state: &mut [I],
+    active: &mut [I],
+    previous: Option<usize>,
+    settings: &QpSettings<R>,
+    before: &Evaluation<R>,
+) -> (QpReport<R>, usize, Option<Evaluation<R>>) {
+    let n = if W == 0 { qp.n } else { W };
+    solve_dense_of_width::<R, I, W>(
+        qp, f, lo, hi, z, mu, scratch, state, active, previous, settings, before, n,
     )
 }
 
@@ -1423,7 +1521,7 @@ fn solve_dense<R: Real, I: Slot>(
 /// small widths on hosts). The same operations in the same order at every width.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // solve_dense's operands and the width
-fn solve_dense_of_width<R: Real, I: Slot>(
+fn solve_dense_of_width<R: Real, I: Slot, const W: usize>(
     qp: &DualQp<'_, R>,
     f: &[R],
     lo: &[R],
@@ -1450,7 +1548,7 @@ fn solve_dense_of_width<R: Real, I: Slot>(
     let inf = R::from_f64(f64::INFINITY);
 
     // v = R⁻ᵀ f, and the fixed forces of the saturated rows the warm start keeps.
-    solve_transposed(qp.factor, f, v, n);
+    solve_transposed::<R, W>(qp.factor, f, v, n);
     let mut count = 0;
     if let Some(previous) = previous {
         count = sanitise_warm_start(qp, lo, hi, state, active, mu, previous, v, w_fixed);
@@ -1459,7 +1557,7 @@ fn solve_dense_of_width<R: Real, I: Slot>(
         w_fixed.copy_from_slice(v);
     }
     let tolerance = settings.tolerance;
-    let mut ws = Working {
+    let mut ws = Working::<R, I, W> {
         qp,
         factor,
         state,
@@ -1523,15 +1621,20 @@ fn solve_dense_of_width<R: Real, I: Slot>(
             }
             ws.remove(a, new_state, target);
             if new_state != FREE {
-                fixed_force(qp, ws.state, v, w_fixed);
+                fixed_force::<R, I, W>(qp, ws.state, v, w_fixed);
             }
             continue;
         }
         // (b) The primal point of W, refined so that W's rows hold to rounding (w sums terms
         // that can be far larger than itself when multipliers are large), and from it the most
         // violated inactive row, or the saturated row most clearly satisfied.
-        ws.primal(lo, hi, w_fixed, tmp, target, n);
-        let (candidate, rows_at) = exact_candidate(qp, &ws, lo, hi, tmp, n, tolerance, start);
+        let (candidate, rows_at) = if W != 0 {
+            ws.primal_of_width(lo, hi, w_fixed, tmp, target, n);
+            scan_rows(qp, &ws, lo, hi, tmp, n, tolerance, start)
+        } else {
+            ws.primal(lo, hi, w_fixed, tmp, target, n);
+            exact_candidate(qp, &ws, lo, hi, tmp, n, tolerance, start)
+        };
         let Some((c, c_state)) = candidate else {
             // No row to add or release: converged — unless the multipliers have run away along
             // a dual ray that the pivot test did not recognise (nearly parallel hard rows with
@@ -1574,7 +1677,7 @@ fn solve_dense_of_width<R: Real, I: Slot>(
         if k < n && schur > ws.pivot * norm {
             ws.append(c, side, start, &tmp[..k], schur);
             if releasing {
-                fixed_force(qp, ws.state, v, w_fixed);
+                fixed_force::<R, I, W>(qp, ws.state, v, w_fixed);
             }
             continue;
         }
@@ -1618,7 +1721,7 @@ fn solve_dense_of_width<R: Real, I: Slot>(
                 // Not dependent to round-off, only ill-conditioned: no ray, add the row.
                 ws.append(c, side, start, &tmp[..k], schur);
                 if releasing {
-                    fixed_force(qp, ws.state, v, w_fixed);
+                    fixed_force::<R, I, W>(qp, ws.state, v, w_fixed);
                 }
                 continue;
             }
@@ -1654,7 +1757,7 @@ fn solve_dense_of_width<R: Real, I: Slot>(
             }
         }
         if saturation_changed {
-            fixed_force(qp, ws.state, v, w_fixed);
+            fixed_force::<R, I, W>(qp, ws.state, v, w_fixed);
         }
     }
     if status != QpStatus::Converged {
@@ -1662,7 +1765,7 @@ fn solve_dense_of_width<R: Real, I: Slot>(
         ws.primal(lo, hi, w_fixed, tmp, target, n);
     }
     // z = R⁻¹ u, once.
-    solve_upper(qp.factor, tmp, z, n);
+    solve_upper::<R, W>(qp.factor, tmp, z, n);
     let saturated = ws
         .state
         .iter()
@@ -1747,24 +1850,20 @@ fn judge_free<R: Real>(
     tolerance: R,
     (best, candidate): (&mut R, &mut Option<(usize, u16)>),
 ) -> Option<R> {
-    let (upper, lower) = (hi - az, az - lo);
-    let (slack, side, bound) = if upper < lower {
-        (upper, ACTIVE_UPPER, hi)
+    // With lo ≤ hi at most one side is violated; az − hi is exactly −(hi − az) (the rounding
+    // is symmetric), so these are the bits of the smaller slack negated.
+    let (v, side, bound) = if hi - az < R::ZERO {
+        (az - hi, ACTIVE_UPPER, hi)
+    } else if az - lo < R::ZERO {
+        (lo - az, ACTIVE_LOWER, lo)
     } else {
-        (lower, ACTIVE_LOWER, lo)
-    };
-    let violated = slack < R::ZERO;
-    if !violated {
         return None;
-    }
-    if -slack > *best
-        && slack < -tolerance * (R::ONE + bound.abs())
-        && -slack > round_off(row, u, bound)
-    {
-        *best = -slack;
+    };
+    if v > *best && v > tolerance * (R::ONE + bound.abs()) && v > round_off(row, u, bound) {
+        *best = v;
         *candidate = Some((r, side));
     }
-    Some(-slack)
+    Some(v)
 }
 
 /// Row r's violation `v` in the evaluation `e` (the largest hard or soft violation, and ρ_r
@@ -1803,9 +1902,9 @@ fn account_row<R: Real>(
 /// incomplete: it stops at the first candidate).
 #[cfg_attr(not(target_arch = "arm"), inline(always))]
 #[allow(clippy::too_many_arguments)] // the scan's operands and the width
-fn exact_candidate<R: Real, I: Slot>(
+fn exact_candidate<R: Real, I: Slot, const W: usize>(
     qp: &DualQp<'_, R>,
-    ws: &Working<'_, '_, R, I>,
+    ws: &Working<'_, '_, R, I, W>,
     lo: &[R],
     hi: &[R],
     u: &[R],
@@ -1819,9 +1918,9 @@ fn exact_candidate<R: Real, I: Slot>(
 /// [`exact_candidate`]'s pass over the rows, of width `n` (= `qp.n`).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // exact_candidate's operands and the width
-fn scan_rows<R: Real, I: Slot>(
+fn scan_rows<R: Real, I: Slot, const W: usize>(
     qp: &DualQp<'_, R>,
-    ws: &Working<'_, '_, R, I>,
+    ws: &Working<'_, '_, R, I, W>,
     lo: &[R],
     hi: &[R],
     u: &[R],
@@ -1848,13 +1947,8 @@ fn scan_rows<R: Real, I: Slot>(
     for (r, ((row, (&lo, &hi)), st)) in rows.zip(bounds).zip(&ws.state[..m]).enumerate() {
         if st.is_put_zero() {
             // A free row (most rows), without reading the state's index: judge_row's free
-            // branch. Within its bounds (upper and lower slack not negative, exactly when the
-            // smaller is not) it costs its test alone.
+            // branch. Within its bounds it costs its two tests alone.
             let az = dot(row, u);
-            let violated = hi - az < R::ZERO || az - lo < R::ZERO;
-            if !violated {
-                continue;
-            }
             let running = (&mut best, &mut candidate);
             if let Some(v) = judge_free(r, row, u, az, (lo, hi), tolerance, running) {
                 account_row((r, h), v, &candidate, &mut e, qp.penalty);
@@ -1905,9 +1999,38 @@ fn active_state(s: u16) -> u16 {
 
 /// `w_fixed = v + Σ_saturated ±ρ_r M_rᵀ`: the unconstrained part and the fixed forces of the
 /// saturated soft rows.
-fn fixed_force<R: Real, I: Slot>(qp: &DualQp<'_, R>, state: &[I], v: &[R], w_fixed: &mut [R]) {
+/// Out of line, for any width `W` = 0; inlined for a constant width (the board's copy of the
+/// solve for one width).
+#[inline(always)]
+fn fixed_force<R: Real, I: Slot, const W: usize>(
+    qp: &DualQp<'_, R>,
+    state: &[I],
+    v: &[R],
+    w_fixed: &mut [R],
+) {
+    if W == 0 {
+        fixed_force_any(qp, state, v, w_fixed);
+    } else {
+        fixed_force_of_width(qp, state, v, w_fixed, W);
+    }
+}
+
+/// [`fixed_force`] of any width, out of line.
+fn fixed_force_any<R: Real, I: Slot>(qp: &DualQp<'_, R>, state: &[I], v: &[R], w_fixed: &mut [R]) {
+    fixed_force_of_width(qp, state, v, w_fixed, qp.n);
+}
+
+/// [`fixed_force`] for rows of width `n` (= `qp.n`).
+#[inline(always)]
+fn fixed_force_of_width<R: Real, I: Slot>(
+    qp: &DualQp<'_, R>,
+    state: &[I],
+    v: &[R],
+    w_fixed: &mut [R],
+    n: usize,
+) {
     w_fixed.copy_from_slice(v);
-    let (n, h, m) = (qp.n, qp.hard_rows, qp.m);
+    let (h, m) = (qp.hard_rows, qp.m);
     // The soft rows' states, penalties and rows walked together (no bounds checks inside).
     let soft = state[h..m].iter().zip(&qp.penalty[..m - h]);
     for ((st, &rho), row) in soft.zip(qp.rows[h * n..m * n].chunks_exact(n)) {

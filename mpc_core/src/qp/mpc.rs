@@ -67,24 +67,30 @@ pub struct MpcConstraintParts<'a, R> {
     pub output_max: &'a [R],
     /// For each soft row, its constrained output (index into y_c).
     pub output_index: &'a [u16],
-    /// E: free response of each soft row to Δx (soft rows × NX).
+    /// E: free response of each soft row to Δx (soft rows × NX); empty with an
+    /// [`output_pattern`](Self::output_pattern) (its listed entries are in `output_terms`).
     pub output_state_gain: &'a [R],
-    /// V: free response of each soft row to u(k−1) (soft rows × NU).
+    /// V: free response of each soft row to u(k−1) (soft rows × NU); empty with an
+    /// [`output_pattern`](Self::output_pattern).
     pub output_input_gain: &'a [R],
     /// Where E and V are not exactly zero, or empty for every entry (dense): for each soft row
     /// the running end of its list, then the lists, `[end_0, …, end_{s−1}, cols…]`, row r's
     /// columns `cols[end_{r−1}..end_r]` increasing over the joined row [E_r V_r] (a column
-    /// c < NX is E's, c ≥ NX is V's column c − NX). Every entry not listed must be exactly 0, so
-    /// the free responses are the dense sums with their zero terms left out (method §2.4.3;
-    /// the design makes it).
+    /// c < NX is E's, c ≥ NX is V's column c − NX). The entries left out must be exactly 0 (the
+    /// design lists every other one), so the free responses are the dense sums with their zero
+    /// terms left out, bit for bit (method §2.4.3).
     pub output_pattern: &'a [u16],
+    /// With an [`output_pattern`](Self::output_pattern): the entries of [E V] it lists, in its
+    /// order (one per listed column); empty without one.
+    pub output_terms: &'a [R],
 }
 
 /// Constant data of the constrained MPC QP (flash).
 ///
 /// # Memory
-/// Borrows the [`DualQp`] (n² + m·n + soft rows) plus n + 3·NU + NYC·(NX + 2) + soft rows ·
-/// (NX + NU) scalars and one `u16` per soft row.
+/// Borrows the [`DualQp`] (n² + m·n + soft rows) plus n + 3·NU + NYC·(NX + 2) scalars, one
+/// `u16` per soft row, and E and V (soft rows · (NX + NU) scalars) or their pattern's listed
+/// entries (one scalar and one `u16` each, and one `u16` per soft row).
 #[derive(Clone, Copy, Debug)]
 pub struct MpcConstraints<'a, R> {
     qp: DualQp<'a, R>,
@@ -105,39 +111,23 @@ pub struct MpcConstraints<'a, R> {
     output_state_gain: &'a [R],
     output_input_gain: &'a [R],
     output_pattern: &'a [u16],
+    output_terms: &'a [R],
 }
 
-/// Whether `pattern` is a valid [`MpcConstraintParts::output_pattern`] of E and V (`soft` rows):
-/// empty, or running ends that do not decrease and end at the lists' length, columns increasing
-/// within a row and below NX + NU, and every entry left out exactly 0.
-fn pattern_valid<R: Real>(
-    pattern: &[u16],
-    e: &[R],
-    v: &[R],
-    soft: usize,
-    nx: usize,
-    nu: usize,
-) -> bool {
+/// Whether `pattern` and `terms` are a valid [`MpcConstraintParts::output_pattern`] and its
+/// [`output_terms`](MpcConstraintParts::output_terms) for `soft` rows: both empty, or running
+/// ends that do not decrease and end at the lists' length, columns increasing within a row and
+/// below NX + NU, and one term per listed column.
+fn pattern_valid<R>(pattern: &[u16], terms: &[R], soft: usize, nx: usize, nu: usize) -> bool {
     if pattern.is_empty() {
-        return true;
+        return terms.is_empty();
     }
     if pattern.len() < soft {
         return false;
     }
     let (ends, cols) = pattern.split_at(soft);
-    // Whether row r's columns from..to of [E_r V_r] (all left out) hold exact zeros.
-    let zeros = |r: usize, from: usize, to: usize| {
-        (from..to).all(|s| {
-            let x = if s < nx {
-                e[r * nx + s]
-            } else {
-                v[r * nu + s - nx]
-            };
-            x == R::ZERO
-        })
-    };
     let mut start = 0;
-    for (r, &end) in ends.iter().enumerate() {
+    for &end in ends {
         let end = usize::from(end);
         if end < start || end > cols.len() {
             return false;
@@ -145,17 +135,14 @@ fn pattern_valid<R: Real>(
         let mut next = 0;
         for &c in &cols[start..end] {
             let c = usize::from(c);
-            if c < next || c >= nx + nu || !zeros(r, next, c) {
+            if c < next || c >= nx + nu {
                 return false;
             }
             next = c + 1;
         }
-        if !zeros(r, next, nx + nu) {
-            return false;
-        }
         start = end;
     }
-    start == cols.len()
+    start == cols.len() && terms.len() == cols.len()
 }
 
 fn check(ok: bool, what: &'static str) -> Result<(), SetupError> {
@@ -215,24 +202,20 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
             p.output_index.len() == soft && p.output_index.iter().all(|&c| usize::from(c) < nyc),
             "output_index must name a constrained output for each soft row",
         )?;
+        // Dense E and V, or (with a pattern) their listed entries alone.
+        let dense = p.output_pattern.is_empty();
         check(
-            p.output_state_gain.len() == soft * p.nx,
-            "output_state_gain must be soft rows × NX",
+            p.output_state_gain.len() == if dense { soft * p.nx } else { 0 },
+            "output_state_gain must be soft rows × NX (empty with an output_pattern)",
         )?;
         check(
-            p.output_input_gain.len() == soft * p.nu,
-            "output_input_gain must be soft rows × NU",
+            p.output_input_gain.len() == if dense { soft * p.nu } else { 0 },
+            "output_input_gain must be soft rows × NU (empty with an output_pattern)",
         )?;
         check(
-            pattern_valid(
-                p.output_pattern,
-                p.output_state_gain,
-                p.output_input_gain,
-                soft,
-                p.nx,
-                p.nu,
-            ),
-            "output_pattern must list, row by row and increasing, every column where E or V is not 0",
+            pattern_valid(p.output_pattern, p.output_terms, soft, p.nx, p.nu),
+            "output_pattern must list its columns row by row and increasing, with one of \
+             output_terms for each",
         )?;
         let value = |ok: bool, what| {
             if ok {
@@ -248,7 +231,8 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
         value(
             all_finite(p.output_map)
                 && all_finite(p.output_state_gain)
-                && all_finite(p.output_input_gain),
+                && all_finite(p.output_input_gain)
+                && all_finite(p.output_terms),
             "output gains have a non-finite entry",
         )?;
         let inf = R::from_f64(f64::INFINITY);
@@ -289,6 +273,7 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
             output_state_gain: p.output_state_gain,
             output_input_gain: p.output_input_gain,
             output_pattern: p.output_pattern,
+            output_terms: p.output_terms,
         })
     }
 
@@ -447,42 +432,39 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
         self.constrained_outputs(meas.x, meas.y, yc);
         let first_soft = n + self.rate_rows;
         let soft = self.qp.m() - first_soft;
-        let gains = self.output_state_gain[..soft * nx]
-            .chunks_exact(nx)
-            .zip(self.output_input_gain[..soft * nu].chunks_exact(nu));
-        let rhs = lo[first_soft..].iter_mut().zip(&mut hi[first_soft..]);
-        let rows = gains.zip(self.output_index).zip(rhs);
+        let (dx, u_prev) = (meas.dx, meas.u_prev);
         if self.output_pattern.is_empty() {
-            // Zipped slices (no bounds checks); the sums in the order of the indexed form.
-            for (((e, v), &c), (lo, hi)) in rows {
+            let rhs = lo[first_soft..].iter_mut().zip(&mut hi[first_soft..]);
+            // Zipped slices (no bounds checks); the sums in the order of the pattern's form.
+            let gains = self.output_state_gain[..soft * nx]
+                .chunks_exact(nx)
+                .zip(self.output_input_gain[..soft * nu].chunks_exact(nu));
+            for (((e, v), &c), (lo, hi)) in gains.zip(self.output_index).zip(rhs) {
                 let c = usize::from(c);
                 let mut free = yc[c];
-                for (a, b) in e.iter().zip(meas.dx) {
+                for (a, b) in e.iter().zip(dx) {
                     free += *a * *b;
                 }
-                for (a, b) in v.iter().zip(meas.u_prev) {
+                for (a, b) in v.iter().zip(u_prev) {
                     free += *a * *b;
                 }
                 *lo = self.output_min[c] - free;
                 *hi = self.output_max[c] - free;
             }
         } else {
-            // The same sums without their exactly zero terms (the pattern lists the others in
-            // the dense order: E's columns, then V's). `new` checked the lists.
-            // Row r's terms are cols[ends[r − 1]..ends[r]]: taken in turn from one iterator.
+            // The same sums without their exactly zero terms: row r's listed columns and entries
+            // are the pattern's cols[ends[r − 1]..ends[r]] and the terms alongside (`new`
+            // checked the lists).
             let (ends, cols) = self.output_pattern.split_at(soft);
-            let mut cols = cols.iter();
+            let rhs = lo[first_soft..].iter_mut().zip(&mut hi[first_soft..]);
             let mut start = 0;
-            for ((((e, v), &c), (lo, hi)), &end) in rows.zip(ends) {
+            for ((&c, (lo, hi)), &end) in self.output_index.iter().zip(rhs).zip(ends) {
                 let (c, end) = (usize::from(c), usize::from(end));
                 let mut free = yc[c];
-                for &k in cols.by_ref().take(end.saturating_sub(start)) {
+                let listed = cols[start..end].iter().zip(&self.output_terms[start..end]);
+                for (&k, &g) in listed {
                     let k = usize::from(k);
-                    free += if k < nx {
-                        e[k] * meas.dx[k]
-                    } else {
-                        v[k - nx] * meas.u_prev[k - nx]
-                    };
+                    free += g * if k < nx { dx[k] } else { u_prev[k - nx] };
                 }
                 start = end;
                 *lo = self.output_min[c] - free;
@@ -545,6 +527,24 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
         work: &mut MpcWork<'_, R, I>,
         settings: &QpSettings<R>,
     ) -> MpcReport<R> {
+        self.solve_for_width::<I, 0>(f, meas, z, first_move, work, settings)
+    }
+
+    /// [`MpcConstraints::solve`] compiled for QPs whose blocks (or, without blocks, the QP
+    /// itself) have `WIDTH` variables, as a caller that knows its data when compiling can say
+    /// (the generated firmware); 0 for any. The same operations and results whatever `WIDTH`:
+    /// on the board the solve of blocks of that width is compiled for that width alone (blocks
+    /// of another width take the general copy), which saves instructions and costs about 7 KB
+    /// of flash; hosts compile every small width anyway.
+    pub fn solve_for_width<I: Slot, const WIDTH: usize>(
+        &self,
+        f: &[R],
+        meas: &MpcMeasurement<'_, R>,
+        z: &mut [R],
+        first_move: &mut [R],
+        work: &mut MpcWork<'_, R, I>,
+        settings: &QpSettings<R>,
+    ) -> MpcReport<R> {
         let (n, nu) = (self.n(), self.nu);
         let lengths_ok = f.len() == n
             && z.len() == n
@@ -590,7 +590,7 @@ impl<'a, R: Real> MpcConstraints<'a, R> {
         let relaxed_moves = self.bounds(meas, lo, hi, yc).unwrap_or(0);
         // Unevaluated: the plan is evaluated below, after the first move's clamp.
         let (mut qp, at_solution) =
-            dual::solve_unevaluated(&self.qp, f, lo, hi, z, &mut work.qp, settings);
+            dual::solve_unevaluated::<R, I, WIDTH>(&self.qp, f, lo, hi, z, &mut work.qp, settings);
         if qp.status == QpStatus::InvalidInput {
             // Only reachable through overflow in the right-hand sides.
             self.hold(meas.u_prev, first_move);

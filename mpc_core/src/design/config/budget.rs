@@ -360,10 +360,22 @@ pub struct Board {
     /// Flash of the image without the linear law's constants: code (both laws, the dual
     /// active-set solver, the link), the fuzzy pH law's constants, vector table.
     pub image_flash: u64,
+    /// Flash of the dual active-set solve's copy for one block width, which an image whose
+    /// constrained QP's blocks share a width carries besides the general one
+    /// ([`ConstrainedFootprint::block_width`]).
+    pub width_solve_flash: u64,
     /// RAM of the image without the linear law's state and workspace (which are static, in
     /// `.bss`): the stack of the link application serving both laws and the other statics.
     pub image_ram: u64,
 }
+
+/// [`Board::width_solve_flash`] of the LM4F120 image: the dual active-set solve compiled for one
+/// block width (its scan, primal point and factor updates with rows of that constant length),
+/// besides the general copy. Measured (`llvm-size` of the lm4f120 images built with the
+/// generated `DUAL_BLOCK_WIDTH` and with it set to 0): 24 912 B for the AFTI-16 with its attack
+/// limit (one dense block of width 6: 135 408 → 160 320 B), 21 924 B for the rate- and
+/// tilt-limited quadrotor (blocks of width 3: 141 488 → 163 412 B); 26 KiB allowed.
+pub const WIDTH_SOLVE_FLASH: u64 = 26 * 1024;
 
 /// The Stellaris LM4F120 (256 KB flash, 32 KB SRAM, `firmware/memory.x`) with the firmware of
 /// `firmware/`: both laws, the link, the watchdog.
@@ -383,8 +395,10 @@ pub struct Board {
 /// to the AFTI-16 images (132 344 → 132 624 B with its attack limit, 131 156 B without its
 /// constants; box only 127 944 → 128 224 B) and 1 340 B to the default lm4f120 image (the
 /// quadrotor law: 135 792 → 137 132 B, 134 250 B without its 2 882 B of constants); its
-/// small-case kernels after that (the last two rows of that table) 936 B more (→ 138 068 B): 136 KiB
-/// allowed. RAM: the linear law's state and workspace are static (`.bss`,
+/// small-case kernels after that (the last two rows of that table) 936 B more (→ 138 068 B), and
+/// the work of its last row (the free responses' listed entries, the general copy's share of the
+/// per-width copy's changes) 1 444 B more (138 128 → 139 572 B, 136 690 B without its constants):
+/// 136 KiB allowed. RAM: the linear law's state and workspace are static (`.bss`,
 /// counted from the dimensions); the rest is 8 B of statics and the stack of the link application
 /// serving both laws, whose high-water mark QEMU measures at 8 440–8 512 B for all five laws above:
 /// 10 KiB allowed. `tests/tests/firmware_own_controller.rs` checks that the estimate of a generated
@@ -395,6 +409,7 @@ pub const LM4F120: Board = Board {
     flash: 256 * 1024,
     ram: 32 * 1024,
     image_flash: 136 * 1024,
+    width_solve_flash: WIDTH_SOLVE_FLASH,
     image_ram: 10 * 1024,
 };
 
@@ -434,6 +449,10 @@ pub struct ConstrainedFootprint {
     pub blocks: Option<(usize, usize, usize)>,
     /// `u16` entries of the soft rows' pattern of non-zero free-response gains (0: dense).
     pub pattern: usize,
+    /// The width all the QP's blocks share, which the firmware compiles its solve for
+    /// ([`ConstraintBuffers::block_width`](super::super::constraints::ConstraintBuffers::block_width);
+    /// 0: none, the general copy alone).
+    pub block_width: usize,
 }
 
 impl LinearFootprint {
@@ -459,6 +478,7 @@ impl LinearFootprint {
                     c.qp.blocks.len(),
                 )),
                 pattern: c.output_pattern.len(),
+                block_width: c.block_width(),
             }),
             box_blocks: b
                 .blocks
@@ -476,8 +496,8 @@ impl LinearFootprint {
     /// dimensions: H and H⁻¹ (n² each), F_Δx, G, P (n · (NX + NY + NU)), D and the scaled box
     /// (3n), the input box and the reference envelope (2 NU + 2 NY), C (NY · NX), the initial
     /// input (NU); with constraints the factor R (n²), the rows M (m · n), the soft penalties,
-    /// δ, C_c, the output limits (2 NYC), E and V (soft rows · (NX + NU)) and the soft rows'
-    /// output indices (with decoupled blocks, their factors and rows instead of R and M, and
+    /// δ, C_c, the output limits (2 NYC), E and V (soft rows · (NX + NU), or with their
+    /// pattern its listed entries and the pattern itself) and the soft rows' output indices (with decoupled blocks, their factors and rows instead of R and M, and
     /// the block lists); with the box QP's blocks, their data and list.
     pub fn constant_bytes(&self) -> u64 {
         let (nx, nu, ny, n) = (self.nx, self.nu, self.ny, self.n());
@@ -501,7 +521,12 @@ impl LinearFootprint {
                 .saturating_add(if c.rate { nu as u64 } else { 0 })
                 .saturating_add(if c.output_map { mul(&[c.nyc, nx]) } else { 0 })
                 .saturating_add(mul(&[2, c.nyc]))
-                .saturating_add(mul(&[soft, nx + nu]));
+                .saturating_add(if c.pattern > 0 {
+                    // E and V's listed entries alone: one per listed column.
+                    c.pattern.saturating_sub(soft) as u64
+                } else {
+                    mul(&[soft, nx + nu])
+                });
             indices = (soft as u64)
                 .saturating_add(lists)
                 .saturating_add(c.pattern as u64);
@@ -554,7 +579,8 @@ pub struct BoardFootprint {
     pub constants: u64,
     /// Bytes of its state and workspace (static RAM).
     pub law_ram: u64,
-    /// The image's flash: [`Board::image_flash`] + the constants.
+    /// The image's flash: [`Board::image_flash`] + the constants (+
+    /// [`Board::width_solve_flash`] for a law with a block width).
     pub flash: u64,
     /// The image's RAM: [`Board::image_ram`] + the law's RAM.
     pub ram: u64,
@@ -565,12 +591,19 @@ impl Board {
     pub fn footprint(&self, law: &LinearFootprint) -> BoardFootprint {
         let constants = law.constant_bytes();
         let law_ram = law.ram_bytes();
+        let width_solve = match law.constraints {
+            Some(c) if c.block_width != 0 => self.width_solve_flash,
+            _ => 0,
+        };
         BoardFootprint {
             board: *self,
             law: *law,
             constants,
             law_ram,
-            flash: self.image_flash.saturating_add(constants),
+            flash: self
+                .image_flash
+                .saturating_add(width_solve)
+                .saturating_add(constants),
             ram: self.image_ram.saturating_add(law_ram),
         }
     }
