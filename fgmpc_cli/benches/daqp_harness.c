@@ -1,9 +1,11 @@
 /* DAQP's C library driven in-process for `cargo bench -p fgmpc --bench qp_solvers -- constrained`
- * (through qp_peers.py's "daqp_soft_c" job): the same calls the Python interface makes for
- * DaqpSoft (setup_daqp_main, daqp_set_soft_weights, then per QP daqp_update_ldp with f and both
- * bounds, daqp_solve), but each warm-started sample timed here, with CLOCK_MONOTONIC around
- * the update and the solve together: DAQP's own clock (`solve_time`, also printed) starts after
- * the update, which forms v = R^-T f and d = b + M v, work our solver's time includes.
+ * (through qp_peers.py's "daqp_soft_c" job) and `cargo bench -p fgmpc --bench horizon_scaling`
+ * (its "daqp_c" job: the box QP, every constraint a simple bound, no soft weights): the same
+ * calls the Python interface makes (setup_daqp_main, daqp_set_soft_weights when a weight is not
+ * zero, then per QP daqp_update_ldp with f and both bounds, daqp_solve), but each warm-started
+ * sample timed here, with CLOCK_MONOTONIC around the update and the solve together: DAQP's own
+ * clock (`solve_time`, also printed) starts after the update, which forms v = R^-T f and
+ * d = b + M v, work our solver's time includes.
  *
  *   daqp_harness IN OUT
  *
@@ -86,7 +88,9 @@ static DAQPWorkspace *setup(DAQPProblem *qp, double eps, double *rl, double *ru,
     int flag = setup_daqp_main(qp, work, &t, 0);
     if (flag < 0) fail("setup_daqp_main failed");
     *work->settings = settings;
-    if (!daqp_set_soft_weights(work, rl, ru, wl, wu)) fail("no per-constraint soft weights");
+    int soft = 0;
+    for (int i = 0; i < qp->m; i++) soft |= wl[i] != 0.0 || wu[i] != 0.0;
+    if (soft && !daqp_set_soft_weights(work, rl, ru, wl, wu)) fail("no per-constraint soft weights");
     *setup_us = t * 1e6;
     return work;
 }

@@ -92,13 +92,13 @@ fn fmt_cell(c: &Option<Cell>) -> String {
 
 /// Ours: the fastest passing FGM count before the finish, warm or cold, chosen twice: by the
 /// whole control step, and by the solve alone on the controller's f ([`time_blocks_alone`], the
-/// part of our step that the peers' figures cover).
+/// part of our step that the peers' figures cover). Also the solve alone's settings.
 fn ours(
     design: &Design,
     seq: &Sequence,
     overhead: f64,
     warm: bool,
-) -> (Option<Cell>, Option<Cell>) {
+) -> (Option<Cell>, Option<Cell>, Option<Settings<f64>>) {
     // The finish's round cap raised with n (the shipped 12 stop it short from n = 80 on: the
     // active set changes in more places per step at long horizons).
     let finish = report::Variant {
@@ -106,13 +106,10 @@ fn ours(
         ..VARIANTS[2]
     };
     let (mut step, mut alone): (Option<Cell>, Option<Cell>) = (None, None);
-    let keep_faster = |best: &mut Option<Cell>, cell: Cell| {
-        if best
-            .as_ref()
+    let mut alone_settings = None;
+    let faster = |best: &Option<Cell>, cell: &Cell| {
+        best.as_ref()
             .is_none_or(|b| cell.times.median < b.times.median)
-        {
-            *best = Some(cell);
-        }
     };
     for i in FGM_COUNTS {
         let settings = loop_settings::<f64>(finish, i, warm);
@@ -132,12 +129,19 @@ fn ours(
             &time_fgm_loop(design, seq, settings, passes(design.n())),
             overhead,
         );
-        keep_faster(&mut step, cell(times));
+        let c = cell(times);
+        if faster(&step, &c) {
+            step = Some(c);
+        }
         if let Some(runs) = time_blocks_alone(design, seq, settings, passes(design.n())) {
-            keep_faster(&mut alone, cell(step_times(&runs, overhead)));
+            let c = cell(step_times(&runs, overhead));
+            if faster(&alone, &c) {
+                alone = Some(c);
+                alone_settings = Some(settings);
+            }
         }
     }
-    (step, alone)
+    (step, alone, alone_settings)
 }
 
 /// Our solver alone on the QPs the controller solved (the others are handed f ready): one
@@ -336,18 +340,38 @@ fn dual_loop(
     zs
 }
 
-/// DAQP (Python, own clock) cold and warm along the sequence.
-fn daqp(seq: &Sequence, n: usize) -> (Option<Cell>, Option<Cell>, String) {
+/// DAQP's jobs on the horizon's box QP (`qp_peers.py`): H, the box and the loop's linear terms.
+fn daqp_spec(seq: &Sequence, n: usize, jobs: Vec<Value>) -> Value {
     let qp = &seq.referees[0].qp;
-    let spec = |jobs: Vec<Value>| {
-        json!({
-            "H": (0..n).map(|i| qp.hessian.row(i).iter().copied().collect::<Vec<_>>()).collect::<Vec<_>>(),
-            "lb": qp.lower.iter().copied().collect::<Vec<_>>(),
-            "ub": qp.upper.iter().copied().collect::<Vec<_>>(),
-            "sequences": {"loop": vectors(seq.referees.iter().map(|r| r.qp.linear.clone()))},
-            "jobs": jobs,
-        })
-    };
+    json!({
+        "H": (0..n).map(|i| qp.hessian.row(i).iter().copied().collect::<Vec<_>>()).collect::<Vec<_>>(),
+        "lb": qp.lower.iter().copied().collect::<Vec<_>>(),
+        "ub": qp.upper.iter().copied().collect::<Vec<_>>(),
+        "sequences": {"loop": vectors(seq.referees.iter().map(|r| r.qp.linear.clone()))},
+        "jobs": jobs,
+    })
+}
+
+/// DAQP's warm job through its C library in-process (`daqp_c`, benches/daqp_harness.c: each
+/// sample timed around its update and its solve, as our solve alone is timed), `passes` passes.
+fn daqp_c_job(eps: f64, passes: usize) -> Value {
+    json!({"solver": "daqp_c", "eps": eps, "sequence": "loop", "mode": "warm", "passes": passes})
+}
+
+/// DAQP (Python, own clock) cold and warm along the sequence; the same warm through its C
+/// library, timed as ours ([`daqp_c_job`]); the version; the warm tolerance that passed.
+#[allow(clippy::type_complexity)] // the cells as the table takes them
+fn daqp(
+    seq: &Sequence,
+    n: usize,
+) -> (
+    Option<Cell>,
+    Option<Cell>,
+    Option<Cell>,
+    String,
+    Option<f64>,
+) {
+    let spec = |jobs: Vec<Value>| daqp_spec(seq, n, jobs);
     let mut ladder = vec![];
     for mode in ["cold", "warm"] {
         for eps in LADDER {
@@ -368,17 +392,70 @@ fn daqp(seq: &Sequence, n: usize) -> (Option<Cell>, Option<Cell>, String) {
             jobs.push(json!({"solver": "daqp", "eps": eps, "sequence": "loop", "mode": mode, "passes": passes(n)}));
         }
     }
+    let warm_eps = chosen("warm");
+    if let Some(eps) = warm_eps {
+        jobs.push(daqp_c_job(eps, passes(n)));
+    }
     let (_, timing) = run_peers(&spec(jobs), "horizon-timing");
-    let cell = |mode: &str| {
-        timing.iter().find(|r| r["mode"] == mode).map(|r| Cell {
-            setting: format!("{:.0e}", r["eps"].as_f64().unwrap_or(f64::NAN)),
-            verdict: judge_all(&seq.referees, &peer_z(r)),
-            setup: Some(median(&f64s(&r["setup_us"]))),
-            times: step_times(&peer_solve_us(r), 0.0),
-        })
+    let cell = |solver: &str, mode: &str| {
+        timing
+            .iter()
+            .find(|r| r["solver"] == solver && r["mode"] == mode)
+            .map(|r| Cell {
+                setting: format!("{:.0e}", r["eps"].as_f64().unwrap_or(f64::NAN)),
+                verdict: judge_all(&seq.referees, &peer_z(r)),
+                setup: Some(median(&f64s(&r["setup_us"]))),
+                times: step_times(&peer_solve_us(r), 0.0),
+            })
     };
     let version = versions["daqp"].as_str().unwrap_or("?").to_string();
-    (cell("cold"), cell("warm"), version)
+    (
+        cell("daqp", "cold"),
+        cell("daqp", "warm"),
+        cell("daqp_c", "warm"),
+        version,
+        warm_eps,
+    )
+}
+
+/// "lo–hi" of a series.
+fn range(v: &[f64]) -> String {
+    let (lo, hi) = v
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+    format!("{lo:.2}–{hi:.2}")
+}
+
+/// Rounds of the interleaved comparison of our solve alone with DAQP's C library.
+const PAIRED_ROUNDS: usize = 10;
+
+/// Our solve alone (warm, `settings`) and DAQP's C library (warm, `eps`) timed in turn in
+/// [`PAIRED_ROUNDS`] rounds, a share of the passes each: a process here runs at one of two
+/// speed levels about 1.6× apart, and the table's rows time one solver after the other, so
+/// their ratio depends on where each landed; the ratio per round does not. Returns the rounds'
+/// warm medians (ours, DAQP's), µs.
+fn paired_rounds(
+    design: &Design,
+    seq: &Sequence,
+    overhead: f64,
+    settings: Settings<f64>,
+    eps: f64,
+) -> (Vec<f64>, Vec<f64>) {
+    let n = design.n();
+    let share = (passes(n) / PAIRED_ROUNDS).max(2);
+    let (mut ours, mut theirs) = (vec![], vec![]);
+    for _ in 0..PAIRED_ROUNDS {
+        let Some(runs) = time_blocks_alone(design, seq, settings, share) else {
+            break;
+        };
+        ours.push(step_times(&runs, overhead).median);
+        let (_, r) = run_peers(
+            &daqp_spec(seq, n, vec![daqp_c_job(eps, share)]),
+            "horizon-paired",
+        );
+        theirs.push(step_times(&peer_solve_us(&r[0]), 0.0).median);
+    }
+    (ours, theirs)
 }
 
 /// The QPs of the horizon's own closed loop.
@@ -451,6 +528,8 @@ fn main() {
     let mut lines: Vec<Line> = vec![];
     let (mut osqp_slow_cold, mut osqp_slow_warm, mut clarabel_slow) = (false, false, false);
     let mut daqp_version = String::new();
+    // Per n: DAQP's C time over our solve alone's, interleaved (median and range over rounds).
+    let mut paired: Vec<(usize, f64, String)> = vec![];
     for nc in HORIZONS
         .into_iter()
         .filter(|nc| chosen.is_empty() || chosen.contains(nc))
@@ -464,8 +543,8 @@ fn main() {
         };
         let plain = Design::new(p, Preconditioner::None).expect("designs");
         let seq = sequence(&plain, &jacobi);
-        let (cold, cold_alone) = ours(&jacobi, &seq, overhead, false);
-        let (warm, warm_alone) = ours(&jacobi, &seq, overhead, true);
+        let (cold, cold_alone, _) = ours(&jacobi, &seq, overhead, false);
+        let (warm, warm_alone, alone_settings) = ours(&jacobi, &seq, overhead, true);
         let row = |name, short, cold, warm| Row {
             name,
             short,
@@ -524,9 +603,30 @@ fn main() {
                 c,
             )
         });
-        let (dc, dw, v) = daqp(&seq, n);
+        let (dc, dw, dw_c, v, warm_eps) = daqp(&seq, n);
         daqp_version = v;
         cells.push(row("DAQP (Python, own clock)", "DAQP", dc, dw));
+        cells.push(Row {
+            cold_panel: false,
+            ..row("DAQP (C in-process, update + solve)", "DAQP C", None, dw_c)
+        });
+        // Our solve alone and DAQP's C library on equal terms, interleaved.
+        if let (Some(settings), Some(eps)) = (alone_settings, warm_eps) {
+            let (o, d) = paired_rounds(&jacobi, &seq, overhead, settings, eps);
+            let ratios: Vec<f64> = d.iter().zip(&o).map(|(d, o)| d / o).collect();
+            if !ratios.is_empty() {
+                println!(
+                    "n = {n}: our solve alone and DAQP's C library (update + solve), warm, interleaved in {} rounds: \
+                     per round the loop's median µs: ours {}, DAQP {}; DAQP's time over ours per round: median {:.2} (range {}; > 1: ours faster)",
+                    ratios.len(),
+                    range(&o),
+                    range(&d),
+                    median(&ratios),
+                    range(&ratios)
+                );
+                paired.push((n, median(&ratios), range(&ratios)));
+            }
+        }
         let line = Line {
             np,
             n,
@@ -559,6 +659,7 @@ fn main() {
             name,
             cold: c,
             warm: w,
+            cold_panel,
             ..
         } in &line.cells
         {
@@ -567,13 +668,13 @@ fn main() {
                     format!("{} ({:.0e})", c.setting, c.verdict.gap.max(0.0))
                 })
             };
-            println!(
-                "{name:<36} {:<22} {} | {:<22} {}",
-                setting(c),
-                fmt_cell(c),
-                setting(w),
-                fmt_cell(w)
-            );
+            // A warm-only row (no cold figures by design) is not a failure.
+            let cold = if c.is_none() && !cold_panel {
+                format!("{:<22} {:>9} {:>9} {:>9}", "(warm only)", "-", "-", "-")
+            } else {
+                format!("{:<22} {}", setting(c), fmt_cell(c))
+            };
+            println!("{name:<36} {cold} | {:<22} {}", setting(w), fmt_cell(w));
         }
         lines.push(line);
     }
@@ -614,6 +715,13 @@ fn main() {
         );
     }
     println!("DAQP {daqp_version}");
+    println!(
+        "\nour solve alone and DAQP's C library (update + solve) on equal terms, warm, interleaved in {PAIRED_ROUNDS} rounds: \
+         DAQP's time over ours, median of the rounds (range; > 1: ours faster)"
+    );
+    for (n, m, r) in &paired {
+        println!("  n = {n:>3}: {m:.2} ({r})");
+    }
     let looser = LOOSER_ORACLE.load(std::sync::atomic::Ordering::Relaxed);
     if looser > 0 {
         println!(

@@ -7,8 +7,10 @@
                                       every peer cold at its default tolerances, a short table
 
 JOBS.json: {"H": n×n, "lb": n, "ub": n, "sequences": {name: [f, …]}, "jobs": [job, …]} with
-job = {"solver": "daqp"|"piqp"|"proxqp", "eps": tolerance, "sequence": name,
-       "mode": "cold"|"warm", "passes": P}.
+job = {"solver": "daqp"|"daqp_c"|"piqp"|"proxqp", "eps": tolerance, "sequence": name,
+       "mode": "cold"|"warm", "passes": P} ("daqp_c": DAQP's C library in-process through
+benches/daqp_harness.c, set up as "daqp", each warm sample timed around its update and solve
+together; its result also has "own_solve_us", DAQP's own clock, and "clock_us").
   cold: every QP of the sequence set up from scratch and solved (P times each).
   warm: P passes along the sequence; a pass sets the solver up on QP 0 (cold), then for each
         next QP updates the linear term only and solves again, warm-started through the
@@ -356,34 +358,31 @@ def daqp_harness():
     return exe
 
 
-def run_c_job(job, spec):
-    """DaqpSoft's job through the C harness: the same setup, soft weights and updates, each
-    warm sample timed around daqp_update_ldp + daqp_solve (solve_us, less the harness clock's
-    own cost, clock_us); DAQP's own solve_time too (own_solve_us)."""
+def run_harness(job, H, A, sense, weights, qps):
+    """One job through the C harness: `H` (n × n), `A` (the general rows below the simple
+    bounds, (m − ms) × n), `sense` (m; the first ms rows simple bounds, as many as n when A has
+    no rows), `weights` (rho_l, rho_u, w_l, w_u; m each, all 0 without soft rows), `qps` a list
+    of (f, upper, lower). Returns the job's result: solve_us (each warm sample timed around
+    daqp_update_ldp + daqp_solve, less the harness clock's own cost, clock_us), own_solve_us
+    (DAQP's own solve_time), setup_us, z, iterations, ok."""
     import subprocess
     import tempfile
 
-    soft = DaqpSoft(spec, float(job["eps"]))
-    qps = spec["sequences"][job["sequence"]]
-    n, hard = soft.n, soft.hard
-    m = soft.A.shape[0]
-    sense = [0] * hard + [8] * (m - hard)
-    rho = [0.0] * hard + [DaqpSoft.RHO_Q] * (m - hard)
-    w = [0.0] * hard + [float(x) for x in soft.penalty]
+    n, m = H.shape[0], len(sense)
+    ms = m - A.shape[0]
     passes = int(job["passes"])
     nums = lambda v: " ".join(repr(float(x)) for x in v)
     with tempfile.TemporaryDirectory() as tmp:
         path_in, path_out = f"{tmp}/in.txt", f"{tmp}/out.txt"
         with open(path_in, "w") as f:
             mode = 0 if job["mode"] == "cold" else 1
-            f.write(f"{n} {m} {n} {mode} {passes} {len(qps)} {float(job['eps'])!r}\n")
-            f.write(nums(soft.H.ravel()) + "\n" + nums(soft.A[n:].ravel()) + "\n")
+            f.write(f"{n} {m} {ms} {mode} {passes} {len(qps)} {float(job['eps'])!r}\n")
+            f.write(nums(H.ravel()) + "\n" + nums(A.ravel()) + "\n")
             f.write(" ".join(map(str, sense)) + "\n")
-            for v in (rho, rho, w, w):
+            for v in weights:
                 f.write(nums(v) + "\n")
-            for qp in qps:
-                hi, lo = soft._bounds(qp)
-                f.write(nums(qp["f"]) + "\n" + nums(hi) + "\n" + nums(lo) + "\n")
+            for lin, hi, lo in qps:
+                f.write(nums(lin) + "\n" + nums(hi) + "\n" + nums(lo) + "\n")
         subprocess.run([str(daqp_harness()), path_in, path_out], check=True)
         lines = open(path_out).read().split("\n")
     solve_us, own_us, setup_us, z, iters, ok = [], [], [], [], [], []
@@ -409,6 +408,31 @@ def run_c_job(job, spec):
             ok.append(int(words[3]) > 0)
     return dict(job, z=z, solve_us=solve_us, own_solve_us=own_us, setup_us=setup_us,
                 iterations=iters, ok=ok, clock_us=clock_us)
+
+
+def run_c_job(job, spec):
+    """DaqpSoft's job through the C harness: the same setup, soft weights and updates."""
+    soft = DaqpSoft(spec, float(job["eps"]))
+    qps = spec["sequences"][job["sequence"]]
+    n, hard = soft.n, soft.hard
+    m = soft.A.shape[0]
+    sense = [0] * hard + [8] * (m - hard)
+    rho = [0.0] * hard + [DaqpSoft.RHO_Q] * (m - hard)
+    w = [0.0] * hard + [float(x) for x in soft.penalty]
+    lists = []
+    for qp in qps:
+        hi, lo = soft._bounds(qp)
+        lists.append((qp["f"], hi, lo))
+    return run_harness(job, soft.H, soft.A[n:], sense, (rho, rho, w, w), lists)
+
+
+def run_box_c_job(job, H, lb, ub, sequences):
+    """Daqp's box job (every constraint a simple bound, as Daqp sets it up) through the C
+    harness."""
+    n = H.shape[0]
+    zeros = [0.0] * n
+    lists = [(f, ub, lb) for f in sequences[job["sequence"]]]
+    return run_harness(job, H, np.zeros((0, n)), [0] * n, (zeros,) * 4, lists)
 
 
 GENERAL_SOLVERS = {
@@ -447,6 +471,8 @@ def run_general_job(job, spec):
 
 
 def run_job(job, H, lb, ub, sequences):
+    if job["solver"] == "daqp_c":
+        return run_box_c_job(job, H, lb, ub, sequences)
     fs = [np.asarray(f, dtype=float) for f in sequences[job["sequence"]]]
     solver = SOLVERS[job["solver"]](H, lb, ub, float(job["eps"]))
     passes = int(job["passes"])
