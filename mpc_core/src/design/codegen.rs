@@ -1088,6 +1088,7 @@ mod tests {
             if let Some(c) = &c {
                 assert_eq!(constant(&text, "CONSTRAINT_ROWS"), c.qp.m);
                 assert_eq!(constant(&text, "CONSTRAINT_HARD_ROWS"), c.qp.hard_rows);
+                assert_eq!(constant(&text, "DUAL_BLOCK_WIDTH"), c.block_width());
                 for name in [
                     "DUAL_FACTOR",
                     "DUAL_ROWS",

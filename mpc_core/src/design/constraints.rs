@@ -957,6 +957,8 @@ mod tests {
         compare::<f32>(&cons);
         compare::<f64>(&cons);
         let b = cons.buffers::<f64>();
+        // One block per input, of its Nc = 3 moves: the width the firmware compiles for.
+        assert_eq!(b.block_width(), 3);
         let soft = b.output_index.len();
         let refused = |edit: &dyn Fn(&mut ConstraintBuffers<f64>)| {
             let mut bad = b.clone();

@@ -1076,8 +1076,9 @@ impl<R: Real, I: Slot, const W: usize> Working<'_, '_, R, I, W> {
         R::EPSILON.sqrt() * largest
     }
 
-    /// Solves L Lᵀ x = b in place (length `count`). One copy on the board, called by every width
-    /// of [`Working::primal`] (inlined into each it cost flash and saved no instructions).
+    /// Solves L Lᵀ x = b in place (length `count`). Out of line on the board, one copy for each
+    /// copy of the solve (the general one and the one for a declared width), called by every
+    /// width of [`Working::primal`] (inlined into each it cost flash and saved no instructions).
     #[cfg_attr(target_arch = "arm", inline(never))]
     fn solve_gram(&self, x: &mut [R]) {
         let (n, k) = (self.n(), x.len().min(self.count));
@@ -1999,8 +2000,9 @@ fn active_state(s: u16) -> u16 {
 
 /// `w_fixed = v + Σ_saturated ±ρ_r M_rᵀ`: the unconstrained part and the fixed forces of the
 /// saturated soft rows.
-/// Out of line, for any width `W` = 0; inlined for a constant width (the board's copy of the
-/// solve for one width).
+///
+/// Out of line for any width (`W` = 0); inlined for a constant width `W` (the board's copy of
+/// the solve for one width).
 #[inline(always)]
 fn fixed_force<R: Real, I: Slot, const W: usize>(
     qp: &DualQp<'_, R>,
