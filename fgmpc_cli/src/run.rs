@@ -916,9 +916,11 @@ pub fn run_placed(
         ]),
     }
     // Secured, two endpoints match before their keys are exchanged, and a best-effort reader
-    // (the recorder's state and /clock) loses what is sent before: the simulator holds step 0
-    // until the recorder has heard it and the controller's answer (sim_node's start_gate).
+    // (the recorder's state and /clock) loses what is sent before, as does a volatile one (the
+    // recorder's reference; once in a CI run): the simulator holds step 0 until the recorder
+    // has heard it, its reference and the controller's answer (sim_node's start_gate).
     let gated = crate::security::secured();
+    let reference_at_0 = ref_times.iter().any(|&t| t <= 1e-9);
     if gated {
         sim_args.extend(["-p".into(), "start_gate:=stdin".into()]);
     }
@@ -964,9 +966,14 @@ pub fn run_placed(
     let mut sim_summary_line = None;
     let sim_status = loop {
         let n = recorder.poll_with(&mut observe)?;
+        // Step 0's reference too, when the scenario has one (the simulator sends it again with
+        // each repeat of step 0 until then).
         let heard_step_0 = || {
             let a = analysis.borrow();
-            clock_heard.get() && a.states > 0 && a.newest_command.is_some()
+            clock_heard.get()
+                && a.states > 0
+                && a.newest_command.is_some()
+                && (!reference_at_0 || !a.references.is_empty())
         };
         if let Some(mut stdin) = start_gate.take_if(|_| heard_step_0()) {
             // A simulator that already exited shows below; its stdin is then closed.

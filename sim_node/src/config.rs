@@ -30,10 +30,11 @@
 //! `start_gate:=stdin` is for an orchestrator that must know its recorder hears the loop before
 //! the loop starts (`fgmpc run --keystore`). Under DDS Security, two endpoints match before their
 //! keys are exchanged; until then a writer cannot encrypt for the reader, and a best-effort
-//! reader (the plant state's, `/clock`'s) loses those samples for good. So the held simulator
-//! publishes step 0 (its references first, then `/clock` and the state) every 250 ms and takes
-//! no command until `start` arrives; the orchestrator sends it once its recorder has received
-//! the state and `/clock` of step 0 and the controller's answer to it. The step then runs as
+//! reader (the plant state's, `/clock`'s) loses those samples for good, and so may a volatile
+//! one (the recorder's reference, once in a CI run). So the held simulator publishes step 0 (its
+//! references first, then `/clock` and the state) every 250 ms and takes no command until
+//! `start` arrives; the orchestrator sends it once its recorder has received the state, `/clock`
+//! and reference of step 0 and the controller's answer to it. The step then runs as
 //! usual (the controller answers the repeated stamp with the same command), and in paced mode
 //! the wall clock of the run starts there. End of input before `start` stops the simulator, as
 //! does `startup_timeout`.

@@ -415,6 +415,14 @@ pub fn run(node: &mut RosNode, config: &SimConfig, stop: &AtomicBool) -> Result<
             let started = hold_until_start(
                 || {
                     held += 1;
+                    // Step 0's references again with each repeat of step 0: a volatile reader
+                    // that matched before its keys were exchanged (the secured recorder's) lost
+                    // the first. Same stamp, so a recorder stores it once.
+                    if held > 1 {
+                        for r in &config.references[..next_reference] {
+                            io.publish_reference(&r.value, stamp, live)?;
+                        }
+                    }
                     publish(plant.as_mut()).map(|_| ())
                 },
                 config.startup_timeout,

@@ -497,8 +497,9 @@ impl LinearFootprint {
     /// (3n), the input box and the reference envelope (2 NU + 2 NY), C (NY · NX), the initial
     /// input (NU); with constraints the factor R (n²), the rows M (m · n), the soft penalties,
     /// δ, C_c, the output limits (2 NYC), E and V (soft rows · (NX + NU), or with their
-    /// pattern its listed entries and the pattern itself) and the soft rows' output indices (with decoupled blocks, their factors and rows instead of R and M, and
-    /// the block lists); with the box QP's blocks, their data and list.
+    /// pattern its listed entries and the pattern itself) and the soft rows' output indices
+    /// (with decoupled blocks, their factors and rows instead of R and M, and the block
+    /// lists); with the box QP's blocks, their data and list.
     pub fn constant_bytes(&self) -> u64 {
         let (nx, nu, ny, n) = (self.nx, self.nu, self.ny, self.n());
         let mut floats = mul(&[2, n, n])
