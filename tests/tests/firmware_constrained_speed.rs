@@ -31,7 +31,7 @@ const STEPS: usize = 40;
 /// The documented instruction counts (per step; method §2.4.3, firmware/README): cold k = 0,
 /// warm median, warm maximum. The counts are deterministic (two runs must print the same), and
 /// each must stay within 2 % of its figure (code layout elsewhere moves them by a few tens).
-const EXPECTED: [f64; 3] = [56_208.0, 18_150.0, 37_310.0];
+const EXPECTED: [f64; 3] = [55_936.0, 17_990.0, 37_080.0];
 
 /// The goal of issue 10 for the constrained step: 60 000 instructions. Every step meets it: the
 /// cold k = 0 step and the warm-started steps along the loop (median and maximum).

@@ -189,7 +189,7 @@ fn estimate_covers_the_image(config: &ControllerConfig, dir: &std::path::Path) -
 /// documents are updated with the test).
 const AFTI16_STEP_INSTRUCTIONS: [(&str, f64); 2] = [
     ("linear_step_it30_finish8", 11_188.0),
-    ("linear_step_constrained", 13_900.0),
+    ("linear_step_constrained", 13_912.0),
 ];
 
 fn check_documented_count(name: &str, measured: f64) {

@@ -2013,8 +2013,19 @@ fn fixed_force<R: Real, I: Slot, const W: usize>(
     if W == 0 {
         fixed_force_any(qp, state, v, w_fixed);
     } else {
-        fixed_force_of_width(qp, state, v, w_fixed, W);
+        fixed_force_fixed::<R, I, W>(qp, state, v, w_fixed);
     }
+}
+
+/// [`fixed_force`] for the constant width `W`, one copy out of line.
+#[inline(never)]
+fn fixed_force_fixed<R: Real, I: Slot, const W: usize>(
+    qp: &DualQp<'_, R>,
+    state: &[I],
+    v: &[R],
+    w_fixed: &mut [R],
+) {
+    fixed_force_of_width(qp, state, v, w_fixed, W);
 }
 
 /// [`fixed_force`] of any width, out of line.

@@ -372,10 +372,10 @@ pub struct Board {
 /// [`Board::width_solve_flash`] of the LM4F120 image: the dual active-set solve compiled for one
 /// block width (its scan, primal point and factor updates with rows of that constant length),
 /// besides the general copy. Measured (`llvm-size` of the lm4f120 images built with the
-/// generated `DUAL_BLOCK_WIDTH` and with it set to 0): 24 788 B for the AFTI-16 with its attack
-/// limit (one dense block of width 6: 135 044 → 159 832 B), 21 884 B for the rate- and
-/// tilt-limited quadrotor (blocks of width 3: 141 124 → 163 008 B); 26 KiB allowed.
-pub const WIDTH_SOLVE_FLASH: u64 = 26 * 1024;
+/// generated `DUAL_BLOCK_WIDTH` and with it set to 0): 23 428 B for the AFTI-16 with its attack
+/// limit (one dense block of width 6: 135 044 → 158 472 B), 19 652 B for the rate- and
+/// tilt-limited quadrotor (blocks of width 3: 141 124 → 160 776 B); 24 KiB allowed.
+pub const WIDTH_SOLVE_FLASH: u64 = 24 * 1024;
 
 /// The Stellaris LM4F120 (256 KB flash, 32 KB SRAM, `firmware/memory.x`) with the firmware of
 /// `firmware/`: both laws, the link, the watchdog.
