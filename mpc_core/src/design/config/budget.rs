@@ -395,10 +395,10 @@ pub const WIDTH_SOLVE_FLASH: u64 = 24 * 1024;
 /// to the AFTI-16 images (132 344 → 132 624 B with its attack limit, 131 156 B without its
 /// constants; box only 127 944 → 128 224 B) and 1 340 B to the default lm4f120 image (the
 /// quadrotor law: 135 792 → 137 132 B, 134 250 B without its 2 882 B of constants); its
-/// small-case kernels after that (the last two rows of that table) 936 B more (→ 138 068 B), and
-/// the work of its last row (the free responses' listed entries, the general copy's share of the
-/// per-width copy's changes) 1 444 B more (138 128 → 139 572 B, 136 690 B without its constants):
-/// 136 KiB allowed. RAM: the linear law's state and workspace are static (`.bss`,
+/// small-case kernels after that (the two rows before the last of that table) 936 B more
+/// (→ 138 068 B), and the work of its last row (the free responses' listed entries, the general
+/// copy's share of the per-width copy's changes) 1 444 B more (138 128 → 139 572 B, 136 690 B
+/// without its constants): 136 KiB allowed. RAM: the linear law's state and workspace are static (`.bss`,
 /// counted from the dimensions); the rest is 8 B of statics and the stack of the link application
 /// serving both laws, whose high-water mark QEMU measures at 8 440–8 512 B for all five laws above:
 /// 10 KiB allowed. `tests/tests/firmware_own_controller.rs` checks that the estimate of a generated
