@@ -499,11 +499,33 @@ fn render_linear(config: &ControllerConfig) -> Result<String> {
                     "Soft output limits, upper, NYC (+∞ = none).",
                     &cb.output_max,
                 ),
-                // Hashed dense; written as the buffers carry them (below).
-                ("OUTPUT_STATE_GAIN", "", &c.gains.0),
-                ("OUTPUT_INPUT_GAIN", "", &c.gains.1),
             ]
         }
+    };
+    // E and V: hashed dense (what boards and bags announce), written as the runtime data carries
+    // them (dense, or empty beside their pattern's listed entries, OUTPUT_TERMS).
+    let (hashed_gains, written_gains): (Vec<Array<'_>>, Vec<Array<'_>>) = match &constraints {
+        None => (Vec::new(), Vec::new()),
+        Some(c) => (
+            vec![
+                ("OUTPUT_STATE_GAIN", "", &c.gains.0),
+                ("OUTPUT_INPUT_GAIN", "", &c.gains.1),
+            ],
+            vec![
+                (
+                    "OUTPUT_STATE_GAIN",
+                    "E: free response of each soft row to Δx, soft rows × NX (empty: listed in \
+                     OUTPUT_TERMS).",
+                    &c.buffers.output_state_gain,
+                ),
+                (
+                    "OUTPUT_INPUT_GAIN",
+                    "V: free response of each soft row to u(k−1), soft rows × NU (empty: listed \
+                     in OUTPUT_TERMS).",
+                    &c.buffers.output_input_gain,
+                ),
+            ],
+        ),
     };
     let index_arrays: Vec<IndexArray<'_>> = match &constraints {
         None => Vec::new(),
@@ -570,6 +592,7 @@ fn render_linear(config: &ControllerConfig) -> Result<String> {
     let all_arrays: Vec<Array<'_>> = arrays
         .iter()
         .chain(&constraint_arrays)
+        .chain(&hashed_gains)
         .chain(&block_arrays)
         .copied()
         .collect();
@@ -706,35 +729,8 @@ fn render_linear(config: &ControllerConfig) -> Result<String> {
         );
     }
     push_arrays(&mut s, &arrays);
-    // E and V as the runtime data carries them: dense, or empty beside their pattern's listed
-    // entries (OUTPUT_TERMS). The hash covers them dense.
-    let written: Vec<Array<'_>> = match &constraints {
-        None => Vec::new(),
-        Some(c) => {
-            let cb = &c.buffers;
-            let gains: [Array<'_>; 2] = [
-                (
-                    "OUTPUT_STATE_GAIN",
-                    "E: free response of each soft row to Δx, soft rows × NX (empty: listed in \
-                     OUTPUT_TERMS).",
-                    &cb.output_state_gain,
-                ),
-                (
-                    "OUTPUT_INPUT_GAIN",
-                    "V: free response of each soft row to u(k−1), soft rows × NU (empty: listed \
-                     in OUTPUT_TERMS).",
-                    &cb.output_input_gain,
-                ),
-            ];
-            let hashed_dense = constraint_arrays.len() - gains.len();
-            constraint_arrays[..hashed_dense]
-                .iter()
-                .copied()
-                .chain(gains)
-                .collect()
-        }
-    };
-    push_arrays(&mut s, &written);
+    push_arrays(&mut s, &constraint_arrays);
+    push_arrays(&mut s, &written_gains);
     push_arrays(&mut s, &block_arrays);
     push_index_arrays(&mut s, &index_arrays);
     // Derived from E and V (their entries that are not exactly 0), so not hashed: the hash

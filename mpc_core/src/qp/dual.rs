@@ -811,9 +811,10 @@ fn upper_times<R: Real>(r: &[R], z: &[R], out: &mut [R], n: usize) {
     }
 }
 
-/// Solves `Rᵀ v = f` (forward substitution with the transpose of the upper factor).
-#[inline(always)] // into the board's copy for one width; out of line there otherwise (below)
-fn solve_transposed_of_width<R: Real>(r: &[R], f: &[R], v: &mut [R], n: usize) {
+/// Solves `Rᵀ v = f` (forward substitution with the transpose of the upper factor). Inlined
+/// into each copy of the solve: `n` is a constant in the board's copy for one width.
+#[inline(always)]
+fn solve_transposed<R: Real>(r: &[R], f: &[R], v: &mut [R], n: usize) {
     for i in 0..n {
         let mut acc = f[i];
         for j in 0..i {
@@ -823,43 +824,13 @@ fn solve_transposed_of_width<R: Real>(r: &[R], f: &[R], v: &mut [R], n: usize) {
     }
 }
 
-/// [`solve_transposed_of_width`] out of line, or inlined for a constant width `W` ≠ 0 (= n).
+/// Solves `R z = b` (back substitution), inlined as [`solve_transposed`].
 #[inline(always)]
-fn solve_transposed<R: Real, const W: usize>(r: &[R], f: &[R], v: &mut [R], n: usize) {
-    if W == 0 {
-        solve_transposed_any(r, f, v, n);
-    } else {
-        solve_transposed_of_width(r, f, v, W);
-    }
-}
-
-#[cfg_attr(not(target_arch = "arm"), inline(always))]
-fn solve_transposed_any<R: Real>(r: &[R], f: &[R], v: &mut [R], n: usize) {
-    solve_transposed_of_width(r, f, v, n);
-}
-
-/// Solves `R z = b` (back substitution).
-#[inline(always)] // into the board's copy for one width; out of line there otherwise (below)
-fn solve_upper_of_width<R: Real>(r: &[R], b: &[R], z: &mut [R], n: usize) {
+fn solve_upper<R: Real>(r: &[R], b: &[R], z: &mut [R], n: usize) {
     for i in (0..n).rev() {
         let acc = b[i] - dot(&r[i * n + i + 1..(i + 1) * n], &z[i + 1..n]);
         z[i] = acc / r[i * n + i];
     }
-}
-
-/// [`solve_upper_of_width`] out of line, or inlined for a constant width `W` ≠ 0 (= n).
-#[inline(always)]
-fn solve_upper<R: Real, const W: usize>(r: &[R], b: &[R], z: &mut [R], n: usize) {
-    if W == 0 {
-        solve_upper_any(r, b, z, n);
-    } else {
-        solve_upper_of_width(r, b, z, W);
-    }
-}
-
-#[cfg_attr(not(target_arch = "arm"), inline(always))]
-fn solve_upper_any<R: Real>(r: &[R], b: &[R], z: &mut [R], n: usize) {
-    solve_upper_of_width(r, b, z, n);
 }
 
 fn sign<R: Real>(state: u16) -> R {
@@ -1549,7 +1520,7 @@ fn solve_dense_of_width<R: Real, I: Slot, const W: usize>(
     let inf = R::from_f64(f64::INFINITY);
 
     // v = R⁻ᵀ f, and the fixed forces of the saturated rows the warm start keeps.
-    solve_transposed::<R, W>(qp.factor, f, v, n);
+    solve_transposed(qp.factor, f, v, n);
     let mut count = 0;
     if let Some(previous) = previous {
         count = sanitise_warm_start(qp, lo, hi, state, active, mu, previous, v, w_fixed);
@@ -1766,7 +1737,7 @@ fn solve_dense_of_width<R: Real, I: Slot, const W: usize>(
         ws.primal(lo, hi, w_fixed, tmp, target, n);
     }
     // z = R⁻¹ u, once.
-    solve_upper::<R, W>(qp.factor, tmp, z, n);
+    solve_upper(qp.factor, tmp, z, n);
     let saturated = ws
         .state
         .iter()
@@ -2001,8 +1972,9 @@ fn active_state(s: u16) -> u16 {
 /// `w_fixed = v + Σ_saturated ±ρ_r M_rᵀ`: the unconstrained part and the fixed forces of the
 /// saturated soft rows.
 ///
-/// Out of line for any width (`W` = 0); inlined for a constant width `W` (the board's copy of
-/// the solve for one width).
+/// At the run-time width (`W` = 0) inlined where it is called; for a constant width `W` (the
+/// board's copy of the solve for one width) one copy of its own, out of line (faster and 2.2 KB
+/// smaller there than inlined at its four calls).
 #[inline(always)]
 fn fixed_force<R: Real, I: Slot, const W: usize>(
     qp: &DualQp<'_, R>,
@@ -2011,7 +1983,7 @@ fn fixed_force<R: Real, I: Slot, const W: usize>(
     w_fixed: &mut [R],
 ) {
     if W == 0 {
-        fixed_force_any(qp, state, v, w_fixed);
+        fixed_force_of_width(qp, state, v, w_fixed, qp.n);
     } else {
         fixed_force_fixed::<R, I, W>(qp, state, v, w_fixed);
     }
@@ -2026,11 +1998,6 @@ fn fixed_force_fixed<R: Real, I: Slot, const W: usize>(
     w_fixed: &mut [R],
 ) {
     fixed_force_of_width(qp, state, v, w_fixed, W);
-}
-
-/// [`fixed_force`] of any width, out of line.
-fn fixed_force_any<R: Real, I: Slot>(qp: &DualQp<'_, R>, state: &[I], v: &[R], w_fixed: &mut [R]) {
-    fixed_force_of_width(qp, state, v, w_fixed, qp.n);
 }
 
 /// [`fixed_force`] for rows of width `n` (= `qp.n`).

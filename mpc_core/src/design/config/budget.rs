@@ -372,9 +372,9 @@ pub struct Board {
 /// [`Board::width_solve_flash`] of the LM4F120 image: the dual active-set solve compiled for one
 /// block width (its scan, primal point and factor updates with rows of that constant length),
 /// besides the general copy. Measured (`llvm-size` of the lm4f120 images built with the
-/// generated `DUAL_BLOCK_WIDTH` and with it set to 0): 23 428 B for the AFTI-16 with its attack
-/// limit (one dense block of width 6: 135 044 → 158 472 B), 19 652 B for the rate- and
-/// tilt-limited quadrotor (blocks of width 3: 141 124 → 160 776 B); 24 KiB allowed.
+/// generated `DUAL_BLOCK_WIDTH` and with it set to 0): 23 276 B for the AFTI-16 with its attack
+/// limit (one dense block of width 6: 135 044 → 158 320 B), 19 492 B for the rate- and
+/// tilt-limited quadrotor (blocks of width 3: 141 124 → 160 616 B); 24 KiB allowed.
 pub const WIDTH_SOLVE_FLASH: u64 = 24 * 1024;
 
 /// The Stellaris LM4F120 (256 KB flash, 32 KB SRAM, `firmware/memory.x`) with the firmware of
@@ -397,7 +397,7 @@ pub const WIDTH_SOLVE_FLASH: u64 = 24 * 1024;
 /// quadrotor law: 135 792 → 137 132 B, 134 250 B without its 2 882 B of constants); its
 /// small-case kernels after that (the two rows before the last of that table) 936 B more
 /// (→ 138 068 B), and the work of its last row (the free responses' listed entries, the general
-/// copy's share of the per-width copy's changes) 1 444 B more (138 128 → 139 572 B, 136 690 B
+/// copy's share of the per-width copy's changes) 1 500 B more (138 128 → 139 628 B, 136 746 B
 /// without its constants): 136 KiB allowed. RAM: the linear law's state and workspace are static (`.bss`,
 /// counted from the dimensions); the rest is 8 B of statics and the stack of the link application
 /// serving both laws, whose high-water mark QEMU measures at 8 440–8 512 B for all five laws above:
